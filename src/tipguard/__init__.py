@@ -1,0 +1,70 @@
+"""tipguard — online tip-over avoidance for wheeled mobile manipulators.
+
+The analytic wheel loads (TOF) of Petrović & Mattila 2022, the supervisor that keeps
+them above a margin, and the MuJoCo plant they are judged on.
+
+Public names are imported lazily, so that ``import tipguard`` stays cheap and the
+supervisor path never imports MuJoCo.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+__version__ = "0.1.0"
+
+#: public name -> module that defines it
+_EXPORTS: dict[str, str] = {
+    # errors
+    "TipguardError": "tipguard.errors",
+    "ValidationError": "tipguard.errors",
+    "ConfigError": "tipguard.errors",
+    # foundation (issue 2)
+    "Machine": "tipguard.machine",
+    "ChassisState": "tipguard.state",
+    "rotation_ground_from_chassis": "tipguard.orientation",
+    "slope_angles_from_rotation": "tipguard.orientation",
+    "wheel_loads": "tipguard.loads",
+    "WheelLoads": "tipguard.loads",
+    "WHEEL_NAMES": "tipguard.loads",
+    "TERM_NAMES": "tipguard.loads",
+    "TERM_GROUPS": "tipguard.loads",
+    "lightest_wheel": "tipguard.loads",
+    "load_margins": "tipguard.loads",
+    "build_load_function": "tipguard.symbolic",
+    "sigma": "tipguard.cost",
+    "sigma_gradients": "tipguard.cost",
+    "sigma_below": "tipguard.cost",
+    "sigma_below_gradients": "tipguard.cost",
+    "force_angle": "tipguard.force_angle",
+    "ForceAngle": "tipguard.force_angle",
+    "tipover_moments": "tipguard.moments",
+    "TipoverMoments": "tipguard.moments",
+    # model, arm and plant (issue 3)
+    "default_model_path": "tipguard.model",
+    "machine_from_model": "tipguard.model",
+    "ArmModel": "tipguard.arm",
+    "Observation": "tipguard.observation",
+    "Command": "tipguard.observation",
+    "Plant": "tipguard.plant",
+    "PlantConfig": "tipguard.plant",
+    # supervisor (issue 4)
+    "Supervisor": "tipguard.supervisor",
+    "Decision": "tipguard.supervisor",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'tipguard' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

@@ -1,0 +1,61 @@
+"""The ``tipguard`` command line.
+
+Each sub-command lives in ``tipguard.commands.<name>`` with ``add_arguments(parser)``
+and ``execute(args) -> int``; a module is imported only when its command runs or when
+the parser is built (command modules keep heavy imports inside ``execute``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from tipguard.errors import TipguardError
+
+COMMANDS: dict[str, str] = {
+    "run": "Run one closed-loop scenario (default: the default scenario with tof_mpc).",
+    "compare": "Run scenarios × controllers and print a comparison table.",
+    "tune": "Sweep safety margins over scenarios and variants; recommend a margin.",
+    "validate": "Reproduce the paper's validation: analytic loads vs the MuJoCo plant.",
+    "campaign": "Randomised reliability campaign with model mismatch, noise and faults.",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="tipguard",
+        description="Tip-over avoidance supervisor for wheeled mobile manipulators.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, help_text in COMMANDS.items():
+        try:
+            module = importlib.import_module(f"tipguard.commands.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"tipguard.commands.{name}":
+                raise
+            continue
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        module.add_arguments(p)
+        p.set_defaults(_module=module)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script; returns the process exit code."""
+    parser = build_parser()
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    if args.command is None:
+        args = parser.parse_args(["run", *(sys.argv[1:] if argv is None else argv)])
+    try:
+        return int(args._module.execute(args) or 0)
+    except TipguardError as exc:
+        print(f"tipguard {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""Sub-commands of the ``tipguard`` CLI, one module each (see ``tipguard.cli``)."""
