@@ -37,10 +37,17 @@ _EXPORTS: dict[str, str] = {
     "sigma_gradients": "tipguard.cost",
     "sigma_below": "tipguard.cost",
     "sigma_below_gradients": "tipguard.cost",
+    "SigmaGradients": "tipguard.cost",
+    "wheel_load_jacobians": "tipguard.loads",
+    "LoadJacobians": "tipguard.loads",
+    "build_sigma_function": "tipguard.symbolic",
+    "gravity_row": "tipguard.orientation",
     "force_angle": "tipguard.force_angle",
     "ForceAngle": "tipguard.force_angle",
+    "force_angle_for_machine": "tipguard.force_angle",
     "tipover_moments": "tipguard.moments",
     "TipoverMoments": "tipguard.moments",
+    "EDGE_NAMES": "tipguard.moments",
     # model, arm and plant (issue 3)
     "default_model_path": "tipguard.model",
     "machine_from_model": "tipguard.model",
@@ -52,6 +59,12 @@ _EXPORTS: dict[str, str] = {
     # supervisor (issue 4)
     "Supervisor": "tipguard.supervisor",
     "Decision": "tipguard.supervisor",
+    # scenarios, runner, engine (issue 5)
+    "Scenario": "tipguard.scenario",
+    "load_scenario": "tipguard.scenario",
+    "run_scenario": "tipguard.runner",
+    "RunResult": "tipguard.runner",
+    "run_many": "tipguard.engine",
 }
 
 __all__ = sorted(_EXPORTS)
