@@ -110,7 +110,10 @@ def test_batched_gradients_equal_single(params, inputs, opt):
     )
     batch = sigma_gradients(machine, batch_state, np.stack([w, w]), opt)
     for name in ("value", "d_xi", "d_xi_dot", "d_wrench"):
-        np.testing.assert_allclose(getattr(batch, name)[1], getattr(single, name), rtol=1e-12)
+        ref = np.asarray(getattr(single, name))
+        # Same maths, different summation order: agree to rounding of the largest entry.
+        atol = 1e-12 * max(float(np.max(np.abs(ref))), 1.0)
+        np.testing.assert_allclose(getattr(batch, name)[1], ref, rtol=1e-12, atol=atol)
 
 
 def test_gradient_in_velocity_vanishes_at_zero_yaw_rate():
