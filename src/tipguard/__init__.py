@@ -70,6 +70,11 @@ _EXPORTS: dict[str, str] = {
     # supervisor (issue 4)
     "Supervisor": "tipguard.supervisor",
     "Decision": "tipguard.supervisor",
+    "Controller": "tipguard.control.base",
+    "ControllerConfig": "tipguard.control.base",
+    "ControllerContext": "tipguard.control.base",
+    "load_preset": "tipguard.control.presets",
+    "PointMassArm": "tipguard.control.testing",
     # estimation and uncertainty (issue 6)
     "PayloadEstimator": "tipguard.estimation",
     "PayloadEstimatorConfig": "tipguard.estimation",

@@ -1,0 +1,332 @@
+"""Closed-loop runner: logged physics checked two ways, events, variants, judgement."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tipguard.observation import Command
+from tipguard.runner import (
+    build_closed_loop,
+    centre_of_pressure,
+    completion,
+    ground_normal,
+    lift_mask,
+    make_plant,
+    run_scenario,
+)
+from tipguard.scenario import load_scenario
+
+G = 9.8066
+
+
+def total_model_mass() -> float:
+    """Mass of the shipped robot summed from the MJCF by MuJoCo [kg]."""
+    import mujoco
+
+    from tipguard.model import default_model_path
+
+    return float(np.sum(mujoco.MjModel.from_xml_path(str(default_model_path())).body_mass))
+
+
+def write_scenario(folder: Path, name: str, body: str) -> Path:
+    p = folder / f"{name}.toml"
+    p.write_text(f'[scenario]\nname = "{name}"\ndescription = "test"\nstands_for = "test"\n'
+                 + body)
+    return p
+
+
+@pytest.fixture
+def passthrough_preset(tmp_path: Path) -> Path:
+    p = tmp_path / "pt.toml"
+    p.write_text('controller = "passthrough"\n')
+    return p
+
+
+class ScaledSupervisor:
+    """Sends the nominal scaled by ``k`` (a stand-in supervisor for completion tests)."""
+
+    def __init__(self, k: float) -> None:
+        self.k = k
+
+    def step(self, obs: Any, nominal: Command) -> Any:
+        class D:
+            pass
+
+        d = D()
+        d.command = Command(self.k * nominal.twist, self.k * nominal.arm_qd)
+        d.predicted_loads = np.full(4, np.nan)
+        d.margins = np.full(4, np.nan)
+        d.limiting_wheel = "FL"
+        d.dominant_terms = ()
+        d.level = "ok"
+        d.changed = {"v_x": 1.0} if self.k != 1.0 else {}
+        d.solve_time_ms = 0.0
+        d.fault = None
+        return d
+
+
+# ----------------------------------------------------------------- pure functions
+
+
+@settings(max_examples=60, deadline=None)
+@given(loads=st.lists(st.floats(0.0, 2e4), min_size=4, max_size=4).filter(lambda v: sum(v) > 1))
+def test_centre_of_pressure_inside_support_polygon(loads) -> None:
+    contacts = np.array([[1.15, 0.875], [1.15, -0.875], [-1.15, -0.875], [-1.15, 0.875]])
+    cop = centre_of_pressure(np.array(loads), contacts)
+    assert -1.15 - 1e-9 <= cop[0] <= 1.15 + 1e-9
+    assert -0.875 - 1e-9 <= cop[1] <= 0.875 + 1e-9
+    # moment balance: Σ N_i (p_i − cop) = 0
+    np.testing.assert_allclose(np.array(loads) @ (contacts - cop), 0.0, atol=1e-6 * sum(loads))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    series=st.lists(st.floats(-10.0, 10.0), min_size=1, max_size=60),
+    min_steps=st.integers(1, 5),
+)
+def test_lift_mask_runs(series, min_steps) -> None:
+    loads = np.tile(np.array(series)[:, None], (1, 4))
+    mask = lift_mask(loads, 1.0, min_steps)
+    below = loads[:, 0] < 1.0
+    assert not np.any(mask[:, 0] & ~below)  # only below-threshold steps are flagged
+    # a step is flagged iff its run of below-threshold steps has >= min_steps members
+    for k in range(len(series)):
+        if below[k]:
+            a = k
+            while a > 0 and below[a - 1]:
+                a -= 1
+            b = k
+            while b + 1 < len(series) and below[b + 1]:
+                b += 1
+            assert mask[k, 0] == (b - a + 1 >= min_steps)
+    # a stricter (lower) threshold flags a subset
+    assert not np.any(lift_mask(loads, 0.0, min_steps) & ~mask)
+
+
+@settings(max_examples=40, deadline=None)
+@given(phi=st.floats(-0.5, 0.5), theta=st.floats(-0.5, 0.5))
+def test_ground_normal_is_eq8_third_column(phi, theta) -> None:
+    from tipguard.plant import ground_rotation
+
+    np.testing.assert_allclose(ground_normal(phi, theta), ground_rotation(phi, theta)[:, 2],
+                               atol=1e-12)
+
+
+def test_completion_counts_only_nominal_direction() -> None:
+    n = 100
+    nom = np.zeros((n, 3))
+    nom[:, 0] = 1.0
+    qd = np.zeros((n, 4))
+    qd[:, 3] = 0.2
+    c, parts = completion(nom, qd, 0.5 * nom, 0.5 * qd, 0.01)
+    assert c == pytest.approx(0.5) and parts == {"path": 0.5, "arm": 0.5}
+    c, _ = completion(nom, qd, -nom, -qd, 0.01)  # backwards is no progress
+    assert c == 0.0
+    c, _ = completion(nom, qd, 2 * nom, 2 * qd, 0.01)  # overshoot is clipped
+    assert c == 1.0
+    c, _ = completion(nom, qd, nom[:50], qd[:50], 0.01)  # stopped half-way (tipped)
+    assert c == pytest.approx(0.5)
+    # a lagging drive: the same travel, delayed by 10 steps past the nominal stop, counts
+    nom2 = np.zeros((120, 3))
+    nom2[:100, 0] = 1.0
+    lag = np.zeros((120, 3))
+    lag[10:110, 0] = 1.0
+    c, parts = completion(nom2, np.zeros((120, 4)), lag, np.zeros((120, 4)), 0.01)
+    assert c == pytest.approx(1.0) and parts == {"path": 1.0}
+
+
+# ----------------------------------------------------------------- closed loop
+
+
+STATIC = """
+duration = 0.3
+[machine]
+payload_mass = 200.0
+[arm]
+slew_deg = 45.0
+lift_deg = 15.0
+tilt_deg = -25.0
+extend_m = 0.4
+[[timeline]]
+t = 0.0
+twist = [0.0, 0.0, 0.0]
+"""
+
+
+def test_static_loads_weight_cop_and_prediction(tmp_path: Path, passthrough_preset) -> None:
+    """At rest: Σ loads = M g; the CoP of the wheel loads = the ground projection of the
+    system COM (from the plant's mass distribution); predicted loads = plant loads."""
+    sc = load_scenario(write_scenario(tmp_path, "static", STATIC))
+    r = run_scenario(sc, passthrough_preset, progress=False)
+    loads = r.log["loads"]
+    m_total = total_model_mass() - 0.001 + 200.0
+    np.testing.assert_allclose(loads.sum(axis=1), m_total * G, rtol=2e-3)
+    plant = make_plant(sc)
+    plant.reset()
+    gt = plant.ground_truth()
+    plant.close()
+    com_xy = gt.arm_mass * gt.arm_com[:2] / m_total  # chassis + wheels centred at origin
+    np.testing.assert_allclose(r.log["cop"][-1], com_xy, atol=0.02)
+    err = np.abs(r.log["predicted_loads"] - loads).max()
+    assert err < 400.0, err
+    assert not r.summary["lifted"] and not r.summary["tipped"]
+    assert r.summary["min_load_n"] == pytest.approx(loads.min())
+
+
+def test_payload_and_tool_force_events(tmp_path: Path, passthrough_preset) -> None:
+    """Σ loads rises by Δm g when the payload goes 200 -> 350 kg and by |f_z| under a
+    downward tool pull."""
+    body = STATIC.replace("duration = 0.3", "duration = 3.0") + """
+[[events]]
+t = 0.5
+kind = "payload"
+mass = 350.0
+[[events]]
+t = 1.5
+kind = "tool_force"
+force = [0.0, 0.0, -3000.0]
+ramp = 0.2
+"""
+    sc = load_scenario(write_scenario(tmp_path, "events", body))
+    r = run_scenario(sc, passthrough_preset, progress=False)
+    t = r.log["time"]
+    total = r.log["loads"].sum(axis=1)
+    before = total[(t > 0.2) & (t < 0.5)].mean()
+    after_pick = total[(t > 1.1) & (t < 1.5)].mean()
+    after_pull = total[t > 2.4].mean()
+    assert after_pick - before == pytest.approx(150.0 * G, rel=0.03)
+    assert after_pull - after_pick == pytest.approx(3000.0, rel=0.03)
+    assert r.log["payload_mass"][-1] == 350.0
+    np.testing.assert_allclose(r.log["tool_force"][-1], [0.0, 0.0, -3000.0])
+
+
+DRIVE = """
+duration = 3.0
+[[timeline]]
+t = 0.2
+twist = [0.8, 0.0, 0.0]
+arm_qd = [0.2, 0.0, 0.0, 0.0]
+[[timeline]]
+t = 2.2
+twist = [0.0, 0.0, 0.0]
+arm_qd = [0.0, 0.0, 0.0, 0.0]
+"""
+
+
+def test_completion_of_half_speed_supervisor(tmp_path: Path) -> None:
+    """A supervisor that halves the nominal completes about half the task; the plant's
+    measured motion is what is counted (two ways: commanded ratio vs measured)."""
+    sc = load_scenario(write_scenario(tmp_path, "drive", DRIVE))
+    full = run_scenario(sc, "x", supervisor=ScaledSupervisor(1.0), progress=False,
+                        plant_factory=make_plant)
+    half = run_scenario(sc, "x", supervisor=ScaledSupervisor(0.5), progress=False,
+                        plant_factory=make_plant)
+    assert full.summary["completion"] > 0.9
+    assert half.summary["completion"] == pytest.approx(0.5 * full.summary["completion"],
+                                                       abs=0.05)
+    assert half.summary["intervention_share"] > 0.6
+    assert full.summary["intervention_share"] == 0.0
+    # distance driven: plant positions vs the integral of the measured speed
+    p = full.log["chassis_position"]
+    path = np.sum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))
+    assert path == pytest.approx(np.sum(full.log["measured_twist"][:, 0]) * 0.01, rel=0.03)
+
+
+def test_machine_variant_reaches_plant_and_supervisor(tmp_path: Path, passthrough_preset):
+    body = STATIC + "\n"
+    body = body.replace("[machine]\npayload_mass = 200.0",
+                        "[machine]\npayload_mass = 200.0\nchassis_mass_scale = 1.2")
+    sc = load_scenario(write_scenario(tmp_path, "heavy", body))
+    plant, sup = build_closed_loop(sc, passthrough_preset)
+    assert sup.machine.m_bc == pytest.approx(1.2 * 2200.0)
+    plant.close()
+    r = run_scenario(sc, passthrough_preset, progress=False)
+    m_total = total_model_mass() - 0.001 + 200.0 + 0.2 * 2200.0
+    np.testing.assert_allclose(r.log["loads"].sum(axis=1), m_total * G, rtol=2e-3)
+    assert np.abs(r.log["predicted_loads"] - r.log["loads"]).max() < 400.0
+    # the same variant hidden from the supervisor: its prediction misses ~0.2 m_bc g / 4
+    hidden = load_scenario(write_scenario(
+        tmp_path, "hidden", body.replace("chassis_mass_scale = 1.2",
+                                         "chassis_mass_scale = 1.2\n"
+                                         "supervisor_knows_variant = false")))
+    rh = run_scenario(hidden, passthrough_preset, progress=False)
+    miss = (rh.log["loads"] - rh.log["predicted_loads"]).sum(axis=1).mean()
+    assert miss == pytest.approx(0.2 * 2200.0 * G, rel=0.05)
+
+
+def test_external_scenario_with_another_model_file(tmp_path: Path, passthrough_preset):
+    """A scenario outside the project naming its own robot MJCF (a heavier boom): the
+    plant and the supervisor both use it (Σ loads = M' g, prediction still matches)."""
+    from tipguard.model import default_model_path
+
+    text = default_model_path().read_text()
+    old = '<inertial pos="0.5 0 0.05" mass="367"'
+    assert old in text
+    (tmp_path / "machines").mkdir()
+    (tmp_path / "machines" / "heavy_boom.xml").write_text(
+        text.replace(old, '<inertial pos="0.5 0 0.05" mass="467"'))
+    body = STATIC.replace("[machine]", '[machine]\nmodel = "machines/heavy_boom.xml"')
+    sc = load_scenario(write_scenario(tmp_path, "boom", body))
+    r = run_scenario(sc, passthrough_preset, progress=False)
+    m_total = total_model_mass() - 0.001 + 200.0 + 100.0
+    np.testing.assert_allclose(r.log["loads"].sum(axis=1), m_total * G, rtol=2e-3)
+    assert np.abs(r.log["predicted_loads"] - r.log["loads"]).max() < 400.0
+
+
+def test_lift_off_and_report(tmp_path: Path, passthrough_preset) -> None:
+    """A 3.5 s slice of kerb_strike lifts a wheel with passthrough; the report files are
+    written and agree with the in-memory log."""
+    r = run_scenario("kerb_strike", passthrough_preset, progress=False, duration=3.5,
+                     out_dir=tmp_path / "out")
+    s = r.summary
+    assert s["lifted"]
+    first = s["lift_off_time_s"]
+    mask = lift_mask(r.log["loads"], 1.0, 2)
+    assert first == pytest.approx(r.log["time"][np.argmax(mask.any(axis=1))])
+    assert s["min_load_n"] < 1.0
+    files = r.files
+    for key in ("summary", "log_npz", "log_csv", "loads_png", "terms_png", "support_png",
+                "commands_png"):
+        assert files[key].is_file() and files[key].stat().st_size > 0, key
+    data = json.loads(files["summary"].read_text())
+    assert data["lifted"] is True and data["scenario"] == "kerb_strike"
+    with np.load(files["log_npz"]) as npz:
+        np.testing.assert_array_equal(npz["loads"], r.log["loads"])
+        assert npz["level"].dtype.kind == "U"
+    rows = files["log_csv"].read_text().strip().splitlines()
+    assert len(rows) == 1 + r.log["time"].size
+    import imageio.v2 as imageio
+
+    img = imageio.imread(files["loads_png"])
+    assert img.ndim == 3 and img.shape[0] > 400
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["side_slope_slew", "diagonal_reach_turn", "overreach_pickup",
+                                  "downhill_brake", "turn_at_speed", "kerb_strike",
+                                  "tool_snag"])
+def test_every_scenario_lifts_a_wheel_with_passthrough(name: str, passthrough_preset) -> None:
+    r = run_scenario(name, passthrough_preset, progress=False)
+    assert r.summary["lifted"], r.summary
+    assert not r.summary["plant_error"]
+
+
+def test_tip_detection_by_tilt(tmp_path: Path, passthrough_preset) -> None:
+    """A criteria tilt smaller than the kerb's roll marks the run tipped and stops it."""
+    body = "duration = 6.0\n[terrain]\nscene = \"kerb\"\n[criteria]\ntip_angle_deg = 2.0\n" \
+           "[[timeline]]\nt = 0.2\ntwist = [1.0, 0.0, 0.0]\n"
+    sc = load_scenario(write_scenario(tmp_path, "kerbtilt", body))
+    r = run_scenario(sc, passthrough_preset, progress=False)
+    s = r.summary
+    assert s["tipped"] and s["tip_reason"].startswith("tilt")
+    assert s["duration_s"] < 6.0
+    assert math.isclose(r.log["time"][-1], s["tip_time_s"])
+    assert r.log["tilt_deg"][-1] > 2.0
