@@ -70,6 +70,7 @@ _EXPORTS: dict[str, str] = {
     # supervisor (issue 4)
     "Supervisor": "tipguard.supervisor",
     "Decision": "tipguard.supervisor",
+    "PlausibilityLimits": "tipguard.supervisor",
     "Controller": "tipguard.control.base",
     "ControllerConfig": "tipguard.control.base",
     "ControllerContext": "tipguard.control.base",
@@ -86,6 +87,15 @@ _EXPORTS: dict[str, str] = {
     "margin_for_uncertainty": "tipguard.uncertainty",
     "margin_breakdown": "tipguard.uncertainty",
     "sized_margins": "tipguard.uncertainty",
+    # campaign, perturbations, faults (issue 6)
+    "Perturbation": "tipguard.perturbation",
+    "PerturbationRanges": "tipguard.perturbation",
+    "PerturbedPlant": "tipguard.perturbation",
+    "Fault": "tipguard.perturbation",
+    "draw_perturbation": "tipguard.perturbation",
+    "CampaignConfig": "tipguard.campaign",
+    "run_campaign": "tipguard.campaign",
+    "clopper_pearson_upper": "tipguard.campaign",
     # scenarios, runner, engine (issue 5)
     "Scenario": "tipguard.scenario",
     "load_scenario": "tipguard.scenario",

@@ -1,0 +1,462 @@
+"""The controller interface: ``Controller`` ABC, ``ControllerContext`` and shared config.
+
+A controller turns one control cycle — the observation, the nominal command and the
+command sent the cycle before — into a supervised command. Every controller sees the
+machine through the same two models:
+
+- the analytic wheel loads TOF_i = ^{T_i}f_z (Petrović & Mattila 2022, eqs. 64-111, 112),
+  through the casadi Function of ``tipguard.symbolic.build_load_function`` (values and
+  Jacobians w.r.t. orientation (φ, θ, ψ), ξ, ξ̇ and the arm wrench ^{B_M}F, eq. 62);
+- the arm (``ArmLike``): the wrench the arm exerts on the chassis at B_M, axes of {B_C},
+  and its linearisation in (q, q̇, q̈, ξ, ξ̇, orientation).
+
+Frames and units (DESIGN.md §2): ξ = (v_x [m/s], v_y [m/s], ψ̇ [rad/s]) in {B_C},
+ξ̇ its time derivative [m/s², m/s², rad/s²]; loads in [N]; wheel order FL, FR, RR, RL.
+
+Nothing on this path imports MuJoCo.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass, field, fields
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tipguard.errors import ValidationError
+from tipguard.observation import Command, Observation
+
+FloatArray = NDArray[np.float64]
+
+N_WHEELS = 4
+
+
+# --------------------------------------------------------------------------- arm protocol
+@runtime_checkable
+class ArmLike(Protocol):
+    """What a controller needs from an arm model (``tipguard.arm.ArmModel`` satisfies it).
+
+    ``linearise`` returns an object with ``wrench`` (6,) and ``d_q, d_qd, d_qdd`` (6, nq),
+    ``d_xi, d_xi_dot, d_orientation`` (6, 3): ∂^{B_M}F/∂(·) of the wrench the arm exerts
+    on the chassis at B_M, axes of {B_C} [N, N·m]; orientation = (φ, θ, ψ) of eq. 8.
+    """
+
+    nq: int
+    joint_names: Sequence[str]
+    q_min: FloatArray
+    q_max: FloatArray
+    qd_max: FloatArray
+    qdd_max: FloatArray
+
+    def set_payload(self, mass: float) -> None: ...
+
+    def wrench_on_chassis(self, q: Any, qd: Any, qdd: Any, rotation: Any,
+                          angular_velocity: Any, linear_velocity: Any, accel_body: Any,
+                          angular_acceleration: Any) -> FloatArray: ...
+
+    def linearise(self, q: Any, qd: Any, qdd: Any, rotation: Any, xi: Any,
+                  xi_dot: Any) -> Any: ...
+
+
+# --------------------------------------------------------------------------- orientation
+def rotation_from_angles(phi: float, theta: float, psi: float) -> FloatArray:
+    """^G R_BC = R_y(θ) R_x(φ) R_z(ψ) (eq. 8) [3×3]."""
+    cp, sp = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cs, ss = math.cos(psi), math.sin(psi)
+    ry = np.array([[ct, 0.0, st], [0.0, 1.0, 0.0], [-st, 0.0, ct]])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cp, -sp], [0.0, sp, cp]])
+    rz = np.array([[cs, -ss, 0.0], [ss, cs, 0.0], [0.0, 0.0, 1.0]])
+    return ry @ rx @ rz
+
+
+def angles_from_rotation(rotation: Any) -> FloatArray:
+    """(φ, θ, ψ) [rad] of ^G R_BC = R_y(θ) R_x(φ) R_z(ψ) (eq. 8).
+
+    The closed-form inversion of eq. 8 (as ``tipguard.orientation.
+    slope_angles_from_rotation``, without its orthonormality check, so a slightly
+    non-orthonormal IMU attitude never raises inside the control loop):
+    r_23 = −sin φ, (r_21, r_22) = cos φ (sin ψ, cos ψ), (r_13, r_33) = cos φ (sin θ, cos θ).
+    """
+    r = np.asarray(rotation, dtype=float)
+    phi = math.asin(max(-1.0, min(1.0, -float(r[1, 2]))))
+    psi = math.atan2(float(r[1, 0]), float(r[1, 1]))
+    theta = math.atan2(float(r[0, 2]), float(r[2, 2]))
+    return np.array([phi, theta, psi])
+
+
+# --------------------------------------------------------------------------- load model
+@dataclass(frozen=True)
+class LoadEvaluation:
+    """Wheel loads and their Jacobians at one or more points (leading batch axis optional).
+
+    Attributes:
+        tof: TOF_i = ^{T_i}f_z (eq. 112) [N], (..., 4).
+        terms: ζ_{i,j} (eqs. 68-111) [N], (..., 4, 11).
+        d_orientation: ∂TOF/∂(φ, θ, ψ) [N/rad], (..., 4, 3).
+        d_xi: ∂TOF/∂ξ, (..., 4, 3).
+        d_xi_dot: ∂TOF/∂ξ̇, (..., 4, 3).
+        d_wrench: ∂TOF/∂^{B_M}F, (..., 4, 6).
+    """
+
+    tof: FloatArray
+    terms: FloatArray
+    d_orientation: FloatArray
+    d_xi: FloatArray
+    d_xi_dot: FloatArray
+    d_wrench: FloatArray
+
+
+class LoadModel:
+    """The analytic loads of a machine, with their Jacobians, at one or many points.
+
+    Backends (same formula, eqs. 57-111):
+
+    - ``"casadi"``: the Function "tof" of ``tipguard.symbolic.build_load_function``
+      (values and exact Jacobians; a horizon of N nodes is one ``map`` call);
+    - ``"numpy"``: ``tipguard.loads.wheel_loads`` / ``wheel_load_jacobians`` (analytic
+      ∂/∂ξ, ∂/∂ξ̇, ∂/∂wrench) and central differences for ∂/∂(φ, θ, ψ);
+    - ``"auto"``: casadi when ``tipguard.symbolic`` is importable, else numpy.
+    """
+
+    def __init__(self, machine: Any, function: Any = None, backend: str = "auto",
+                 fast_single: bool = True) -> None:
+        if backend not in ("auto", "casadi", "numpy"):
+            raise ValidationError("backend", backend, "'auto', 'casadi' or 'numpy'")
+        self.machine = machine
+        self.fast_single = bool(fast_single)
+        self.function = function
+        if function is None and backend in ("auto", "casadi"):
+            try:
+                from tipguard.symbolic import build_load_function
+            except ImportError:
+                if backend == "casadi":
+                    raise
+            else:
+                self.function = build_load_function(machine)
+        self.backend = "casadi" if self.function is not None else "numpy"
+        self._maps: dict[int, Any] = {}
+
+    def _mapped(self, n: int) -> Any:
+        f = self._maps.get(n)
+        if f is None:
+            f = self.function if n == 1 else self.function.map(n)
+            self._maps[n] = f
+        return f
+
+    def _build_fast(self) -> None:
+        """Constants of the single-point path. ∂TOF/∂ξ̇ and ∂TOF/∂F are constant, ∂TOF/∂ξ
+        is affine in ξ (eqs. 92-111) and TOF is affine in the gravity row r_3 =
+        (r31, r32, r33) of eq. 8 (eqs. 68-71, 59-61): all tabulated once from the formula."""
+        from tipguard.loads import wheel_load_jacobians, wheel_loads
+        from tipguard.orientation import gravity_row
+        from tipguard.state import ChassisState
+
+        basis = np.vstack([np.zeros(3), np.eye(3)])
+        jac = wheel_load_jacobians(self.machine, ChassisState.from_vectors(
+            np.zeros((4, 3)), basis, np.zeros((4, 3))), np.zeros((4, 6)))
+        d_xi = np.asarray(jac.d_xi)
+        self._d_xi0 = d_xi[0].copy()
+        self._d_xi_lin = d_xi[1:] - d_xi[0][None, :, :]  # (3, 4, 3) per unit ξ_c
+        self._d_xi_dot = np.asarray(jac.d_xi_dot)[0].copy()
+        self._d_wrench = np.asarray(jac.d_wrench)[0].copy()
+        angles = np.array([[0.0, 0.0, 0.0], [0.3, 0.0, 0.0], [0.0, 0.3, 0.0], [0.2, -0.25, 0.7]])
+        r3 = np.array([gravity_row(*a, ops=np) for a in angles], dtype=float)
+        tof = np.asarray(wheel_loads(self.machine, ChassisState.from_vectors(
+            angles, np.zeros((4, 3)), np.zeros((4, 3))), np.zeros((4, 6))).total)
+        design = np.hstack([r3, np.ones((4, 1))])
+        coef = np.linalg.solve(design, tof)  # (4 points) → TOF = r3 @ K^T + c, exact
+        self._d_r3 = coef[:3].T  # (4 wheels, 3)
+
+    def _evaluate_fast(self, o: FloatArray, xi: FloatArray, xi_dot: FloatArray,
+                       wrench: FloatArray) -> LoadEvaluation:
+        from tipguard.loads import wheel_loads
+        from tipguard.state import ChassisState
+
+        if not hasattr(self, "_d_xi0"):
+            self._build_fast()
+        phi, theta, psi = (float(v) for v in o)
+        loads = wheel_loads(self.machine, ChassisState(phi, theta, psi, *xi.tolist(),
+                                                       *xi_dot.tolist()), wrench.tolist())
+        # ∂r_3/∂(φ, θ, ψ), r_3 the third row of R_y(θ) R_x(φ) R_z(ψ) (eq. 8):
+        # r31 = −sθ cψ + cθ sφ sψ,  r32 = sθ sψ + cθ sφ cψ,  r33 = cθ cφ
+        cp, sp = math.cos(phi), math.sin(phi)
+        ct, st = math.cos(theta), math.sin(theta)
+        cs, ss = math.cos(psi), math.sin(psi)
+        dr3 = np.array([
+            [ct * cp * ss, -st * sp * ss - ct * cs, st * ss + ct * sp * cs],
+            [ct * cp * cs, -st * sp * cs + ct * ss, st * cs - ct * sp * ss],
+            [-ct * sp, -st * cp, 0.0],
+        ])
+        d_xi = self._d_xi0 + np.einsum("c,cij->ij", xi, self._d_xi_lin)
+        return LoadEvaluation(np.asarray(loads.total, dtype=float),
+                              np.asarray(loads.terms, dtype=float),
+                              np.einsum("ik,kj->ij", self._d_r3, dr3), d_xi,
+                              self._d_xi_dot, self._d_wrench)
+
+    def evaluate(self, orientation: Any, xi: Any, xi_dot: Any, wrench: Any) -> LoadEvaluation:
+        """Loads at one point; inputs (3,), (3,), (3,), (6,).
+
+        A single point takes the numpy formula (``tipguard.loads.wheel_loads``, scalar
+        fast path) with tabulated Jacobians (``_build_fast``): several times cheaper
+        than a casadi call with its array conversions; the tests check both agree.
+        """
+        o = np.asarray(orientation, dtype=float).reshape(3)
+        x = np.asarray(xi, dtype=float).reshape(3)
+        xd = np.asarray(xi_dot, dtype=float).reshape(3)
+        w = np.asarray(wrench, dtype=float).reshape(6)
+        if self.fast_single:
+            return self._evaluate_fast(o, x, xd, w)
+        ev = self.evaluate_many(o.reshape(1, 3), x.reshape(1, 3), xd.reshape(1, 3),
+                                w.reshape(1, 6))
+        return LoadEvaluation(*(getattr(ev, f.name)[0] for f in fields(LoadEvaluation)))
+
+    def evaluate_many(self, orientation: Any, xi: Any, xi_dot: Any,
+                      wrench: Any) -> LoadEvaluation:
+        """Loads at n points; inputs (n,3), (n,3), (n,3), (n,6); outputs with leading n."""
+        o = np.asarray(orientation, dtype=float).reshape(-1, 3)
+        xi = np.asarray(xi, dtype=float).reshape(-1, 3)
+        xi_dot = np.asarray(xi_dot, dtype=float).reshape(-1, 3)
+        wrench = np.asarray(wrench, dtype=float).reshape(-1, 6)
+        if self.backend == "numpy":
+            return self._numpy_many(o, xi, xi_dot, wrench)
+        n = o.shape[0]
+        out = self._mapped(n)(o.T, xi.T, xi_dot.T, wrench.T)
+        tof = np.asarray(out[0], dtype=float).reshape(N_WHEELS, n).T
+
+        def blocks(m: Any, cols: int) -> FloatArray:
+            a = np.asarray(m, dtype=float)
+            if a.shape == (N_WHEELS, cols * n):
+                return a.reshape(N_WHEELS, n, cols).transpose(1, 0, 2)
+            if a.shape == (N_WHEELS * cols, n):  # stacked column
+                return a.T.reshape(n, N_WHEELS, cols)
+            if a.shape == (cols, N_WHEELS * n):  # transposed blocks
+                return a.reshape(cols, n, N_WHEELS).transpose(1, 2, 0)
+            raise ValueError(f"unexpected casadi output shape {a.shape} for n={n}")
+
+        return LoadEvaluation(
+            tof=tof,
+            terms=blocks(out[1], 11),
+            d_orientation=blocks(out[2], 3),
+            d_xi=blocks(out[3], 3),
+            d_xi_dot=blocks(out[4], 3),
+            d_wrench=blocks(out[5], 6),
+        )
+
+    def _numpy_many(self, o: FloatArray, xi: FloatArray, xi_dot: FloatArray,
+                    wrench: FloatArray) -> LoadEvaluation:
+        from tipguard.loads import wheel_load_jacobians, wheel_loads
+        from tipguard.state import ChassisState
+
+        n = o.shape[0]
+        h = 1e-6
+        offsets = np.concatenate([np.zeros((1, 3)), h * np.eye(3), -h * np.eye(3)])
+        o_all = (o[None, :, :] + offsets[:, None, :]).reshape(-1, 3)
+        rep = offsets.shape[0]
+        state = ChassisState.from_vectors(o_all, np.tile(xi, (rep, 1)),
+                                          np.tile(xi_dot, (rep, 1)))
+        loads = wheel_loads(self.machine, state, np.tile(wrench, (rep, 1)))
+        total = loads.total.reshape(rep, n, N_WHEELS)
+        d_or = ((total[1:4] - total[4:7]) / (2.0 * h)).transpose(1, 2, 0)
+        base = ChassisState.from_vectors(o, xi, xi_dot)
+        jac = wheel_load_jacobians(self.machine, base, wrench)
+        return LoadEvaluation(
+            tof=total[0],
+            terms=loads.terms.reshape(rep, n, N_WHEELS, -1)[0],
+            d_orientation=d_or,
+            d_xi=np.asarray(jac.d_xi),
+            d_xi_dot=np.asarray(jac.d_xi_dot),
+            d_wrench=np.asarray(jac.d_wrench),
+        )
+
+
+# --------------------------------------------------------------------------- validation
+def _as_tuple(name: str, value: Any, n: int) -> tuple[float, ...]:
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise ValidationError(name, value, f"{n} numbers") from exc
+    if arr.size == 1 and n > 1:
+        arr = np.full(n, float(arr[0]))
+    if arr.size != n:
+        raise ValidationError(name, value, f"{n} numbers")
+    if not np.all(np.isfinite(arr)):
+        raise ValidationError(name, value, "finite numbers")
+    return tuple(float(x) for x in arr)
+
+
+def check_range(name: str, value: Any, lo: float | None = None, hi: float | None = None,
+                *, lo_open: bool = False, unit: str = "") -> None:
+    """Raise ``ValidationError`` unless every entry of ``value`` lies in the range."""
+    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    bad = ~np.isfinite(arr)
+    if lo is not None:
+        bad |= (arr <= lo) if lo_open else (arr < lo)
+    if hi is not None:
+        bad |= arr > hi
+    if np.any(bad):
+        lo_s = "" if lo is None else (f"> {lo:g}" if lo_open else f">= {lo:g}")
+        hi_s = "" if hi is None else f"<= {hi:g}"
+        allowed = " and ".join(s for s in (lo_s, hi_s) if s) or "finite"
+        raise ValidationError(name, value, f"{allowed} {unit}".strip())
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Settings every controller shares (keys of every preset).
+
+    Attributes:
+        tof_min: TOF_min,i per wheel FL, FR, RR, RL [N]: the load each wheel must keep.
+        tof_opt: TOF_opt,i of eq. 113 [N] (>= tof_min): σ pulls loads below it back up.
+        warn_margin: level "warn" when the smallest predicted margin TOF_i − TOF_min,i is
+            below this [N].
+        v_max: |ξ| limits (v_x [m/s], v_y [m/s], ψ̇ [rad/s]).
+        a_max: |ξ̇| limits (v̇_x, v̇_y [m/s²], ψ̈ [rad/s²]) — the drive's hydraulic limits.
+        stop_decel: the controlled stop's deceleration when the loads cannot be evaluated
+            (NaN/stale data) [m/s², m/s², rad/s²]; with a valid observation it decelerates
+            at λ a_max, the largest λ ∈ [0.1, 1] that keeps the predicted loads ≥ TOF_min
+            (``tipguard.control.safety``).
+        stale_periods: an observation older than this many control periods behind the
+            supervisor clock is stale [-].
+    """
+
+    tof_min: tuple[float, ...] = (1500.0, 1500.0, 1500.0, 1500.0)
+    tof_opt: tuple[float, ...] = (3000.0, 3000.0, 3000.0, 3000.0)
+    warn_margin: float = 1500.0
+    v_max: tuple[float, ...] = (1.5, 0.5, 0.6)
+    a_max: tuple[float, ...] = (1.0, 0.5, 0.8)
+    stop_decel: tuple[float, ...] = (0.5, 0.3, 0.4)
+    stale_periods: int = 5
+
+    name: ClassVar[str] = "base"
+
+    def __post_init__(self) -> None:
+        for key, n in (("tof_min", 4), ("tof_opt", 4), ("v_max", 3), ("a_max", 3),
+                       ("stop_decel", 3)):
+            object.__setattr__(self, key, _as_tuple(key, getattr(self, key), n))
+        check_range("tof_min", self.tof_min, 0.0, 1e6, unit="N")
+        check_range("tof_opt", self.tof_opt, 0.0, 1e6, unit="N")
+        if any(o < m for o, m in zip(self.tof_opt, self.tof_min, strict=True)):
+            raise ValidationError("tof_opt", self.tof_opt, f">= tof_min = {self.tof_min} N")
+        check_range("warn_margin", self.warn_margin, 0.0, 1e6, unit="N")
+        check_range("v_max", self.v_max, 0.0, 10.0, lo_open=True, unit="m/s, rad/s")
+        check_range("a_max", self.a_max, 0.0, 20.0, lo_open=True, unit="m/s², rad/s²")
+        check_range("stop_decel", self.stop_decel, 0.0, 20.0, lo_open=True,
+                    unit="m/s², rad/s²")
+        if not isinstance(self.stale_periods, int) or isinstance(self.stale_periods, bool):
+            raise ValidationError("stale_periods", self.stale_periods, "an integer 1..1000")
+        check_range("stale_periods", self.stale_periods, 1, 1000)
+
+
+# --------------------------------------------------------------------------- context
+@dataclass
+class ControllerContext:
+    """What a controller is built with: the machine, its arm and the shared load model.
+
+    Attributes:
+        machine: ``tipguard.machine.Machine`` (chassis parameters).
+        arm: an ``ArmLike`` arm model (payload set by the supervisor each cycle).
+        control_dt: control period [s].
+        loads: ``LoadModel`` of the machine.
+    """
+
+    machine: Any
+    arm: ArmLike
+    control_dt: float = 0.01
+    loads: LoadModel = field(default=None)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        check_range("control_dt", self.control_dt, 0.0, 1.0, lo_open=True, unit="s")
+        if self.loads is None:
+            self.loads = LoadModel(self.machine)
+
+    @property
+    def nq(self) -> int:
+        return int(self.arm.nq)
+
+
+@dataclass(frozen=True)
+class Cycle:
+    """One control cycle as a controller sees it.
+
+    Attributes:
+        obs: the (validated, finite, fresh) observation.
+        nominal: the nominal command (finite).
+        previous: the command sent the cycle before — the actuators' reference; the
+            first cycle after a reset uses the measured velocities.
+        orientation: (φ, θ, ψ) of eq. 8 from ``obs.rotation`` [rad].
+    """
+
+    obs: Observation
+    nominal: Command
+    previous: Command
+    orientation: FloatArray
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """A controller's answer for one cycle (never raises in the loop for solver trouble).
+
+    Attributes:
+        command: the command to send (ignored when ``fault`` is set).
+        limited: True when the command was changed to protect the loads.
+        fault: reason when the controller could not produce a trustworthy command.
+        plan_min_loads: predicted smallest wheel load per horizon node [N], if any.
+        info: diagnostics (solver status, iterations, active constraints, ...).
+    """
+
+    command: Command
+    limited: bool = False
+    fault: str | None = None
+    plan_min_loads: FloatArray | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+class Controller(ABC):
+    """A supervising controller: (observation, nominal) → command, one cycle at a time.
+
+    Subclasses set ``name`` and ``config_class`` (a frozen dataclass deriving from
+    ``ControllerConfig``: its fields are the preset keys) and implement ``compute``.
+    """
+
+    name: ClassVar[str] = "controller"
+    config_class: ClassVar[type[ControllerConfig]] = ControllerConfig
+
+    def __init__(self, config: ControllerConfig, context: ControllerContext) -> None:
+        if not isinstance(config, self.config_class):
+            raise ValidationError("config", type(config).__name__,
+                                  self.config_class.__name__)
+        self.config = config
+        self.context = context
+        self.tof_min = np.asarray(config.tof_min, dtype=float)
+        self.tof_opt = np.asarray(config.tof_opt, dtype=float)
+        self.v_max = np.asarray(config.v_max, dtype=float)
+        self.a_max = np.asarray(config.a_max, dtype=float)
+
+    def reset(self) -> None:  # noqa: B027 - optional hook, default: stateless
+        """Forget internal state (warm starts, filters)."""
+
+    @abstractmethod
+    def compute(self, cycle: Cycle) -> ControlOutput:
+        """The supervised command for this cycle."""
+
+    # helpers shared by the controllers ------------------------------------------------
+    def clip_command(self, twist: Any, arm_qd: Any) -> Command:
+        """Clip to |ξ| <= v_max and |q̇| <= qd_max."""
+        qd_max = np.asarray(self.context.arm.qd_max, dtype=float)
+        return Command(np.clip(twist, -self.v_max, self.v_max),
+                       np.clip(arm_qd, -qd_max, qd_max))
+
+    def wrench_linearisation(self, obs: Observation, qd: Any, qdd: Any, xi: Any,
+                             xi_dot: Any) -> Any:
+        """The arm's wrench on the chassis and its derivatives at the measured posture."""
+        return self.context.arm.linearise(np.asarray(obs.arm_q, dtype=float),
+                                          np.asarray(qd, dtype=float),
+                                          np.asarray(qdd, dtype=float),
+                                          np.asarray(obs.rotation, dtype=float),
+                                          np.asarray(xi, dtype=float),
+                                          np.asarray(xi_dot, dtype=float))

@@ -1,0 +1,77 @@
+"""``itom_gradient``: the gradient scheme of Ding et al. (2019) driven by ITOM.
+
+The same scheme as ``tof_gradient`` (see ``GradientScheme``: command-change
+accelerations, arm posture preview, Gauss-Newton step on a one-sided σ, smooth switch,
+direction-selective), with the measure M_e = −ITOM_e per support-polygon edge
+(front, right, rear, left; ``tipguard.moments``, Petrović & Mattila eq. 48: TOM plus
+the chassis inertial force and Euler terms) [N·m]; ITOM < 0 is stable, so M_e > 0 is
+the stability margin. σ = ½ Σ_e max(0, M_opt − M_e)² with targets ``itom_opt`` and
+``itom_min`` [N·m].
+
+Jacobians: ∂ITOM/∂ξ, ∂ξ̇, ∂F from ``tipguard.moments.itom_jacobians`` (analytic);
+∂/∂(φ, θ, ψ) by central differences of ``tipover_moments``.
+
+ITOM cannot see a single wheel lifting (Petrović & Mattila, Fig. 11): that is the point
+of the comparison.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from tipguard.control.base import ControllerConfig, check_range
+from tipguard.control.tof_gradient import GradientConfig, GradientScheme, MeasureEvaluation
+from tipguard.errors import ValidationError
+
+
+@dataclass(frozen=True)
+class ItomGradientConfig(GradientConfig):
+    """``itom_gradient`` preset keys.
+
+    Attributes:
+        itom_min: smallest allowed margin −ITOM_e about every edge [N·m].
+        itom_opt: margin below which σ acts [N·m] (>= itom_min).
+    """
+
+    itom_min: float = 3000.0
+    itom_opt: float = 8000.0
+
+    name: ClassVar[str] = "itom_gradient"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_range("itom_min", self.itom_min, 0.0, 1e7, unit="N·m")
+        check_range("itom_opt", self.itom_opt, 0.0, 1e7, unit="N·m")
+        if self.itom_opt < self.itom_min:
+            raise ValidationError("itom_opt", self.itom_opt, f">= itom_min = {self.itom_min}")
+
+
+class ItomGradient(GradientScheme):
+    """σ-gradient on the ITOM margins −ITOM_e."""
+
+    name: ClassVar[str] = "itom_gradient"
+    config_class: ClassVar[type[ControllerConfig]] = ItomGradientConfig
+
+    def targets(self) -> tuple[np.ndarray, np.ndarray]:
+        cfg: ItomGradientConfig = self.config  # type: ignore[assignment]
+        return np.full(4, cfg.itom_min), np.full(4, cfg.itom_opt)
+
+    def measure(self, orientation: np.ndarray, xi: np.ndarray, xi_dot: np.ndarray,
+                wrench: np.ndarray) -> MeasureEvaluation:
+        from tipguard.moments import itom_jacobians, tipover_moments
+        from tipguard.state import ChassisState
+
+        machine = self.context.machine
+        h = 1e-6
+        offsets = np.concatenate([np.zeros((1, 3)), h * np.eye(3), -h * np.eye(3)])
+        states = ChassisState.from_vectors(orientation[None, :] + offsets,
+                                           np.tile(xi, (7, 1)), np.tile(xi_dot, (7, 1)))
+        itom = np.asarray(tipover_moments(machine, states, np.tile(wrench, (7, 1))).itom)
+        d_or = ((itom[1:4] - itom[4:7]) / (2.0 * h)).T
+        jac = itom_jacobians(machine, ChassisState.from_vectors(orientation, xi, xi_dot),
+                             wrench)
+        return MeasureEvaluation(-itom[0], -d_or, -np.asarray(jac.d_xi),
+                                 -np.asarray(jac.d_xi_dot), -np.asarray(jac.d_wrench))

@@ -1,0 +1,753 @@
+"""``tof_mpc``: linear time-varying MPC on the analytic wheel loads (TOF, eq. 112).
+
+Decision variables (condensed form), over N intervals of lengths Δt_0 (= ``node_dt``, or
+the control period with ``first_interval_control``) and Δt_1..N-1 = ``node_dt``:
+
+    u_j = (ξ̇_j, q̈_j)  j = 0..N-1   chassis accelerations [m/s², m/s², rad/s²] and arm
+                                     joint accelerations [rad/s², m/s²];
+    s_k ≥ 0 (4 per node)             slack of TOF_k,i ≥ TOF_min,i (penalty ρ s + ½ μ s²);
+    0 ≤ t_k ≤ τ_k − b_k (4/node)     shortfall below the σ target τ_k (eq. 114, one-sided);
+    s_q ≥ 0 (nq)                     slack of the joint-position limits (exact penalty).
+
+The solver itself works on the node velocities v_k = (ξ_{k+1}, q̇_{k+1}) (u_j is their
+first difference over Δt_j): the same QP, with a diagonal tracking Hessian, on which ADMM
+converges in tens of iterations instead of hundreds.
+
+Prediction from the reference state (ξ_0, q̇_0 = the command sent last cycle — the
+actuators' reference — and q_0, ψ_0 measured):
+
+    ξ_{k+1} = ξ_k + Δt_k ξ̇_k,   q̇_{k+1} = q̇_k + Δt_k q̈_k,
+    q_{k+1} = q_k + Δt_k q̇_k + ½ Δt_k² q̈_k,   ψ_{k+1} = ψ_k + Δt_k ψ̇_k + ½ Δt_k² ψ̈_k,
+
+so every node state is affine in u. The loads at node k = 1..N (end of interval k-1,
+accelerations u_{k-1}) are linearised about the reference plan (last solution shifted by
+one control period, rolled out from the current state):
+
+    TOF_k ≈ TOF̄_k + G_ξ δξ_k + G_q δq_k + G_q̇ δq̇_k + G_ψ δψ_k + H_ξ̇ δξ̇_{k-1} + H_q̈ δq̈_{k-1},
+    G_ξ = ∂TOF/∂ξ + ∂TOF/∂F ∂F/∂ξ,   G_q = ∂TOF/∂F ∂F/∂q,   G_q̇ = ∂TOF/∂F ∂F/∂q̇,
+    G_ψ = ∂TOF/∂ψ + ∂TOF/∂F ∂F/∂ψ,   H_ξ̇ = ∂TOF/∂ξ̇ + ∂TOF/∂F ∂F/∂ξ̇,   H_q̈ = ∂TOF/∂F ∂F/∂q̈,
+
+with F = ^{B_M}F the arm wrench (eq. 62, pinocchio derivatives) and ∂TOF/∂(·) from the
+casadi Function of eqs. 64-111. The QP (OSQP, fixed sparsity, warm-started):
+
+    min  Σ_k Δt_{k-1} [ |ξ_k − ξ_k^nom|²_{W_ξ} + |q̇_k − q̇_k^nom|²_{W_q̇} ]
+         + Σ_j Δt_j |u_j − u_j^nom|²_{W_u} + Σ_k ρ_k 1ᵀs_k + ½ w_σ Σ_k Δt_{k-1} |t_k|²
+         + ρ_q Σ s_q
+    (ρ_k = ρ (2 − (k−1)/(N−1)): near-term violations weigh more, see ``_build_structure``;
+    plus ½ μ |s_k|², ``slack_quadratic``)
+    s.t. TOF_k + s_k + t_k ≥ τ_k = min(TOF_opt, max(TOF_k^nom − δ, TOF_min)),
+         0 ≤ t_k ≤ τ_k − b_k,  b_k = TOF_min (or min(TOF_min, TOF_1^ref) with
+         ``relax_to_reference``), so s_k = max(0, b_k − TOF_k) at the optimum,
+         ξ_k ∈ box_ξ,  q̇_k ∈ box_q̇,  q_min − s_q ≤ q_k ≤ q_max + s_q,
+         |ξ̇_j| ≤ a_max,  |q̈_j| ≤ q̈_max,  s, t, s_q ≥ 0.
+
+with (ξ^nom, q̇^nom, u^nom) the nominal rate-limited by a_max and q̈_max (what the drives
+can follow), so that without an active load constraint the plan is that nominal exactly.
+Loads in the QP are in kN. ½ Σ t² is σ of eq. 114 restricted to the loads below
+TOF_opt and to the shortfall the plan causes beyond the nominal's own (TOF^nom = the
+nominal, rate-limited, rolled out on the same linear model), so a nominal that keeps
+its loads above TOF_opt is not touched. Direction selectivity (``selective``): the
+velocity boxes are the hull of {0, reference, nominal} per component, so the supervisor
+only slows or holds motions, never speeds or reverses them: a motion that raises the
+lightest load (retract, lower, slow down) passes; only what lowers it is limited.
+
+The command sent is the rate-limited nominal one control period Δt_c ahead plus the
+plan's correction of the first interval, v_c = v^nom(Δt_c) + Δt_c (u_0 − u_0^nom) (clipped
+to ±Δt_c a_max around v_0 and to the boxes): exactly the nominal when no constraint acts,
+(ξ_0 + Δt_c ξ̇_0, q̇_0 + Δt_c q̈_0) when the plan departs from it.
+A QP that is not solved (infeasible, solver error, CPU time over ``time_limit_ms``) is a
+fault; an iteration-limit or "inaccurate" iterate is used only if it passes the
+hard-constraint check (``accept_inaccurate``, ``constraint_tol``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from tipguard.control.base import (
+    Controller,
+    ControllerConfig,
+    ControllerContext,
+    ControlOutput,
+    Cycle,
+    LoadEvaluation,
+    check_range,
+    rotation_from_angles,
+)
+from tipguard.errors import ValidationError
+from tipguard.observation import Command
+
+KN = 1e-3  # loads in the QP in kN
+INF = 1e30  # OSQP infinity
+
+
+def _mv(a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """a @ x without BLAS: on a loaded 2-core machine a threaded BLAS call on these
+    small matrices costs milliseconds of thread synchronisation."""
+    return np.einsum("ij,j->i", a, x)
+
+
+def _mm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a @ b without BLAS (see ``_mv``)."""
+    return np.einsum("ij,jk->ik", a, b)
+
+
+@dataclass(frozen=True)
+class TofMpcConfig(ControllerConfig):
+    """Preset keys of ``tof_mpc`` (plus the shared ``ControllerConfig`` keys).
+
+    Attributes:
+        horizon_nodes: N, number of intervals [-] (horizon = first + (N-1) node_dt).
+        node_dt: interval length after the first [s].
+        first_interval_control: first interval = the control period (else node_dt).
+        w_twist: tracking weights on ξ − ξ_nom [1/((m/s)²·s), 1/((rad/s)²·s)].
+        w_arm: tracking weights on q̇ − q̇_nom, per joint.
+        w_accel: regularisation of ξ̇ (smoothness).
+        w_arm_accel: regularisation of q̈, per joint.
+        w_sigma: weight of σ (eq. 114) below TOF_opt [1/(kN²·s)].
+        sigma_deadband: δ, the σ target is τ = min(TOF_opt, max(TOF^nom − δ, TOF_min)) [N]:
+            the nominal's own loads lie strictly inside (no degenerate active set).
+        rho_slack: L1 penalty on TOF_min violations [1/kN]; with ``slack_quadratic`` the
+            marginal cost of a violation s is ρ + μ s (60 /kN at 50 N by default), above
+            the multipliers of the tracking terms seen in the scenarios (≈ 35 /kN).
+        relax_to_reference: where a wheel is already below TOF_min (its load at the first
+            node of the reference plan), the exactly-penalised bound at every node is that
+            load (no worse than now) and the recovery up to TOF_min is quadratic (σ);
+            keeps the QP away from a saturated L1 penalty, where ADMM converges slowly.
+        rho_joint: exact penalty on joint-limit violations [1/(rad or m)].
+        slack_quadratic: μ of ½ μ s² added to the L1 slack penalty [1/kN²]. ADMM
+            (OSQP) converges slowly on a saturated pure L1 penalty; the quadratic part
+            keeps the QP smooth where a wheel is already below TOF_min.
+        selective: velocities confined to hull{0, reference, nominal} (module docstring).
+        solver: "osqp" (direct, fixed sparsity, warm start) or "qpsolvers:<name>".
+        time_limit_ms: solver time-out (CPU time of update + solve) [ms]; a time-out is a
+            fault. Default 10 ms = one control period at 100 Hz.
+        cold_time_limit_ms: time-out of a cold solve (first cycle, no warm start) [ms].
+        max_iter: solver iteration limit; reaching it is a fault.
+        eps_abs, eps_rel: OSQP tolerances.
+        accept_inaccurate: accept OSQP's "solved inaccurate" and "maximum iterations
+            reached" iterates when they pass the constraint check (``constraint_tol``:
+            the plan then satisfies every constraint of the QP; only its optimality is
+            approximate; ``max_iter`` is sized to end inside the time limit). Infeasible,
+            non-convex, error and time-out statuses are faults.
+        polish: OSQP solution polishing (an active-set refinement: exact multipliers
+            for the L1 penalty, so ρ cannot swamp the tracking terms' accuracy).
+        arm_linearisation_nodes: number of horizon nodes where the arm wrench is
+            re-linearised (others use the first-order model of the nearest earlier one).
+        sqp_iterations: QP solves per cycle (1 = real-time iteration).
+        constraint_tol: allowed violation of the hard constraints (velocity and
+            acceleration boxes) by an accepted solution, beyond OSQP's relative tolerance
+            eps_rel ‖Ax‖∞ [m/s, rad/s, m/s², rad/s²]; the load and joint rows are soft
+            (slacks). The command is clipped to the boxes in any case.
+    """
+
+    horizon_nodes: int = 10
+    node_dt: float = 0.1
+    first_interval_control: bool = False
+    w_twist: tuple[float, ...] = (40.0, 40.0, 40.0)
+    w_arm: tuple[float, ...] = (40.0, 40.0, 40.0, 40.0)
+    w_accel: tuple[float, ...] = (0.5, 0.5, 0.5)
+    w_arm_accel: tuple[float, ...] = (0.5, 0.5, 0.5, 0.5)
+    w_sigma: float = 20.0
+    sigma_deadband: float = 100.0
+    relax_to_reference: bool = False
+    rho_slack: float = 10.0
+    rho_joint: float = 100.0
+    slack_quadratic: float = 1000.0
+    selective: bool = True
+    solver: str = "osqp"
+    time_limit_ms: float = 10.0
+    cold_time_limit_ms: float = 50.0
+    max_iter: int = 1000
+    eps_abs: float = 1e-3
+    eps_rel: float = 1e-2
+    polish: bool = True
+    accept_inaccurate: bool = True
+    arm_linearisation_nodes: int = 3
+    sqp_iterations: int = 1
+    constraint_tol: float = 0.05
+
+    name: ClassVar[str] = "tof_mpc"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        from tipguard.control.base import _as_tuple
+
+        for key, n in (("w_twist", 3), ("w_arm", 4), ("w_accel", 3), ("w_arm_accel", 4)):
+            object.__setattr__(self, key, _as_tuple(key, getattr(self, key), n))
+            check_range(key, getattr(self, key), 0.0, 1e8)
+        for key, lo, hi in (("horizon_nodes", 1, 60), ("max_iter", 10, 100000),
+                            ("arm_linearisation_nodes", 1, 60), ("sqp_iterations", 1, 10)):
+            v = getattr(self, key)
+            if not isinstance(v, int) or isinstance(v, bool):
+                raise ValidationError(key, v, f"an integer {lo}..{hi}")
+            check_range(key, v, lo, hi)
+        check_range("node_dt", self.node_dt, 0.005, 1.0, unit="s")
+        if self.first_interval_control:
+            horizon = self.node_dt * (self.horizon_nodes - 1)
+        else:
+            horizon = self.node_dt * self.horizon_nodes
+        if horizon < 0.95:
+            raise ValidationError("horizon_nodes", self.horizon_nodes,
+                                  f">= {int(np.ceil(0.95 / self.node_dt)) + 1} for a horizon "
+                                  f">= 1 s with node_dt = {self.node_dt} s")
+        check_range("w_sigma", self.w_sigma, 0.0, 1e8)
+        check_range("sigma_deadband", self.sigma_deadband, 0.0, 1e5, unit="N")
+        check_range("rho_slack", self.rho_slack, 0.0, 1e12, lo_open=True)
+        check_range("rho_joint", self.rho_joint, 0.0, 1e12, lo_open=True)
+        check_range("slack_quadratic", self.slack_quadratic, 0.0, 1e6)
+        check_range("time_limit_ms", self.time_limit_ms, 0.0, 1e4, lo_open=True, unit="ms")
+        check_range("cold_time_limit_ms", self.cold_time_limit_ms, 0.0, 1e5, lo_open=True,
+                    unit="ms")
+        check_range("eps_abs", self.eps_abs, 0.0, 1.0, lo_open=True)
+        check_range("eps_rel", self.eps_rel, 0.0, 1.0)
+        check_range("constraint_tol", self.constraint_tol, 0.0, 100.0, lo_open=True)
+        for key in ("selective", "first_interval_control", "polish", "accept_inaccurate",
+                    "relax_to_reference"):
+            if not isinstance(getattr(self, key), bool):
+                raise ValidationError(key, getattr(self, key), "true or false")
+        if not isinstance(self.solver, str) or not (
+            self.solver == "osqp" or (self.solver.startswith("qpsolvers:")
+                                      and len(self.solver) > len("qpsolvers:"))
+        ):
+            raise ValidationError("solver", self.solver, "'osqp' or 'qpsolvers:<name>'")
+
+
+@dataclass
+class QpResult:
+    """A QP solution (found or not)."""
+
+    ok: bool
+    status: str
+    x: np.ndarray | None
+    y: np.ndarray | None
+    iterations: int = 0
+    solve_time_ms: float = 0.0
+
+
+class OsqpSolver:
+    """OSQP with a fixed sparsity pattern: P, A structure set once; values updated."""
+
+    def __init__(self, p_upper: Any, a_pattern: Any, n_rows: int, config: TofMpcConfig
+                 ) -> None:
+        import osqp
+        import scipy.sparse as sp
+
+        self._osqp = osqp
+        self.config = config
+        self.prob = osqp.OSQP()
+        a0 = sp.csc_matrix(a_pattern.astype(float))
+        self.prob.setup(sp.csc_matrix(p_upper), np.zeros(p_upper.shape[0]), a0,
+                        -np.ones(n_rows) * INF, np.ones(n_rows) * INF,
+                        warm_starting=True, polishing=self.config.polish, verbose=False,
+                        eps_abs=config.eps_abs, eps_rel=config.eps_rel,
+                        max_iter=config.max_iter, time_limit=1e3,
+                        adaptive_rho=True, check_termination=10, scaling=10)
+
+    def solve(self, a_values: np.ndarray, q: np.ndarray, lower: np.ndarray,
+              upper: np.ndarray, x0: np.ndarray | None, y0: np.ndarray | None) -> QpResult:
+        """Update the values and solve.
+
+        The time-out is the CPU time of this thread for update + solve
+        (``time_limit_ms``; ``cold_time_limit_ms`` without a warm start): on a real-time
+        core it equals the wall time, and on a shared machine a descheduled process is not
+        mistaken for a solver that failed to converge in time. OSQP's own (wall-clock)
+        ``time_limit`` is disabled; ``max_iter`` bounds a runaway solve. The wall time is
+        reported in ``solve_time_ms``.
+        """
+        t0 = time.perf_counter()
+        c0 = time.thread_time()
+        self.prob.update(q=q, l=lower, u=upper, Ax=a_values)
+        cold = y0 is None
+        if cold and x0 is not None:
+            # a warm solve keeps OSQP's own last iterate (x, y consistent); a cold one
+            # starts from the nominal plan
+            self.prob.warm_start(x=x0)
+        res = self.prob.solve(raise_error=False)
+        elapsed = (time.perf_counter() - t0) * 1e3
+        cpu = (time.thread_time() - c0) * 1e3
+        status = str(res.info.status)
+        limit = self.config.cold_time_limit_ms if cold else self.config.time_limit_ms
+        accepted = ("solved", "solved inaccurate", "maximum iterations reached") \
+            if self.config.accept_inaccurate else ("solved",)
+        if status in accepted and cpu > limit:
+            status = "run time limit reached"
+        ok = status in accepted
+        return QpResult(ok, status, np.array(res.x) if ok else None,
+                        np.array(res.y) if ok else None, int(res.info.iter), elapsed)
+
+
+class QpsolversSolver:
+    """Any solver of ``qpsolvers`` (dense inequality form, no warm dual)."""
+
+    def __init__(self, p_upper: Any, name: str, config: TofMpcConfig) -> None:
+        p = np.asarray(p_upper)
+        import scipy.sparse as sp
+
+        self.p = p + np.triu(p, 1).T
+        self.p_sparse = sp.csc_matrix(self.p)
+        self.name = name
+        self.config = config
+
+    def solve(self, a_dense: np.ndarray, q: np.ndarray, lower: np.ndarray,
+              upper: np.ndarray, x0: np.ndarray | None, y0: np.ndarray | None) -> QpResult:
+        import qpsolvers
+        import scipy.sparse as sp
+
+        hi = upper < INF / 10
+        lo = lower > -INF / 10
+        g = sp.csc_matrix(np.vstack([a_dense[hi], -a_dense[lo]]))
+        h = np.concatenate([upper[hi], -lower[lo]])
+        t0 = time.perf_counter()
+        c0 = time.thread_time()
+        try:
+            x = qpsolvers.solve_qp(self.p_sparse, q, g, h, solver=self.name, initvals=x0)
+        except Exception as exc:  # solver errors are reported, not raised, in the loop
+            return QpResult(False, f"{self.name} error: {exc}", None, None)
+        dt = (time.perf_counter() - t0) * 1e3
+        cpu = (time.thread_time() - c0) * 1e3
+        if x is None:
+            return QpResult(False, f"{self.name}: no solution", None, None, 0, dt)
+        if cpu > self.config.cold_time_limit_ms:
+            return QpResult(False, "run time limit reached", None, None, 0, dt)
+        return QpResult(True, "solved", np.asarray(x), None, 0, dt)
+
+
+class TofMpc(Controller):
+    """Linear time-varying MPC keeping TOF_i ≥ TOF_min,i over the horizon (module doc)."""
+
+    name: ClassVar[str] = "tof_mpc"
+    config_class: ClassVar[type[ControllerConfig]] = TofMpcConfig
+
+    def __init__(self, config: TofMpcConfig, context: ControllerContext) -> None:
+        super().__init__(config, context)
+        self.cfg = config
+        nq = context.nq
+        self.nq = nq
+        self.nu = 3 + nq
+        n = config.horizon_nodes
+        self.n = n
+        dt0 = context.control_dt if config.first_interval_control else config.node_dt
+        self.dts = np.full(n, config.node_dt)
+        self.dts[0] = dt0
+        times = np.concatenate([[0.0], np.cumsum(self.dts)])
+        self.times = times
+        # prediction matrices (nodes 1..N as rows 0..N-1, intervals j as columns)
+        sv = np.zeros((n, n))
+        sq = np.zeros((n, n))
+        for k in range(1, n + 1):
+            for j in range(k):
+                sv[k - 1, j] = self.dts[j]
+                sq[k - 1, j] = self.dts[j] * (times[k] - times[j + 1]) + 0.5 * self.dts[j] ** 2
+        self.sv, self.sq = sv, sq
+        self.q_min = np.asarray(context.arm.q_min, dtype=float)
+        self.q_max = np.asarray(context.arm.q_max, dtype=float)
+        self.qd_max = np.asarray(context.arm.qd_max, dtype=float)
+        self.qdd_max = np.asarray(context.arm.qdd_max, dtype=float)
+        lin_nodes = min(config.arm_linearisation_nodes, n)
+        self.lin_nodes = np.unique(np.round(np.linspace(0, n - 1, lin_nodes)).astype(int))
+        self.lin_of_node = np.searchsorted(self.lin_nodes, np.arange(n), side="right") - 1
+        self._build_structure()
+        if config.solver == "osqp":
+            self.solver: Any = OsqpSolver(self.p_upper, self.a_mask, self.n_rows, config)
+        else:
+            self.solver = QpsolversSolver(self.p_upper, config.solver.split(":", 1)[1], config)
+        self.reset()
+
+    # ----------------------------------------------------------------- QP structure
+    def _build_structure(self) -> None:
+        n, nu, nq = self.n, self.nu, self.nq
+        cfg = self.cfg
+        self.i_u = 0
+        self.i_s = n * nu
+        self.i_t = self.i_s + 4 * n
+        self.i_sq = self.i_t + 4 * n
+        self.n_var = self.i_sq + nq
+        # rows: loads (4n): TOF + s + t >= target, xi box (3n), qd box (nq n),
+        # q lower (nq n), q upper (nq n), u box (nu n), s >= 0 and
+        # 0 <= t <= target - TOF_min (8n), s_q >= 0 (nq)
+        rows = {}
+        r = 0
+        for key, size in (("load", 4 * n), ("xi", 3 * n), ("qd", nq * n),
+                          ("qlo", nq * n), ("qhi", nq * n), ("u", nu * n), ("st", 8 * n),
+                          ("sq", nq)):
+            rows[key] = slice(r, r + size)
+            r += size
+        self.rows = rows
+        self.n_rows = r
+        self._hard_rows = np.concatenate([np.arange(r_.start, r_.stop) for r_ in
+                                          (rows["xi"], rows["qd"], rows["u"])])
+        # cost: tracking of xi_k and qd_k (k = 1..N), accel regularisation, sigma
+        w_node = self.dts  # weight of node k = length of the interval ending there
+        p = np.zeros((self.n_var, self.n_var))
+        w_xi = np.asarray(cfg.w_twist)
+        w_qd = np.asarray(cfg.w_arm)
+        m_track = self.sv.T @ np.diag(w_node) @ self.sv  # (n, n) over intervals
+        for c in range(3):
+            idx = np.arange(n) * nu + c
+            p[np.ix_(idx, idx)] += 2.0 * w_xi[c] * m_track
+        for c in range(nq):
+            idx = np.arange(n) * nu + 3 + c
+            p[np.ix_(idx, idx)] += 2.0 * w_qd[c] * m_track
+        w_u = np.concatenate([cfg.w_accel, cfg.w_arm_accel])
+        for j in range(n):
+            for c in range(nu):
+                p[j * nu + c, j * nu + c] += 2.0 * w_u[c] * self.dts[j]
+        for k in range(n):
+            for i in range(4):
+                p[self.i_t + 4 * k + i, self.i_t + 4 * k + i] += cfg.w_sigma * w_node[k]
+                p[self.i_s + 4 * k + i, self.i_s + 4 * k + i] += cfg.slack_quadratic
+        for c in range(nq):
+            p[self.i_sq + c, self.i_sq + c] += cfg.slack_quadratic
+        self.m_track = m_track
+        self.w_node = w_node
+        # constant parts of A
+        a = np.zeros((self.n_rows, self.n_var))
+        lower_tri = np.tril(np.ones((n, n)))  # node k (row) depends on intervals j <= k
+        mask = np.zeros_like(a, dtype=bool)
+        for k in range(n):
+            for i in range(4):
+                cols = np.arange((k + 1) * nu)
+                mask[rows["load"].start + 4 * k + i, cols] = True
+                a[rows["load"].start + 4 * k + i, self.i_s + 4 * k + i] = 1.0
+                a[rows["load"].start + 4 * k + i, self.i_t + 4 * k + i] = 1.0
+        for k in range(n):
+            for c in range(3):
+                a[rows["xi"].start + 3 * k + c, np.arange(n) * nu + c] = self.sv[k]
+            for c in range(nq):
+                a[rows["qd"].start + nq * k + c, np.arange(n) * nu + 3 + c] = self.sv[k]
+                a[rows["qlo"].start + nq * k + c, np.arange(n) * nu + 3 + c] = self.sq[k]
+                a[rows["qhi"].start + nq * k + c, np.arange(n) * nu + 3 + c] = self.sq[k]
+                a[rows["qlo"].start + nq * k + c, self.i_sq + c] = 1.0
+                a[rows["qhi"].start + nq * k + c, self.i_sq + c] = -1.0
+        a[rows["u"], : n * nu] = np.eye(n * nu)
+        a[rows["st"], self.i_s: self.i_s + 8 * n] = np.eye(8 * n)
+        a[rows["sq"], self.i_sq:] = np.eye(nq)
+        mask |= a != 0.0
+        del lower_tri
+        self.a_const = a
+        # change of variables u = T_u v + u_off: the solver works on the node velocities
+        # v_k = (ξ_{k+1}, q̇_{k+1}), u_j = (v_j − v_{j−1})/Δt_j with v_{−1} = (ξ_0, q̇_0).
+        # The tracking Hessian becomes diagonal (ADMM converges far faster than on the
+        # accelerations, whose prefix sums make it dense and ill-conditioned).
+        d_n = np.diag(1.0 / self.dts) - np.diag(1.0 / self.dts[1:], -1)
+        self.t_u = np.kron(d_n, np.eye(nu))
+        t_full = np.eye(self.n_var)
+        t_full[: n * nu, : n * nu] = self.t_u
+        self.t_full = t_full
+        p_v = t_full.T @ p @ t_full
+        self.p_full_u = p
+        self.p_full = p_v
+        self.p_upper = np.triu(p_v)
+        mask_v = (mask.astype(float) @ np.abs(t_full)) != 0.0
+        self.a_mask = mask_v
+        self.a_index = np.flatnonzero(mask_v.T)  # CSC order of the fixed pattern
+        q_lin = np.zeros(self.n_var)
+        # exact penalty, heavier on the near nodes: ρ_k = ρ (2 − k/(N−1)). With equal
+        # weights Σ_k s_k is path-independent when every node is violated (the loads are
+        # affine in ξ̇ and Σ Δt ξ̇ = ξ_N − ξ_0), so "violate now, recover later" plans
+        # would tie with holding; re-planning would then never recover.
+        decay = 2.0 - np.arange(n) / max(n - 1, 1)
+        q_lin[self.i_s: self.i_s + 4 * n] = cfg.rho_slack * np.repeat(decay, 4)
+        q_lin[self.i_sq:] = cfg.rho_joint
+        self.q_const = q_lin
+
+    def reset(self) -> None:
+        self._u_prev: np.ndarray | None = None
+        self._x_prev: np.ndarray | None = None
+        self._y_prev: np.ndarray | None = None
+
+    # ----------------------------------------------------------------- prediction
+    def rollout(self, xi0: np.ndarray, q0: np.ndarray, qd0: np.ndarray, psi0: float,
+                u: np.ndarray) -> dict[str, np.ndarray]:
+        """Node states k = 1..N (rows) for accelerations u (N, 3+nq)."""
+        a_xi, a_q = u[:, :3], u[:, 3:]
+        xi = xi0[None, :] + _mm(self.sv, a_xi)
+        qd = qd0[None, :] + _mm(self.sv, a_q)
+        q = q0[None, :] + self.times[1:, None] * qd0[None, :] + _mm(self.sq, a_q)
+        psi = psi0 + self.times[1:] * xi0[2] + _mv(self.sq, a_xi[:, 2])
+        return {"xi": xi, "qd": qd, "q": q, "psi": psi}
+
+    def _arm_wrenches(self, orientation: np.ndarray, roll: dict[str, np.ndarray],
+                      u: np.ndarray) -> tuple[np.ndarray, list[Any]]:
+        """Wrench per node (first-order from the nearest earlier linearisation node)."""
+        arm = self.context.arm
+        lins = []
+        for m in self.lin_nodes:
+            rot = rotation_from_angles(orientation[0], orientation[1], roll["psi"][m])
+            lins.append(arm.linearise(roll["q"][m], roll["qd"][m], u[m, 3:], rot,
+                                      roll["xi"][m], u[m, :3]))
+        wrench = np.zeros((self.n, 6))
+        per_node = []
+        for k in range(self.n):
+            li = self.lin_of_node[k]
+            m = self.lin_nodes[li]
+            lin = lins[li]
+            if k == m:
+                wrench[k] = lin.wrench
+            else:
+                wrench[k] = (lin.wrench + lin.d_q @ (roll["q"][k] - roll["q"][m])
+                             + lin.d_qd @ (roll["qd"][k] - roll["qd"][m])
+                             + lin.d_qdd @ (u[k, 3:] - u[m, 3:])
+                             + lin.d_xi @ (roll["xi"][k] - roll["xi"][m])
+                             + lin.d_xi_dot @ (u[k, :3] - u[m, :3])
+                             + lin.d_orientation[:, 2] * (roll["psi"][k] - roll["psi"][m]))
+            per_node.append(lin)
+        return wrench, per_node
+
+    def predict_loads(self, cycle: Cycle, u: np.ndarray, xi0: Any = None, qd0: Any = None
+                      ) -> tuple[LoadEvaluation, dict[str, np.ndarray], list[Any]]:
+        """Nonlinear loads at nodes 1..N for the plan u (N, 3+nq) from the cycle's state."""
+        obs = cycle.obs
+        xi0 = cycle.previous.twist if xi0 is None else np.asarray(xi0, dtype=float)
+        qd0 = cycle.previous.arm_qd if qd0 is None else np.asarray(qd0, dtype=float)
+        roll = self.rollout(xi0, np.asarray(obs.arm_q, dtype=float), qd0,
+                            float(cycle.orientation[2]), u)
+        wrench, lins = self._arm_wrenches(cycle.orientation, roll, u)
+        o = np.repeat(cycle.orientation[None, :], self.n, axis=0)
+        o[:, 2] = roll["psi"]
+        ev = self.context.loads.evaluate_many(o, roll["xi"], u[:, :3], wrench)
+        return ev, roll, lins
+
+    def _nominal_plan(self, xi0: np.ndarray, qd0: np.ndarray, nominal: Command) -> np.ndarray:
+        """The nominal, rate-limited by a_max and q̈_max, as an acceleration plan."""
+        u = np.zeros((self.n, self.nu))
+        xi, qd = xi0.copy(), qd0.copy()
+        a_lim = np.concatenate([self.a_max, self.qdd_max])
+        target = np.concatenate([nominal.twist, nominal.arm_qd])
+        state = np.concatenate([xi, qd])
+        for j in range(self.n):
+            a = np.clip((target - state) / self.dts[j], -a_lim, a_lim)
+            u[j] = a
+            state = state + self.dts[j] * a
+        return u
+
+    # ----------------------------------------------------------------- the cycle
+    def compute(self, cycle: Cycle) -> ControlOutput:
+        cfg = self.cfg
+        n, nu, nq = self.n, self.nu, self.nq
+        obs = cycle.obs
+        xi0 = np.clip(cycle.previous.twist, -self.v_max, self.v_max)
+        qd0 = np.clip(cycle.previous.arm_qd, -self.qd_max, self.qd_max)
+        q0 = np.asarray(obs.arm_q, dtype=float)
+        nominal = cycle.nominal
+        xi_nom = np.clip(nominal.twist, -self.v_max, self.v_max)
+        qd_nom = np.clip(nominal.arm_qd, -self.qd_max, self.qd_max)
+        nominal = Command(xi_nom, qd_nom)
+        u_nom = self._nominal_plan(xi0, qd0, nominal)
+        if self._u_prev is None:
+            u_ref = u_nom.copy()
+        else:
+            head = self._u_prev[1:2] if self.cfg.first_interval_control else self._u_prev[1:]
+            tail = self._u_prev[1:] if self.cfg.first_interval_control else self._u_prev[-1:]
+            u_ref = np.vstack([head, tail])[:n] if n > 1 else self._u_prev.copy()
+        info: dict[str, Any] = {}
+        result: QpResult | None = None
+        for _ in range(cfg.sqp_iterations):
+            ev, _roll, lins = self.predict_loads(cycle, u_ref, xi0, qd0)
+            l_mat, c_vec = self._load_model(ev, lins, u_ref, cycle)
+            a_u, q_u, lower_u, upper_u = self._assemble(l_mat, c_vec, xi0, qd0, q0,
+                                                        nominal, u_nom, ev.tof)
+            v0 = np.concatenate([xi0, qd0])
+            z_off = np.zeros(self.n_var)
+            z_off[: nu] = -v0 / self.dts[0]
+            a_dense = a_u.copy()
+            a_dense[:, : n * nu] = self._times_t(a_u[:, : n * nu])
+            shift = _mv(a_u[:, :nu], z_off[:nu])
+            lower, upper = lower_u - shift, upper_u - shift
+            g = q_u + _mv(self.p_full_u[:, :nu], z_off[:nu])
+            q_vec = g.copy()
+            q_vec[: n * nu] = self._times_t(g[None, : n * nu])[0]
+            x0, y0 = self._warm(u_ref, v0)
+            if isinstance(self.solver, OsqpSolver):
+                result = self.solver.solve(a_dense.T.ravel()[self.a_index], q_vec, lower,
+                                           upper, x0, y0)
+            else:
+                result = self.solver.solve(a_dense, q_vec, lower, upper, x0, y0)
+            info.update(status=result.status, iterations=result.iterations,
+                        qp_time_ms=result.solve_time_ms)
+            if not result.ok or result.x is None:
+                self.reset()
+                return ControlOutput(Command.stop(nq), fault=f"QP not solved: {result.status}",
+                                     info=info)
+            # hard constraints only (velocity and acceleration boxes: what the command is
+            # made of); load and joint-limit rows are soft by construction (slacks)
+            # (OSQP's own criterion: ‖Ax − z‖∞ ≤ eps_abs + eps_rel ‖Ax‖∞ over all rows;
+            # the command is clipped to the boxes anyway, this catches garbage)
+            hard = self._hard_rows
+            ax_all = _mv(a_dense, result.x)
+            ax = ax_all[hard]
+            scale = cfg.eps_rel * float(np.max(np.abs(ax_all)))
+            resid = np.concatenate([np.maximum(lower[hard] - ax - scale, 0.0),
+                                    np.maximum(ax - upper[hard] - scale, 0.0)])
+            if not np.all(np.isfinite(result.x)) or float(resid.max()) > cfg.constraint_tol:
+                self.reset()
+                return ControlOutput(Command.stop(nq),
+                                     fault=f"QP solution violates constraints by "
+                                           f"{float(resid.max()):.3g}", info=info)
+            x_v = result.x
+            x = x_v.copy()
+            v_blocks = x_v[: n * nu].reshape(n, nu)
+            u_blocks = np.diff(np.vstack([v0[None, :], v_blocks]), axis=0) / self.dts[:, None]
+            x[: n * nu] = u_blocks.reshape(-1)
+            u_ref = x[: n * nu].reshape(n, nu)
+        assert result is not None and result.x is not None
+        u = x[: n * nu].reshape(n, nu)
+        self._u_prev = u
+        self._x_prev = x_v
+        self._y_prev = result.y
+        # command: the rate-limited nominal one control period ahead plus the plan's
+        # correction of the first interval's acceleration (exactly the nominal when the
+        # plan is the nominal plan), within the drive limits and the velocity boxes
+        dt_cmd = min(self.context.control_dt, float(self.dts[0]))
+        first_twist, first_arm = self._nominal_first(xi0, nominal, qd0)
+        step = dt_cmd * np.concatenate([self.a_max, self.qdd_max])
+        v0 = np.concatenate([xi0, qd0])
+        v_cmd = np.concatenate([first_twist, first_arm]) + dt_cmd * (u[0] - u_nom[0])
+        v_cmd = np.clip(v_cmd, v0 - step, v0 + step)
+        v_cmd = np.clip(v_cmd, self._box_lo, self._box_hi)
+        command = self.clip_command(v_cmd[:3], v_cmd[3:])
+        loads_plan = (c_vec + _mv(l_mat, u.reshape(-1))).reshape(n, 4)  # [N]
+        slack = x[self.i_s: self.i_s + 4 * n]
+        shortfall = x[self.i_t: self.i_t + 4 * n]
+        nominal_loads = (c_vec + _mv(l_mat, u_nom.reshape(-1))).reshape(n, 4)
+        dev = np.abs(np.concatenate([command.twist - self._nominal_first(xi0, nominal)[0],
+                                     command.arm_qd - self._nominal_first(xi0, nominal,
+                                                                          qd0)[1]]))
+        limited = bool(dev.max() > 1e-4) and (
+            bool(np.any(nominal_loads < self.tof_opt[None, :] - 1.0))
+            or bool(np.any(slack > 1e-4)) or bool(np.any(shortfall > 1e-4)))
+        info.update(slack_kN=float(slack.max()), sigma_shortfall_kN=float(shortfall.max()),
+                    plan_loads=loads_plan, nominal_plan_loads=nominal_loads)
+        return ControlOutput(command, limited=limited, plan_min_loads=loads_plan.min(axis=1),
+                             info=info)
+
+    def _nominal_first(self, xi0: np.ndarray, nominal: Command,
+                       qd0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The nominal command after rate limiting over one control period."""
+        dt = min(self.context.control_dt, float(self.dts[0]))
+        twist = xi0 + np.clip((nominal.twist - xi0) / dt, -self.a_max, self.a_max) * dt
+        if qd0 is None:
+            return twist, nominal.arm_qd
+        arm = qd0 + np.clip((nominal.arm_qd - qd0) / dt, -self.qdd_max, self.qdd_max) * dt
+        return twist, arm
+
+    def _load_model(self, ev: LoadEvaluation, lins: list[Any], u_ref: np.ndarray,
+                    cycle: Cycle) -> tuple[np.ndarray, np.ndarray]:
+        """Affine loads TOF (4N) = c + L u (u flattened (N·nu)) about the reference [N]."""
+        n, nu, nq = self.n, self.nu, self.nq
+        d_w = ev.d_wrench  # (n, 4, 6)
+        w_q = np.stack([lin.d_q for lin in lins])
+        w_qd = np.stack([lin.d_qd for lin in lins])
+        w_qdd = np.stack([lin.d_qdd for lin in lins])
+        w_xi = np.stack([lin.d_xi for lin in lins])
+        w_xid = np.stack([lin.d_xi_dot for lin in lins])
+        w_psi = np.stack([lin.d_orientation[:, 2] for lin in lins])
+        g_xi = ev.d_xi + np.einsum("kiw,kwc->kic", d_w, w_xi)
+        g_q = np.einsum("kiw,kwc->kic", d_w, w_q)
+        g_qd = np.einsum("kiw,kwc->kic", d_w, w_qd)
+        g_psi = ev.d_orientation[:, :, 2] + np.einsum("kiw,kw->ki", d_w, w_psi)
+        h_xid = ev.d_xi_dot + np.einsum("kiw,kwc->kic", d_w, w_xid)
+        h_qdd = np.einsum("kiw,kwc->kic", d_w, w_qdd)
+        lmat = np.zeros((n, 4, n, nu))
+        lmat[:, :, :, :3] += g_xi[:, :, None, :] * self.sv[:, None, :, None]
+        lmat[:, :, :, 2] += g_psi[:, :, None] * self.sq[:, None, :]
+        lmat[:, :, :, 3:] += (g_q[:, :, None, :] * self.sq[:, None, :, None]
+                              + g_qd[:, :, None, :] * self.sv[:, None, :, None])
+        idx = np.arange(n)
+        lmat[idx, :, idx, :3] += h_xid
+        lmat[idx, :, idx, 3:] += h_qdd
+        lmat = lmat.reshape(4 * n, n * nu)
+        c = ev.tof.reshape(-1) - _mv(lmat, u_ref.reshape(-1))
+        del nq
+        return lmat, c
+
+    def _assemble(self, l_mat: np.ndarray, c_vec: np.ndarray, xi0: np.ndarray,
+                  qd0: np.ndarray, q0: np.ndarray, nominal: Command, u_nom: np.ndarray,
+                  ref_loads: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        cfg = self.cfg
+        n, nu = self.n, self.nu
+        rows = self.rows
+        a = self.a_const.copy()
+        lk = l_mat * KN
+        a[rows["load"], : n * nu] = lk
+        lower = np.full(self.n_rows, -INF)
+        upper = np.full(self.n_rows, INF)
+        ck = c_vec * KN
+        tof_min = np.tile(self.tof_min, n) * KN
+        if cfg.relax_to_reference and ref_loads is not None:
+            # where the loads are already below TOF_min (first node of the reference
+            # plan), require "no worse than now" (hard part, slack s) at every node and
+            # recover towards TOF_min through t (σ)
+            now = np.asarray(ref_loads).reshape(n, 4)[0] * KN
+            bound = np.minimum(tof_min, np.tile(now, n))
+        else:
+            bound = tof_min
+        nominal_loads = ck + _mv(lk, u_nom.reshape(-1))
+        tof_opt = np.minimum(np.tile(self.tof_opt, n) * KN,
+                             np.maximum(nominal_loads - cfg.sigma_deadband * KN, tof_min))
+        lower[rows["load"]] = tof_opt - ck
+        # velocity boxes
+        if cfg.selective:
+            xi_lo = np.minimum(0.0, np.minimum(xi0, nominal.twist))
+            xi_hi = np.maximum(0.0, np.maximum(xi0, nominal.twist))
+            qd_lo = np.minimum(0.0, np.minimum(qd0, nominal.arm_qd))
+            qd_hi = np.maximum(0.0, np.maximum(qd0, nominal.arm_qd))
+        else:
+            xi_lo, xi_hi = -self.v_max, self.v_max
+            qd_lo, qd_hi = -self.qd_max, self.qd_max
+        xi_lo = np.maximum(xi_lo, -self.v_max)
+        xi_hi = np.minimum(xi_hi, self.v_max)
+        qd_lo = np.maximum(qd_lo, -self.qd_max)
+        qd_hi = np.minimum(qd_hi, self.qd_max)
+        self._box_lo = np.concatenate([xi_lo, qd_lo])
+        self._box_hi = np.concatenate([xi_hi, qd_hi])
+        lower[rows["xi"]] = np.tile(xi_lo - xi0, n)
+        upper[rows["xi"]] = np.tile(xi_hi - xi0, n)
+        lower[rows["qd"]] = np.tile(qd_lo - qd0, n)
+        upper[rows["qd"]] = np.tile(qd_hi - qd0, n)
+        q_free = q0[None, :] + self.times[1:, None] * qd0[None, :]  # (n, nq)
+        qmin = np.where(np.isfinite(self.q_min), self.q_min, -INF)
+        qmax = np.where(np.isfinite(self.q_max), self.q_max, INF)
+        lower[rows["qlo"]] = (qmin[None, :] - q_free).reshape(-1)
+        upper[rows["qhi"]] = (qmax[None, :] - q_free).reshape(-1)
+        a_lim = np.tile(np.concatenate([self.a_max, self.qdd_max]), n)
+        lower[rows["u"]] = -a_lim
+        upper[rows["u"]] = a_lim
+        lower[rows["st"]] = 0.0
+        upper[rows["st"].start + 4 * n: rows["st"].stop] = tof_opt - bound
+        lower[rows["sq"]] = 0.0
+        # linear cost: tracking of the rate-limited nominal v_k^nom (nodes 1..N) and
+        # regularisation of u − u^nom, so that u = u^nom when no load constraint acts
+        q_vec = self.q_const.copy()
+        w_v = np.concatenate([cfg.w_twist, cfg.w_arm])
+        w_u = np.concatenate([cfg.w_accel, cfg.w_arm_accel])
+        v0 = np.concatenate([xi0, qd0])
+        v_nom = v0[None, :] + _mm(self.sv, u_nom)  # (n, nu)
+        err = v0[None, :] - v_nom  # offsets at u = 0
+        lin_track = 2.0 * w_v[None, :] * _mm(self.sv.T, self.w_node[:, None] * err)
+        lin_reg = -2.0 * w_u[None, :] * self.dts[:, None] * u_nom
+        q_vec[: n * nu] += (lin_track + lin_reg).reshape(-1)
+        return a, q_vec, lower, upper
+
+    def _times_t(self, a: np.ndarray) -> np.ndarray:
+        """a @ T_u for the block-bidiagonal T_u = kron(D, I) (no BLAS, O(rows·N·nu)):
+        column block j is a_j/Δt_j − a_{j+1}/Δt_{j+1}."""
+        n, nu = self.n, self.nu
+        blocks = a.reshape(a.shape[0], n, nu) / self.dts[None, :, None]
+        out = blocks.copy()
+        out[:, :-1, :] -= blocks[:, 1:, :]
+        return out.reshape(a.shape[0], n * nu)
+
+    def _warm(self, u_ref: np.ndarray, v0: np.ndarray
+              ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Solver start (velocity variables) from the reference acceleration plan."""
+        v = v0[None, :] + np.cumsum(self.dts[:, None] * u_ref, axis=0)
+        x = np.zeros(self.n_var) if self._x_prev is None else self._x_prev.copy()
+        x[: self.n * self.nu] = v.reshape(-1)
+        return x, (None if self._x_prev is None else self._y_prev)

@@ -1,0 +1,456 @@
+"""The embeddable supervisor: ``Supervisor.step(observation, nominal) -> Decision``.
+
+Each control cycle (default 100 Hz) the supervisor
+
+1. checks the observation: a NaN anywhere, a time that does not advance, or a time more
+   than ``stale_periods`` control periods behind the supervisor's clock is a fault;
+2. asks its controller (``tipguard.control``) for a command that keeps every wheel's
+   predicted normal load TOF_i = ^{T_i}f_z (Petrović & Mattila 2022, eq. 112) above
+   TOF_min,i, changing the nominal as little as it can;
+3. on a fault — bad data, a failed or timed-out QP, a controller error, a non-finite
+   command — switches to the controlled stop of ``tipguard.control.safety`` (arm held,
+   chassis decelerated as fast as the loads allow), latched until ``reset()``;
+4. reports the predicted loads and margins, the limiting wheel and the ζ terms
+   (eqs. 68-111) that pull it down most, a level and what was changed.
+
+Frames/units: twist ξ = (v_x [m/s], v_y [m/s], ψ̇ [rad/s]) in {B_C}; arm velocities in
+the arm joint order [rad/s, m/s]; loads [N]. This module never imports MuJoCo.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tipguard.control import CONTROLLERS, controller_classes
+from tipguard.control.base import (
+    Controller,
+    ControllerConfig,
+    ControllerContext,
+    ControlOutput,
+    Cycle,
+    LoadEvaluation,
+    LoadModel,
+    angles_from_rotation,
+)
+from tipguard.control.safety import FaultLatch, stop_step
+from tipguard.errors import ValidationError
+from tipguard.observation import Command, Observation
+
+FloatArray = NDArray[np.float64]
+Level = Literal["ok", "warn", "limit", "fault"]
+
+WHEELS: tuple[str, ...] = ("FL", "FR", "RR", "RL")
+TWIST_NAMES: tuple[str, ...] = ("v_x", "v_y", "psi_dot")
+#: a command component differing from the nominal by more than this is "changed"
+CHANGE_TOL = 1e-6
+
+
+def _term_names() -> tuple[str, ...]:
+    try:
+        from tipguard.loads import TERM_NAMES
+
+        return tuple(TERM_NAMES)
+    except ImportError:  # pragma: no cover - foundation always present in the package
+        return tuple(f"zeta_{k}" for k in range(1, 12))
+
+
+@dataclass(frozen=True)
+class PlausibilityLimits:
+    """Ranges outside which a finite observation value is a sensor fault, not a state.
+
+    Attributes:
+        rotation_tol: max |RᵀR − I| entry of ^G R_BC (and det R > 0) [-].
+        max_tilt_deg: largest chassis tilt from the vertical [deg].
+        angular_velocity: max |ω| component [rad/s].
+        linear_velocity: max |v| component [m/s].
+        accel_body: max |v̇| component [m/s²].
+        angular_acceleration: max |ω̇| component [rad/s²].
+        arm_q_slack: allowed excursion beyond the arm's joint limits [rad, m].
+        arm_qd_factor: max |q̇| as a multiple of the arm's qd_max [-].
+        arm_qdd: max |q̈| component [rad/s², m/s²].
+        payload_mass: max declared payload [kg] (and >= 0).
+    """
+
+    rotation_tol: float = 1e-3
+    max_tilt_deg: float = 60.0
+    angular_velocity: float = 5.0
+    linear_velocity: float = 20.0
+    accel_body: float = 50.0
+    angular_acceleration: float = 50.0
+    arm_q_slack: float = 0.3
+    arm_qd_factor: float = 5.0
+    arm_qdd: float = 100.0
+    payload_mass: float = 20000.0
+
+    def check(self, obs: Observation, arm: Any) -> str | None:
+        """None when plausible, else the reason."""
+        r = np.asarray(obs.rotation, dtype=float)
+        if (np.max(np.abs(r.T @ r - np.eye(3))) > self.rotation_tol
+                or np.linalg.det(r) <= 0.0):
+            return "implausible observation: rotation not orthonormal"
+        if r[2, 2] < math.cos(math.radians(self.max_tilt_deg)):
+            return f"implausible observation: chassis tilt > {self.max_tilt_deg:g}°"
+        for name, limit in (("angular_velocity", self.angular_velocity),
+                            ("linear_velocity", self.linear_velocity),
+                            ("accel_body", self.accel_body),
+                            ("angular_acceleration", self.angular_acceleration),
+                            ("arm_qdd", self.arm_qdd)):
+            value = float(np.max(np.abs(np.asarray(getattr(obs, name), dtype=float))))
+            if value > limit:
+                return f"implausible observation: |{name}| = {value:.3g} > {limit:g}"
+        q = np.asarray(obs.arm_q, dtype=float)
+        lo = np.asarray(arm.q_min, dtype=float) - self.arm_q_slack
+        hi = np.asarray(arm.q_max, dtype=float) + self.arm_q_slack
+        if np.any(q < lo) or np.any(q > hi):
+            return "implausible observation: arm_q outside the joint ranges"
+        qd_lim = self.arm_qd_factor * np.asarray(arm.qd_max, dtype=float)
+        if np.any(np.abs(np.asarray(obs.arm_qd, dtype=float)) > qd_lim):
+            return "implausible observation: arm_qd beyond the joint speed limits"
+        m = float(obs.payload_mass)
+        if not 0.0 <= m <= self.payload_mass:
+            return f"implausible observation: payload_mass = {m:g} kg"
+        return None
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What the supervisor decided in one control cycle.
+
+    Attributes:
+        command: the command to send.
+        predicted_loads: TOF_i predicted for this command (eq. 112) [N], FL, FR, RR, RL.
+        margins: TOF_i − TOF_min,i [N].
+        limiting_wheel: the wheel with the smallest margin ("FL", "FR", "RR", "RL").
+        dominant_terms: the three ζ terms (eqs. 68-111) of the limiting wheel that lower
+            its load most (ascending value), as (term name, value [N]).
+        level: "ok" | "warn" (margin < warn_margin) | "limit" (command changed to keep
+            the loads) | "fault" (controlled stop, latched).
+        changed: command − nominal per changed component (ξ names and arm joint names).
+        solve_time_ms: controller time this cycle [ms].
+        fault: the fault reason, or None.
+        plan: predicted smallest wheel load per horizon node [N] (MPC), or None.
+        info: controller diagnostics.
+    """
+
+    command: Command
+    predicted_loads: FloatArray
+    margins: FloatArray
+    limiting_wheel: str
+    dominant_terms: tuple[tuple[str, float], ...]
+    level: Level
+    changed: dict[str, float]
+    solve_time_ms: float
+    fault: str | None = None
+    plan: FloatArray | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+class Supervisor:
+    """Tip-over supervisor for one machine, one arm model and one controller.
+
+    Args:
+        machine: ``tipguard.machine.Machine``.
+        arm: an arm model (``tipguard.arm.ArmModel`` or any ``ArmLike``).
+        controller_or_preset: a ``Controller`` instance, a controller config dataclass,
+            a controller name ("tof_mpc", ...) or a preset path.
+        control_dt: control period [s] (default 0.01 = 100 Hz).
+        estimator: optional ``tipguard.estimation.PayloadEstimator``: each cycle the
+            observation's payload (and with ``correct_attitude`` its attitude) is replaced
+            by the converged estimate before the controller sees it.
+        uncertainty: optional ``tipguard.uncertainty.UncertaintyBounds``: each cycle
+            TOF_min,i is sized by ``sized_margins`` (bounds tightened by a converged
+            estimate) and TOF_opt,i shifted by the same amount; the controlled stop keeps
+            the preset TOF_min.
+        correct_attitude: see ``estimator``.
+        plausibility: ``PlausibilityLimits`` (default ranges); a finite observation value
+            outside them is a fault (a sensor failure), not a state to act on.
+    """
+
+    def __init__(self, machine: Any, arm: Any, controller_or_preset: Any = "tof_mpc", *,
+                 control_dt: float = 0.01, estimator: Any = None, uncertainty: Any = None,
+                 correct_attitude: bool = False,
+                 plausibility: PlausibilityLimits | None = None) -> None:
+        if isinstance(controller_or_preset, Controller):
+            self.controller = controller_or_preset
+            self.context = controller_or_preset.context
+            if abs(self.context.control_dt - control_dt) > 1e-12:
+                raise ValidationError("control_dt", control_dt,
+                                      f"the controller's {self.context.control_dt} s")
+        else:
+            self.context = ControllerContext(machine, arm, control_dt, LoadModel(machine))
+            self.controller = build_controller(controller_or_preset, self.context)
+        self.machine = self.context.machine
+        self.arm = self.context.arm
+        self.control_dt = float(control_dt)
+        self.config: ControllerConfig = self.controller.config
+        self.tof_min = np.asarray(self.config.tof_min, dtype=float)
+        self.tof_min0 = self.tof_min.copy()
+        self.tof_opt0 = np.asarray(self.config.tof_opt, dtype=float)
+        self.estimator = estimator
+        self.uncertainty = uncertainty
+        self.correct_attitude = bool(correct_attitude)
+        self.plausibility = plausibility if plausibility is not None else PlausibilityLimits()
+        self.latch = FaultLatch()
+        self._term_names = _term_names()
+        self._joint_names = tuple(getattr(self.arm, "joint_names", ()))
+        self._reset_state()
+
+    # ---------------------------------------------------------------- construction
+    @classmethod
+    def from_preset(cls, name_or_path: str | Path = "tof_mpc", machine: Any = None,
+                    arm: Any = None, *, control_dt: float = 0.01) -> Supervisor:
+        """Build from a preset; ``machine``/``arm`` default to the shipped model.
+
+        The default machine is read from the MJCF by ``tipguard.model.machine_from_model``
+        (which uses the MuJoCo parser); pass a ``Machine`` to keep MuJoCo out.
+        """
+        if machine is None:
+            from tipguard.model import machine_from_model
+
+            machine = machine_from_model()
+        if arm is None:
+            from tipguard.arm import ArmModel
+
+            arm = ArmModel.from_model()
+        return cls(machine, arm, str(name_or_path) if isinstance(name_or_path, Path)
+                   else name_or_path, control_dt=control_dt)
+
+    def _reset_state(self) -> None:
+        self._previous: Command | None = None
+        self._last_time: float | None = None
+        self._clock: float | None = None
+        self._payload: float | None = None
+
+    def reset(self) -> None:
+        """Clear the fault latch and restart from the measured state next cycle."""
+        self.latch.reset()
+        self.controller.reset()
+        self._reset_state()
+
+    @property
+    def faulted(self) -> bool:
+        """True while the fault latch holds."""
+        return self.latch.latched
+
+    # ---------------------------------------------------------------- the cycle
+    def _check_observation(self, obs: Any) -> str | None:
+        if not isinstance(obs, Observation):
+            return f"observation is a {type(obs).__name__}, not an Observation"
+        nq = self.context.nq
+        try:
+            shapes_ok = (np.shape(obs.rotation) == (3, 3)
+                         and all(np.size(v) == 3 for v in (obs.angular_velocity,
+                                                           obs.linear_velocity,
+                                                           obs.accel_body,
+                                                           obs.angular_acceleration))
+                         and all(np.size(v) == nq for v in (obs.arm_q, obs.arm_qd,
+                                                            obs.arm_qdd)))
+            finite = obs.is_finite()
+        except (TypeError, ValueError):
+            return "observation malformed"
+        if not shapes_ok:
+            return "observation has wrong shapes"
+        if not finite:
+            return "observation not finite (NaN/inf)"
+        implausible = self.plausibility.check(obs, self.arm)
+        if implausible is not None:
+            return implausible
+        t = float(obs.time)
+        if self._last_time is not None:
+            if t <= self._last_time:
+                return f"stale observation: time {t:.6f} s does not advance " \
+                       f"(last {self._last_time:.6f} s)"
+            assert self._clock is not None
+            lag = self._clock - t
+            if lag > self.config.stale_periods * self.control_dt + 1e-9:
+                return f"stale observation: {lag * 1e3:.1f} ms behind the supervisor clock"
+        return None
+
+    def step(self, obs: Observation, nominal: Command) -> Decision:
+        """One control cycle: the supervised command for ``nominal`` given ``obs``."""
+        fresh = False
+        reason = self._check_observation(obs)
+        if reason is None:
+            fresh = True
+            t = float(obs.time)
+            self._clock = t if self._clock is None else max(self._clock + self.control_dt, t)
+            self._last_time = t
+        elif self._clock is not None:
+            self._clock += self.control_dt
+        nominal_ok = (isinstance(nominal, Command)
+                      and nominal.twist.shape == (3,)
+                      and nominal.arm_qd.shape == (self.context.nq,)
+                      and bool(np.all(np.isfinite(nominal.twist)))
+                      and bool(np.all(np.isfinite(nominal.arm_qd))))
+        if reason is None and not nominal_ok:
+            reason = "nominal command malformed or not finite"
+        if reason is not None:
+            self.latch.trip(reason)
+        if self.latch.latched:
+            return self._stop(obs if fresh else None, nominal if nominal_ok else None)
+
+        assert self._clock is not None
+        try:
+            if self.estimator is not None or self.uncertainty is not None:
+                obs = self._estimate_and_size(obs)
+            if self._payload is None or obs.payload_mass != self._payload:
+                self.arm.set_payload(float(obs.payload_mass))
+                self._payload = float(obs.payload_mass)
+        except Exception as exc:  # never raise in the loop: a bad value is a fault
+            self.latch.trip(f"observation rejected: {type(exc).__name__}: {exc}")
+            return self._stop(None, nominal)
+        if self._previous is None:
+            self._previous = self.controller.clip_command(obs.twist, obs.arm_qd)
+        cycle = Cycle(obs, nominal, self._previous, angles_from_rotation(obs.rotation))
+        t0 = time.perf_counter()
+        try:
+            out = self.controller.compute(cycle)
+        except Exception as exc:  # a controller crash must end in the controlled stop
+            out = ControlOutput(Command.stop(self.context.nq),
+                                fault=f"controller error: {type(exc).__name__}: {exc}")
+        solve_ms = (time.perf_counter() - t0) * 1e3
+        cmd = out.command
+        if out.fault is None and not (np.all(np.isfinite(cmd.twist))
+                                      and np.all(np.isfinite(cmd.arm_qd))
+                                      and cmd.arm_qd.shape == (self.context.nq,)):
+            out = ControlOutput(cmd, fault="controller returned a non-finite command")
+        if out.fault is not None:
+            self.latch.trip(out.fault)
+            return self._stop(obs, nominal, solve_ms, out.info)
+        try:
+            predicted = out.info.get("predicted")
+            if not isinstance(predicted, LoadEvaluation):
+                predicted = self.predict_loads(obs, cmd, self._previous)
+        except Exception as exc:
+            self.latch.trip(f"load prediction failed: {type(exc).__name__}: {exc}")
+            return self._stop(obs, nominal, solve_ms, out.info)
+        self._previous = cmd
+        margins = np.asarray(predicted.tof, dtype=float) - self.tof_min
+        if out.limited:
+            level: Level = "limit"
+        elif float(margins.min()) < self.config.warn_margin:
+            level = "warn"
+        else:
+            level = "ok"
+        info = {k: v for k, v in out.info.items() if k != "predicted"}
+        return self._decision(cmd, predicted, level, nominal, solve_ms, None,
+                              out.plan_min_loads, info)
+
+    # ---------------------------------------------------------------- helpers
+    def _estimate_and_size(self, obs: Observation) -> Observation:
+        """The ESTIMATION hook (docs/NOTES.md): payload estimate, sized margins."""
+        estimate = None
+        if self.estimator is not None:
+            from tipguard.estimation import corrected_observation
+
+            estimate = self.estimator.update(obs)
+            obs = corrected_observation(obs, estimate, attitude=self.correct_attitude)
+        if self.uncertainty is not None:
+            from tipguard.uncertainty import sized_margins
+
+            bounds, com = self.uncertainty, np.zeros(3)
+            if estimate is not None and getattr(estimate, "converged", False):
+                bounds, com = bounds.with_estimate(estimate), estimate.com_offset
+            tof_min = np.asarray(sized_margins(self.tof_min0, self.machine, self.arm, bounds,
+                                               obs, payload_com=com,
+                                               control_dt=self.control_dt), dtype=float)
+            self.tof_min = tof_min
+            self.controller.tof_min = tof_min
+            self.controller.tof_opt = self.tof_opt0 + (tof_min - self.tof_min0)
+        return obs
+
+    def predict_loads(self, obs: Observation, command: Command,
+                      previous: Command) -> LoadEvaluation:
+        """TOF and ζ for ``command`` at the measured posture and orientation.
+
+        The accelerations a command change causes are (command − previous)/Δt, clipped to
+        a_max (chassis) and qdd_max (arm) — what the drives can deliver.
+        """
+        dt = self.control_dt
+        a_max = np.asarray(self.config.a_max, dtype=float)
+        xi = np.asarray(command.twist, dtype=float)
+        xi_dot = np.clip((xi - previous.twist) / dt, -a_max, a_max)
+        qdd_max = np.asarray(self.arm.qdd_max, dtype=float)
+        qdd = np.clip((command.arm_qd - previous.arm_qd) / dt, -qdd_max, qdd_max)
+        w = np.asarray(obs.angular_velocity, dtype=float).copy()
+        v = np.asarray(obs.linear_velocity, dtype=float).copy()
+        a = np.asarray(obs.accel_body, dtype=float).copy()
+        al = np.asarray(obs.angular_acceleration, dtype=float).copy()
+        v[:2], w[2], a[:2], al[2] = xi[:2], xi[2], xi_dot[:2], xi_dot[2]
+        wrench = self.arm.wrench_on_chassis(obs.arm_q, command.arm_qd, qdd, obs.rotation,
+                                            w, v, a, al)
+        return self.context.loads.evaluate(angles_from_rotation(obs.rotation), xi, xi_dot,
+                                           np.asarray(wrench, dtype=float))
+
+    def _stop(self, obs: Observation | None, nominal: Command | None, solve_ms: float = 0.0,
+              info: dict[str, Any] | None = None) -> Decision:
+        nq = self.context.nq
+        previous = self._previous if self._previous is not None else Command.stop(nq)
+        if obs is not None and not (isinstance(obs, Observation) and obs.is_finite()):
+            obs = None
+        if self._previous is None and obs is not None:
+            previous = self.controller.clip_command(obs.twist, np.zeros(nq))
+        step = stop_step(self.context, self.config, obs, previous, self.control_dt)
+        self._previous = step.command
+        loads = step.predicted_loads
+        if loads is None:
+            predicted = None
+        else:
+            predicted = LoadEvaluation(np.asarray(loads), np.full((4, 11), np.nan),
+                                       *(np.zeros((4, 3)),) * 3, np.zeros((4, 6)))
+        info = dict(info or {})
+        info.pop("predicted", None)
+        info["stop_decel"] = step.decel
+        return self._decision(step.command, predicted, "fault", nominal, solve_ms,
+                              self.latch.reason, None, info)
+
+    def _decision(self, cmd: Command, predicted: LoadEvaluation | None, level: Level,
+                  nominal: Command | None, solve_ms: float, fault: str | None,
+                  plan: FloatArray | None, info: dict[str, Any]) -> Decision:
+        if predicted is None:
+            tof = np.full(4, np.nan)
+            terms = np.full((4, 11), np.nan)
+        else:
+            tof = np.asarray(predicted.tof, dtype=float).reshape(4)
+            terms = np.asarray(predicted.terms, dtype=float).reshape(4, -1)
+        margins = tof - self.tof_min
+        k = int(np.nanargmin(margins)) if np.any(np.isfinite(margins)) else 0
+        row = terms[k]
+        if np.all(np.isfinite(row)):
+            order = np.argsort(row)[:3]
+            dominant = tuple((self._term_names[j], float(row[j])) for j in order)
+        else:
+            dominant = ()
+        changed: dict[str, float] = {}
+        if nominal is not None:
+            names = TWIST_NAMES + (self._joint_names or tuple(
+                f"arm_{j}" for j in range(self.context.nq)))
+            delta = np.concatenate([cmd.twist - nominal.twist, cmd.arm_qd - nominal.arm_qd])
+            for name, d in zip(names, delta, strict=True):
+                if abs(d) > CHANGE_TOL and math.isfinite(d):
+                    changed[name] = float(d)
+        return Decision(cmd, tof, margins, WHEELS[k], dominant, level, changed, solve_ms,
+                        fault, plan, info)
+
+
+def build_controller(spec: Any, context: ControllerContext) -> Controller:
+    """A controller from a config dataclass, a registered name or a preset path."""
+    if isinstance(spec, ControllerConfig):
+        cls, _ = controller_classes(type(spec).name)
+        return cls(spec, context)
+    if isinstance(spec, (str, Path)):
+        from tipguard.control.presets import load_preset
+
+        name, config = load_preset(spec)
+        cls, _ = controller_classes(name)
+        return cls(config, context)
+    raise ValidationError("controller_or_preset", spec,
+                          f"a Controller, a config dataclass, one of {sorted(CONTROLLERS)} "
+                          "or a preset path")

@@ -1,0 +1,115 @@
+"""Presets: every shipped preset loads into its config dataclass; unknown keys, wrong types
+and out-of-range values are rejected with a ConfigError naming file, field, value and the
+allowed range."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from tipguard.control import CONTROLLERS, controller_classes
+from tipguard.control.presets import available_presets, find_preset, load_preset
+from tipguard.errors import ConfigError, ValidationError
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def test_one_preset_per_controller_and_all_load():
+    shipped = sorted(p.stem for p in (REPO / "controllers").glob("*.toml"))
+    assert set(CONTROLLERS) <= set(shipped)
+    assert set(shipped) <= set(available_presets())
+    for name in shipped:
+        controller, cfg = load_preset(name)
+        assert controller == name
+        _, cls = controller_classes(name)
+        assert isinstance(cfg, cls)
+        assert dataclasses.is_dataclass(cfg)
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            cfg.tof_min = (0.0,) * 4  # type: ignore[misc]
+
+
+def test_preset_keys_are_exactly_the_config_fields():
+    import tomllib
+
+    for name in CONTROLLERS:
+        path = find_preset(name)
+        data = tomllib.loads(path.read_text())
+        data.pop("controller", None)
+        _, cls = controller_classes(name)
+        assert set(data) == {f.name for f in dataclasses.fields(cls)}, name
+
+
+def write(tmp_path: Path, base: str, **changes) -> Path:
+    text = find_preset(base).read_text().splitlines()
+    out = []
+    for line in text:
+        key = line.split("=")[0].strip()
+        if key in changes:
+            continue
+        out.append(line)
+    for key, value in changes.items():
+        out.append(f"{key} = {value}")
+    p = tmp_path / f"{base}_edited.toml"
+    p.write_text("\n".join(out) + "\n")
+    return p
+
+
+@pytest.mark.parametrize("base", sorted(CONTROLLERS))
+def test_unknown_key_is_rejected(tmp_path, base):
+    p = write(tmp_path, base, horizon_secs="1.0")
+    with pytest.raises(ConfigError) as exc:
+        load_preset(p)
+    err = exc.value
+    assert err.path == p and "horizon_secs" in err.field and err.value == 1.0
+    assert str(p) in str(err) and "unknown key" in str(err)
+
+
+@pytest.mark.parametrize(("base", "key", "value", "fragment"), [
+    ("tof_mpc", "tof_min", "[-5.0, 1.0, 1.0, 1.0]", ">= 0"),
+    ("tof_mpc", "tof_min", "[1.0, 1.0]", "4 numbers"),
+    ("tof_mpc", "tof_opt", "[10.0, 10.0, 10.0, 10.0]", ">= tof_min"),
+    ("tof_mpc", "horizon_nodes", "5", "horizon"),
+    ("tof_mpc", "horizon_nodes", "10.5", "an integer"),
+    ("tof_mpc", "solver", '"cplex"', "qpsolvers:<name>"),
+    ("tof_mpc", "time_limit_ms", "0.0", "> 0"),
+    ("tof_mpc", "selective", '"yes"', "true or false"),
+    ("tof_gradient", "preview_time", "-1.0", ">= 0"),
+    ("itom_gradient", "itom_opt", "10.0", ">= itom_min"),
+    ("fa_scaling", "beta_hat_warn", "0.1", "> beta_hat_stop"),
+    ("passthrough", "v_max", "[1.0, 0.0, 1.0]", "> 0"),
+    ("passthrough", "stale_periods", "0", ">= 1"),
+])
+def test_bad_value_is_rejected(tmp_path, base, key, value, fragment):
+    p = write(tmp_path, base, **{key: value})
+    with pytest.raises(ConfigError) as exc:
+        load_preset(p)
+    err = exc.value
+    assert isinstance(err, ValidationError) and isinstance(err, ValueError)
+    assert err.path == p and key in err.field
+    assert fragment in err.allowed, err.allowed
+    assert str(p) in str(err)
+
+
+def test_controller_selector(tmp_path):
+    p = write(tmp_path, "passthrough", controller='"nonsense"')
+    with pytest.raises(ConfigError, match="controller"):
+        load_preset(p)
+    p2 = tmp_path / "my_tuning.toml"
+    p2.write_text(find_preset("tof_gradient").read_text())
+    name, _ = load_preset(p2)
+    assert name == "tof_gradient"
+
+
+def test_missing_preset_names_the_choices():
+    with pytest.raises(ConfigError) as exc:
+        find_preset("no_such_preset")
+    assert "tof_mpc" in exc.value.allowed
+
+
+def test_invalid_toml(tmp_path):
+    p = tmp_path / "broken.toml"
+    p.write_text("tof_min = [1.0, \n")
+    with pytest.raises(ConfigError, match="TOML"):
+        load_preset(p)

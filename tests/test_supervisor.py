@@ -1,0 +1,210 @@
+"""The Supervisor: Decision contents against the numpy load formula, levels, what was
+changed, presets, construction errors, and the no-MuJoCo embedding path."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tipguard.control.testing import PointMassArm, make_observation
+from tipguard.control.tof_gradient import TofGradientConfig
+from tipguard.control.tof_mpc import TofMpc, TofMpcConfig
+from tipguard.errors import ValidationError
+from tipguard.loads import TERM_NAMES, WHEEL_NAMES, wheel_loads
+from tipguard.machine import Machine
+from tipguard.observation import Command
+from tipguard.state import ChassisState
+from tipguard.supervisor import Decision, Supervisor
+
+SAFE_Q = np.array([0.0, 0.3, -0.5, 0.0])
+CRITICAL_Q = np.array([0.785, 0.26, -0.44, 0.3])
+
+
+@pytest.fixture(scope="module")
+def models():
+    from tipguard.arm import ArmModel
+    from tipguard.model import machine_from_model
+
+    return machine_from_model(), ArmModel.from_model()
+
+
+def test_decision_loads_match_numpy_formula(models):
+    machine, arm = models
+    sup = Supervisor(machine, arm, TofGradientConfig())
+    prev = Command([0.4, 0.0, 0.1], [0.0, 0.05, 0.0, 0.0])
+    sup.step(make_observation(0.0, twist=prev.twist, arm_q=CRITICAL_Q, arm_qd=prev.arm_qd,
+                              payload_mass=350.0), prev)
+    nominal = Command([0.45, 0.0, 0.12], [0.02, 0.05, 0.0, 0.01])
+    obs = make_observation(0.01, twist=prev.twist, arm_q=CRITICAL_Q, arm_qd=prev.arm_qd,
+                           payload_mass=350.0)
+    previous = sup._previous
+    d = sup.step(obs, nominal)
+    assert isinstance(d, Decision)
+    # independent recomputation: implied accelerations, RNEA wrench, numpy formula
+    xi = d.command.twist
+    xid = np.clip((xi - previous.twist) / 0.01, -np.asarray(sup.config.a_max),
+                  np.asarray(sup.config.a_max))
+    qdd = np.clip((d.command.arm_qd - previous.arm_qd) / 0.01, -arm.qdd_max, arm.qdd_max)
+    w = arm.wrench_on_chassis(obs.arm_q, d.command.arm_qd, qdd, obs.rotation,
+                              [0, 0, xi[2]], [xi[0], xi[1], 0], [xid[0], xid[1], 0],
+                              [0, 0, xid[2]])
+    ref = wheel_loads(machine, ChassisState.from_rotation(obs.rotation, xi, xid), w)
+    assert np.allclose(d.predicted_loads, ref.total, atol=1e-6)
+    assert np.allclose(d.margins, ref.total - np.asarray(sup.config.tof_min))
+    k = int(np.argmin(d.margins))
+    assert d.limiting_wheel == WHEEL_NAMES[k] == "RR"
+    order = np.argsort(ref.terms[k])[:3]
+    assert [n for n, _ in d.dominant_terms] == [TERM_NAMES[j] for j in order]
+    assert np.allclose([v for _, v in d.dominant_terms], ref.terms[k][order])
+    assert d.solve_time_ms > 0.0
+
+
+def test_safe_situation_left_alone(models):
+    machine, arm = models
+    sup = Supervisor(machine, arm, TofMpcConfig(time_limit_ms=1e3))
+    nominal = Command([0.5, 0.0, 0.05], [0.05, 0.0, 0.0, 0.0])
+    t, q = 0.0, SAFE_Q.copy()
+    for _ in range(100):
+        prev = sup._previous if sup._previous is not None else Command.stop(4)
+        d = sup.step(make_observation(t, twist=prev.twist, arm_q=q, arm_qd=prev.arm_qd),
+                     nominal)
+        q = q + 0.01 * d.command.arm_qd
+        t += 0.01
+    # after the drives' ramp (a_max, q̈_max): exactly the nominal, level ok, nothing changed
+    assert d.level == "ok" and d.changed == {} and d.fault is None
+    assert np.allclose(d.command.twist, nominal.twist, atol=1e-6)
+    assert np.allclose(d.command.arm_qd, nominal.arm_qd, atol=1e-6)
+    assert d.plan is not None and d.plan.shape == (sup.controller.n,)
+
+
+def test_limit_level_and_changed(models):
+    machine, arm = models
+    sup = Supervisor(machine, arm, TofMpcConfig(tof_min=(1000.0,) * 4, tof_opt=(2000.0,) * 4,
+                                                time_limit_ms=1e3))
+    nominal = Command([0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.2])  # extend: lowers RR
+    t, q = 0.0, CRITICAL_Q.copy()
+    levels = []
+    for _ in range(60):
+        prev = sup._previous if sup._previous is not None else Command.stop(4)
+        d = sup.step(make_observation(t, twist=prev.twist, arm_q=q, arm_qd=prev.arm_qd,
+                                      payload_mass=350.0), nominal)
+        levels.append(d.level)
+        q = q + 0.01 * d.command.arm_qd
+        t += 0.01
+    assert "limit" in levels
+    assert "extend" in d.changed and d.changed["extend"] < 0.0
+    assert d.limiting_wheel == "RR"
+    assert d.margins[2] < sup.config.warn_margin
+
+
+def test_payload_is_taken_from_the_observation(models):
+    machine, arm = models
+    sup = Supervisor(machine, arm, "passthrough")
+    d0 = sup.step(make_observation(0.0, arm_q=CRITICAL_Q, payload_mass=0.0), Command.stop(4))
+    d1 = sup.step(make_observation(0.01, arm_q=CRITICAL_Q, payload_mass=350.0),
+                  Command.stop(4))
+    # 350 kg more at the tip, slewed to the front-left: FL gains, RR loses
+    assert d1.predicted_loads[0] > d0.predicted_loads[0] + 1000.0
+    assert d1.predicted_loads[2] < d0.predicted_loads[2] - 1000.0
+    g = machine.g
+    assert np.isclose(d1.predicted_loads.sum() - d0.predicted_loads.sum(), 350.0 * g, rtol=1e-6)
+
+
+def test_every_preset_builds_a_supervisor(models):
+    from tipguard.control.presets import available_presets
+
+    machine, arm = models
+    names = available_presets()
+    assert {"tof_mpc", "tof_gradient", "passthrough", "itom_gradient", "fa_scaling"} <= set(names)
+    for name in names:
+        sup = Supervisor.from_preset(name, machine=machine, arm=arm)
+        d = sup.step(make_observation(0.0, arm_q=SAFE_Q), Command.stop(4))
+        assert d.level in ("ok", "warn") and d.fault is None, name
+
+
+def test_construction_errors(models):
+    machine, arm = models
+    with pytest.raises(ValidationError, match="controller"):
+        Supervisor(machine, arm, "no_such_controller")
+    with pytest.raises(ValidationError, match="control_dt"):
+        Supervisor(machine, arm, "passthrough", control_dt=0.0)
+    with pytest.raises(ValidationError, match="controller_or_preset"):
+        Supervisor(machine, arm, 42)
+    from tipguard.control.base import ControllerContext
+
+    ctl = TofMpc(TofMpcConfig(), ControllerContext(machine, arm, 0.02))
+    with pytest.raises(ValidationError, match="control_dt"):
+        Supervisor(machine, arm, ctl, control_dt=0.01)
+    assert Supervisor(machine, arm, ctl, control_dt=0.02).controller is ctl
+
+
+def test_point_mass_arm_closed_form():
+    """Static: f = −m g r3, m = d × f. Dynamic: the boom-tip acceleration of the closed
+    form equals the second finite difference of its position along a trajectory."""
+    from tipguard.control.base import rotation_from_angles
+
+    arm = PointMassArm(mass=500.0)
+    rot = rotation_from_angles(0.1, -0.2, 0.7)
+    q = np.array([0.4, 0.5, -0.2, 0.6])
+    w = arm.wrench_on_chassis(q, np.zeros(4), np.zeros(4), rot, np.zeros(3), np.zeros(3),
+                              np.zeros(3), np.zeros(3))
+    assert np.allclose(w[:3], -500.0 * arm.g * rot[2, :])
+    d, _, _ = arm._boom(q, np.zeros(4), np.zeros(4))
+    assert np.allclose(w[3:], np.cross(d, w[:3]))
+    qd, qdd = np.array([0.3, -0.2, 0.1, 0.25]), np.array([0.5, 0.4, -0.3, -0.2])
+    h = 1e-4
+
+    def pos(t):
+        return arm._boom(q + qd * t + 0.5 * qdd * t * t, qd, qdd)[0]
+
+    fd = (pos(h) - 2 * pos(0.0) + pos(-h)) / h**2
+    assert np.allclose(arm._boom(q, qd, qdd)[2], fd, atol=1e-5)
+
+
+def test_supervisor_path_does_not_import_mujoco():
+    code = (
+        "import sys, numpy as np\n"
+        "import tipguard\n"
+        "from tipguard.control.testing import PointMassArm, make_observation\n"
+        "sup = tipguard.Supervisor(tipguard.Machine.table1(), PointMassArm(), 'tof_mpc')\n"
+        "d = sup.step(make_observation(0.0, arm_q=[0, 0.3, -0.5, 0.0]),\n"
+        "             tipguard.Command([0.2, 0, 0], [0, 0, 0, 0]))\n"
+        "assert d.fault is None, d.fault\n"
+        "assert 'mujoco' not in sys.modules, 'mujoco imported'\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "ok"
+
+
+def test_table1_machine_with_point_mass_arm_runs_every_controller():
+    from tipguard.control import CONTROLLERS
+
+    for name in CONTROLLERS:
+        sup = Supervisor(Machine.table1(), PointMassArm(), name)
+        d = sup.step(make_observation(0.0, arm_q=[0.0, 0.3, -0.5, 0.0]),
+                     Command([0.1, 0, 0], [0, 0, 0, 0]))
+        assert d.fault is None, (name, d.fault)
+
+
+def test_estimation_hook_sizes_the_margins(models):
+    """With uncertainty bounds the margins grow per cycle (sized_margins) and reach the
+    controller; the Decision's margins are relative to the sized TOF_min."""
+    from tipguard.estimation import PayloadEstimator
+    from tipguard.uncertainty import UncertaintyBounds
+
+    machine, arm = models
+    sup = Supervisor(machine, arm, "tof_gradient", estimator=PayloadEstimator(arm),
+                     uncertainty=UncertaintyBounds.campaign_default())
+    d = sup.step(make_observation(0.0, arm_q=SAFE_Q, payload_mass=200.0), Command.stop(4))
+    assert d.fault is None
+    assert np.all(sup.tof_min > sup.tof_min0 + 100.0)
+    assert np.allclose(sup.controller.tof_min, sup.tof_min)
+    assert np.allclose(sup.controller.tof_opt - sup.controller.tof_min,
+                       sup.tof_opt0 - sup.tof_min0)
+    assert np.allclose(d.margins, d.predicted_loads - sup.tof_min)

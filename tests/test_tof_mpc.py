@@ -1,0 +1,207 @@
+"""tof_mpc: linearisation vs finite differences, the plan against its constraints
+(recomputed with the numpy load formula and the arm model, not the QP's own model),
+a safe situation left alone, direction selectivity, solver selection."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tipguard.control.base import (
+    ControllerContext,
+    Cycle,
+    LoadModel,
+    angles_from_rotation,
+    rotation_from_angles,
+)
+from tipguard.control.testing import make_observation
+from tipguard.control.tof_mpc import TofMpc, TofMpcConfig
+from tipguard.loads import wheel_loads
+from tipguard.observation import Command
+from tipguard.state import ChassisState
+
+#: arm slewed to the front-left, payload 350 kg: RR ≈ 860 N, extension lowers it
+CRITICAL_Q = np.array([0.785, 0.26, -0.44, 0.3])
+#: same slew, payload 200 kg, telescope at 0.6 m: RR ≈ 1430 N, ≈ 1700 N less per metre out
+SELECTIVE_Q = np.array([0.785, 0.26, -0.44, 0.6])
+#: arm forward, folded, no payload: every wheel > 5 kN
+SAFE_Q = np.array([0.0, 0.3, -0.5, 0.0])
+MARGINS = {"tof_min": (500.0,) * 4, "tof_opt": (1500.0,) * 4}
+
+
+@pytest.fixture(scope="module")
+def models():
+    from tipguard.arm import ArmModel
+    from tipguard.model import machine_from_model
+
+    return machine_from_model(), ArmModel.from_model()
+
+
+def make_mpc(models, **overrides) -> TofMpc:
+    machine, arm = models
+    cfg = TofMpcConfig(**{**MARGINS, **overrides})
+    return TofMpc(cfg, ControllerContext(machine, arm, 0.01, LoadModel(machine)))
+
+
+def cycle_at(q, nominal: Command, previous: Command, *, payload=350.0, rotation=None,
+             twist=(0.0, 0.0, 0.0)) -> Cycle:
+    obs = make_observation(0.0, rotation=rotation, twist=twist, arm_q=q, payload_mass=payload)
+    return Cycle(obs, nominal, previous, angles_from_rotation(obs.rotation))
+
+
+def recompute_plan_loads(mpc: TofMpc, cycle: Cycle, u: np.ndarray) -> np.ndarray:
+    """Loads of the plan u from the numpy formula + the arm's RNEA at each node (N, 4)."""
+    roll = mpc.rollout(cycle.previous.twist, np.asarray(cycle.obs.arm_q), cycle.previous.arm_qd,
+                       float(cycle.orientation[2]), u)
+    arm = mpc.context.arm
+    out = []
+    for k in range(mpc.n):
+        xi, xid = roll["xi"][k], u[k, :3]
+        orient = np.array([cycle.orientation[0], cycle.orientation[1], roll["psi"][k]])
+        rot = rotation_from_angles(*orient)
+        w = arm.wrench_on_chassis(roll["q"][k], roll["qd"][k], u[k, 3:], rot,
+                                  [0.0, 0.0, xi[2]], [xi[0], xi[1], 0.0],
+                                  [xid[0], xid[1], 0.0], [0.0, 0.0, xid[2]])
+        state = ChassisState.from_vectors(orient, xi, xid)
+        out.append(wheel_loads(mpc.context.machine, state, w).total)
+    return np.array(out)
+
+
+def test_load_linearisation_matches_finite_differences(models):
+    mpc = make_mpc(models, arm_linearisation_nodes=10)
+    models[1].set_payload(350.0)
+    rot = rotation_from_angles(0.05, -0.04, 0.3)
+    cyc = cycle_at(CRITICAL_Q, Command([0.5, 0, 0], [0.2, 0, 0, 0.1]),
+                   Command([0.3, 0.1, 0.2], [0.1, 0.05, -0.1, 0.1]), rotation=rot)
+    rng = np.random.default_rng(1)
+    u = rng.normal(size=(mpc.n, mpc.nu)) * 0.3
+    ev, _, lins = mpc.predict_loads(cyc, u)
+    lmat, c = mpc._load_model(ev, lins, u, cyc)
+    assert np.allclose(c + lmat @ u.ravel(), ev.tof.ravel(), atol=1e-6)
+    h = 1e-5
+    fd = np.zeros_like(lmat)
+    for i in range(u.size):
+        up, um = u.ravel().copy(), u.ravel().copy()
+        up[i] += h
+        um[i] -= h
+        fd[:, i] = (mpc.predict_loads(cyc, up.reshape(u.shape))[0].tof.ravel()
+                    - mpc.predict_loads(cyc, um.reshape(u.shape))[0].tof.ravel()) / (2 * h)
+    assert np.max(np.abs(fd - lmat)) < 1e-3 * max(1.0, np.max(np.abs(fd)))
+
+
+def test_casadi_and_numpy_load_backends_agree(models):
+    machine = models[0]
+    cas, num = LoadModel(machine, backend="casadi"), LoadModel(machine, backend="numpy")
+    rng = np.random.default_rng(2)
+    o = rng.uniform(-0.2, 0.2, (5, 3))
+    xi, xid = rng.normal(size=(5, 3)), rng.normal(size=(5, 3))
+    w = rng.normal(size=(5, 6)) * 3000.0
+    a, b = cas.evaluate_many(o, xi, xid, w), num.evaluate_many(o, xi, xid, w)
+    for name in ("tof", "terms", "d_xi", "d_xi_dot", "d_wrench"):
+        assert np.allclose(getattr(a, name), getattr(b, name), atol=1e-6), name
+    assert np.allclose(a.d_orientation, b.d_orientation, atol=1e-3)
+
+
+def test_plan_satisfies_its_constraints(models):
+    """Feasible case (slack 0): the returned plan keeps TOF >= TOF_min at every node when
+    its loads are recomputed with the numpy formula, within the linearisation error, and
+    respects the velocity, acceleration and joint limits."""
+    mpc = make_mpc(models, tof_min=(1200.0,) * 4, tof_opt=(2000.0,) * 4, selective=False,
+                   arm_linearisation_nodes=10)
+    arm = models[1]
+    arm.set_payload(350.0)
+    q = np.array([0.785, 0.26, -0.44, 0.0])  # RR ≈ 1.5 kN; nominal extends towards 1.2 m
+    cyc = cycle_at(q, Command([0.8, 0, -0.3], [0.1, 0, 0, 0.3]), Command.stop(4))
+    for _ in range(3):  # converge the real-time iteration on a frozen state
+        out = mpc.compute(cyc)
+        assert out.fault is None, out.fault
+        u = mpc._u_prev
+        cyc = Cycle(cyc.obs, cyc.nominal, cyc.previous, cyc.orientation)
+    x = mpc._x_prev
+    assert float(x[mpc.i_s: mpc.i_s + 4 * mpc.n].max()) < 1e-3  # feasible: no slack
+    loads = recompute_plan_loads(mpc, cyc, u)
+    assert np.all(loads >= np.asarray(mpc.cfg.tof_min)[None, :] - 30.0), loads.min(axis=0)
+    roll = mpc.rollout(cyc.previous.twist, q, cyc.previous.arm_qd, 0.0, u)
+    tol = 1e-3
+    assert np.all(np.abs(u[:, :3]) <= mpc.a_max + tol)
+    assert np.all(np.abs(u[:, 3:]) <= arm.qdd_max + tol)
+    assert np.all(np.abs(roll["xi"]) <= mpc.v_max + tol)
+    assert np.all(np.abs(roll["qd"]) <= arm.qd_max + tol)
+    assert np.all(roll["q"] <= arm.q_max + tol) and np.all(roll["q"] >= arm.q_min - tol)
+    # the nominal would break the margin, the plan does not: it deviates later in the
+    # horizon (the first command may still equal the rate-limited nominal)
+    nominal_loads = out.info["nominal_plan_loads"]
+    assert nominal_loads.min() < 1200.0 - 100.0
+    u_nom = mpc._nominal_plan(cyc.previous.twist, cyc.previous.arm_qd,
+                              Command(cyc.nominal.twist, cyc.nominal.arm_qd))
+    roll_nom = mpc.rollout(cyc.previous.twist, q, cyc.previous.arm_qd, 0.0, u_nom)
+    deviation = max(np.abs(roll["qd"] - roll_nom["qd"]).max(),
+                    np.abs(roll["xi"] - roll_nom["xi"]).max())
+    assert deviation > 0.01
+
+
+def test_safe_situation_passes_nominal_unchanged(models):
+    mpc = make_mpc(models)
+    models[1].set_payload(0.0)
+    nominal = Command([0.6, 0.0, 0.1], [0.05, 0.02, 0.0, 0.0])
+    cyc = cycle_at(SAFE_Q, nominal, nominal, payload=0.0, twist=nominal.twist)
+    out = mpc.compute(cyc)
+    assert out.fault is None and not out.limited
+    assert np.allclose(out.command.twist, nominal.twist, atol=2e-3)
+    assert np.allclose(out.command.arm_qd, nominal.arm_qd, atol=2e-3)
+
+
+def kinematic_loop(mpc: TofMpc, q0, nominal: Command, steps: int, payload=350.0):
+    """Close the loop on an ideal plant (q integrates the command); numpy loads per step."""
+    q = np.array(q0, dtype=float)
+    prev = Command.stop(4)
+    commands, loads = [], []
+    arm = mpc.context.arm
+    for _ in range(steps):
+        cyc = cycle_at(q, nominal, prev, payload=payload)
+        out = mpc.compute(cyc)
+        assert out.fault is None, out.fault
+        cmd = out.command
+        qdd = (cmd.arm_qd - prev.arm_qd) / 0.01
+        w = arm.wrench_on_chassis(q, cmd.arm_qd, qdd, np.eye(3), np.zeros(3), np.zeros(3),
+                                  np.zeros(3), np.zeros(3))
+        loads.append(wheel_loads(mpc.context.machine, ChassisState.from_vectors(), w).total)
+        commands.append(cmd.arm_qd.copy())
+        q = q + 0.01 * cmd.arm_qd
+        prev = cmd
+    return np.array(commands), np.array(loads), q
+
+
+def test_direction_selective(models):
+    """Near the margin (RR ≈ 1430 N, TOF_min = 1000 N): retracting the telescope (raises RR)
+    passes unchanged; extending (lowers RR) is stopped before RR crosses TOF_min and
+    before the joint limit, although the nominal asks for 0.2 m/s throughout."""
+    models[1].set_payload(200.0)
+    mpc = make_mpc(models, tof_min=(1000.0,) * 4, tof_opt=(2000.0,) * 4)
+    qdd = float(models[1].qdd_max[3])
+    ramp = int(np.ceil(0.2 / qdd / 0.01)) + 2
+    retract = Command([0, 0, 0], [0, 0, 0, -0.2])
+    cmds, loads, _ = kinematic_loop(mpc, SELECTIVE_Q, retract, 100, payload=200.0)
+    # after the q̈_max ramp: exactly the nominal
+    assert np.allclose(cmds[ramp:], retract.arm_qd, atol=2e-3)
+    assert loads[-1, 2] > loads[0, 2] + 200.0
+    mpc.reset()
+    extend = Command([0, 0, 0], [0, 0, 0, 0.2])
+    cmds, loads, q_end = kinematic_loop(mpc, SELECTIVE_Q, extend, 200, payload=200.0)
+    assert cmds[:, 3].max() > 0.1  # it did move towards the nominal first
+    assert abs(cmds[-1, 3]) < 0.01  # and stopped
+    # braking the telescope itself lowers RR (its inertia): the plan rides the margin and
+    # the loop overshoots it by the dynamic effect it meets at the boundary (≈ 100 N)
+    assert loads[:, 2].min() > 1000.0 - 150.0
+    assert q_end[3] < float(models[1].q_max[3]) - 0.1
+
+
+def test_qpsolvers_backend_matches_direct_osqp(models):
+    models[1].set_payload(350.0)
+    nominal = Command([0.3, 0, 0], [0.1, 0, 0, 0.2])
+    cyc = cycle_at(CRITICAL_Q, nominal, Command([0.3, 0, 0], [0.1, 0, 0, 0.2]))
+    direct = make_mpc(models, eps_abs=1e-5, eps_rel=1e-5).compute(cyc)
+    viaqp = make_mpc(models, solver="qpsolvers:osqp").compute(cyc)
+    assert direct.fault is None and viaqp.fault is None
+    assert np.allclose(direct.command.twist, viaqp.command.twist, atol=5e-3)
+    assert np.allclose(direct.command.arm_qd, viaqp.command.arm_qd, atol=5e-3)
