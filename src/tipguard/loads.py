@@ -308,7 +308,8 @@ def _scalar_wrench(wrench: Any) -> tuple[float, ...] | None:
     return tuple(out)
 
 
-def _array_wrench(wrench: Any) -> FloatArray:
+def as_wrench_array(wrench: Any) -> FloatArray:
+    """Validate an arm-on-chassis wrench (..., 6) [N, N·m]; ``None`` means zero."""
     allowed = "finite array of shape (..., 6) = (f_x, f_y, f_z, m_x, m_y, m_z) [N, N·m]"
     if wrench is None:
         return np.zeros(6)
@@ -412,7 +413,7 @@ def wheel_loads(
         w = _scalar_wrench(wrench)
         if w is not None:
             return _wheel_loads_scalar(c, state, w)
-    wrench_arr = _array_wrench(wrench)
+    wrench_arr = as_wrench_array(wrench)
     try:
         shape = np.broadcast_shapes(state.shape, wrench_arr.shape[:-1])
     except ValueError as exc:
@@ -512,7 +513,7 @@ def wheel_load_jacobians(
     if wrench is None:
         batch: tuple[int, ...] = ()
     else:
-        wrench_arr = _array_wrench(wrench)
+        wrench_arr = as_wrench_array(wrench)
         batch = wrench_arr.shape[:-1]
     try:
         shape = np.broadcast_shapes(state.shape, batch)

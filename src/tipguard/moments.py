@@ -61,6 +61,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tipguard.errors import ValidationError
+from tipguard.loads import as_wrench_array
 from tipguard.machine import Machine
 from tipguard.orientation import gravity_row
 from tipguard.state import ChassisState
@@ -187,17 +188,7 @@ def _check_inputs(machine: Any, state: Any, wrench: Any) -> FloatArray:
         raise ValidationError("machine", machine, "a tipguard.Machine")
     if not isinstance(state, ChassisState):
         raise ValidationError("state", state, "a tipguard.ChassisState")
-    allowed = "finite array of shape (..., 6) = (f_x, f_y, f_z, m_x, m_y, m_z) [N, N·m]"
-    if wrench is None:
-        return np.zeros(6)
-    try:
-        arr = np.asarray(wrench, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValidationError("wrench", wrench, allowed, "not numeric") from exc
-    if arr.ndim == 0 or arr.shape[-1] != 6:
-        raise ValidationError("wrench", wrench, allowed, f"shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValidationError("wrench", wrench, allowed, "not finite")
+    arr = as_wrench_array(wrench)
     try:
         np.broadcast_shapes(state.shape, arr.shape[:-1])
     except ValueError as exc:
