@@ -193,7 +193,9 @@ class Supervisor:
         self.tof_min = np.asarray(self.config.tof_min, dtype=float)
         self.tof_min0 = self.tof_min.copy()
         self.tof_opt0 = np.asarray(self.config.tof_opt, dtype=float)
-        self.estimator = estimator
+        self._own_estimator = estimator is None and bool(
+            getattr(self.config, "payload_estimator", False))
+        self.estimator = _preset_estimator(self.arm) if self._own_estimator else estimator
         self.uncertainty = uncertainty
         self.correct_attitude = bool(correct_attitude)
         self.plausibility = plausibility if plausibility is not None else PlausibilityLimits()
@@ -232,6 +234,8 @@ class Supervisor:
         """Clear the fault latch and restart from the measured state next cycle."""
         self.latch.reset()
         self.controller.reset()
+        if self._own_estimator:
+            self.estimator.reset()
         self._reset_state()
 
     @property
@@ -438,6 +442,20 @@ class Supervisor:
                     changed[name] = float(d)
         return Decision(cmd, tof, margins, WHEELS[k], dominant, level, changed, solve_ms,
                         fault, plan, info)
+
+
+def _preset_estimator(arm: Any) -> Any:
+    """The ``payload_estimator = true`` preset option: a default-configured
+    ``tipguard.estimation.PayloadEstimator`` on the supervisor's arm (pinocchio only)."""
+    from tipguard.arm import ArmModel
+
+    if not isinstance(arm, ArmModel):
+        raise ValidationError("payload_estimator", True,
+                              "an arm of type tipguard.arm.ArmModel (the joint-effort "
+                              f"regressor needs pinocchio), not {type(arm).__name__}")
+    from tipguard.estimation import PayloadEstimator
+
+    return PayloadEstimator(arm)
 
 
 def build_controller(spec: Any, context: ControllerContext) -> Controller:

@@ -322,6 +322,11 @@ class ControllerConfig:
             (``tipguard.control.safety``).
         stale_periods: an observation older than this many control periods behind the
             supervisor clock is stale [-].
+        payload_estimator: the supervisor built from this preset runs a
+            ``tipguard.estimation.PayloadEstimator`` (joint-effort regressor, RLS) and
+            feeds the controller its converged payload estimate instead of the declared
+            mass (``Supervisor(..., estimator=)``); a tool pull that loads the arm joints
+            shows up as payload. Needs a pinocchio ``ArmModel`` arm.
     """
 
     tof_min: tuple[float, ...] = (1500.0, 1500.0, 1500.0, 1500.0)
@@ -331,6 +336,7 @@ class ControllerConfig:
     a_max: tuple[float, ...] = (1.0, 0.5, 0.8)
     stop_decel: tuple[float, ...] = (0.5, 0.3, 0.4)
     stale_periods: int = 5
+    payload_estimator: bool = False
 
     name: ClassVar[str] = "base"
 
@@ -350,6 +356,8 @@ class ControllerConfig:
         if not isinstance(self.stale_periods, int) or isinstance(self.stale_periods, bool):
             raise ValidationError("stale_periods", self.stale_periods, "an integer 1..1000")
         check_range("stale_periods", self.stale_periods, 1, 1000)
+        if not isinstance(self.payload_estimator, bool):
+            raise ValidationError("payload_estimator", self.payload_estimator, "true or false")
 
 
 # --------------------------------------------------------------------------- context
