@@ -1,0 +1,266 @@
+"""The reliability campaign: statistics, bookkeeping, the command, and real runs."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tipguard.campaign import (
+    HAZARDOUS_SCENARIOS,
+    QUICK_DURATIONS,
+    CampaignConfig,
+    campaign_jobs,
+    clopper_pearson_upper,
+    margin_consumed,
+    run_campaign,
+    summarise_campaign,
+    write_json,
+)
+from tipguard.errors import ValidationError
+
+
+# --------------------------------------------------------------------------- statistics
+@pytest.mark.parametrize("n", [1, 2, 10, 30, 100, 300, 1000])
+def test_zero_failures_bound_is_the_closed_form(n: int) -> None:
+    assert clopper_pearson_upper(0, n) == pytest.approx(1.0 - 0.05 ** (1.0 / n), rel=1e-12)
+    if n >= 100:
+        assert clopper_pearson_upper(0, n) == pytest.approx(3.0 / n, rel=0.02)  # rule of 3
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(1, 500).flatmap(lambda n: st.tuples(st.integers(0, n - 1), st.just(n))),
+       st.sampled_from([0.9, 0.95, 0.99]))
+def test_bound_equals_the_beta_quantile(kn: tuple[int, int], confidence: float) -> None:
+    """Two independent ways: bisection on the binomial CDF vs the Beta(k+1, n−k) quantile."""
+    from scipy.stats import beta, binom
+
+    k, n = kn
+    ub = clopper_pearson_upper(k, n, confidence)
+    assert ub == pytest.approx(beta.ppf(confidence, k + 1, n - k), rel=1e-9, abs=1e-12)
+    assert binom.cdf(k, n, ub) == pytest.approx(1.0 - confidence, rel=1e-6)
+    assert k / n < ub <= 1.0
+    if k + 1 < n:
+        assert clopper_pearson_upper(k + 1, n, confidence) > ub
+
+
+def test_bound_coverage_by_simulation() -> None:
+    """The bound covers the true rate in >= 95 % of simulated campaigns (p = 2 %, n = 300)."""
+    rng = np.random.default_rng(0)
+    p, n = 0.02, 300
+    ks = rng.binomial(n, p, 2000)
+    ubs = {k: clopper_pearson_upper(int(k), n) for k in set(ks.tolist())}
+    covered = np.mean([ubs[k] >= p for k in ks])
+    assert covered >= 0.95
+
+
+@pytest.mark.parametrize("k,n,conf", [(-1, 10, 0.95), (11, 10, 0.95), (0, 0, 0.95),
+                                      (0, 10, 1.0), (1.5, 10, 0.95)])
+def test_bound_rejects_bad_input(k, n, conf) -> None:
+    with pytest.raises(ValidationError):
+        clopper_pearson_upper(k, n, conf)
+    assert clopper_pearson_upper(10, 10) == 1.0
+
+
+def test_margin_consumed() -> None:
+    assert margin_consumed(2000.0, 2000.0) == 0.0
+    assert margin_consumed(0.0, 2000.0) == 1.0
+    assert margin_consumed(3000.0, 2000.0) == -0.5
+    assert math.isnan(margin_consumed(float("nan"), 2000.0))
+
+
+# --------------------------------------------------------------------------- bookkeeping
+def test_variants_are_reproducible_and_cycle_the_scenarios() -> None:
+    cfg = CampaignConfig(variants=9, seed=4)
+    again = CampaignConfig(variants=9, seed=4)
+    assert [cfg.variant(v) for v in range(9)] == [again.variant(v) for v in range(9)]
+    assert [cfg.variant(v)[0] for v in range(9)] == \
+        [HAZARDOUS_SCENARIOS[v % 7] for v in range(9)]
+    assert cfg.variant(0)[1] != CampaignConfig(seed=5).variant(0)[1]
+    chunk = CampaignConfig(variants=4, seed=4, first_variant=5)
+    assert [chunk.variant(v) for v in chunk.indices] == [cfg.variant(v) for v in range(5, 9)]
+
+
+def test_jobs_and_labels() -> None:
+    cfg = CampaignConfig(scenarios=("kerb_strike",), controllers=("tof_mpc", "passthrough"),
+                         variants=3, estimator="both", quick=True, sized_margins=True)
+    assert cfg.run_labels() == ("passthrough", "tof_mpc", "tof_mpc+est")
+    jobs = campaign_jobs(cfg)
+    assert len(jobs) == 9
+    assert all(j.duration == QUICK_DURATIONS["kerb_strike"] for j in jobs)
+    assert [j.estimator for j in jobs[:3]] == [False, False, True]
+    assert [j.sized_margins for j in jobs[:3]] == [False, False, True]
+    assert len({j.perturbation for j in jobs}) == 3
+
+
+@pytest.mark.parametrize("kwargs,field", [
+    ({"variants": 0}, "CampaignConfig.variants"),
+    ({"estimator": "maybe"}, "CampaignConfig.estimator"),
+    ({"scenarios": ()}, "CampaignConfig.scenarios"),
+    ({"seed": -1}, "CampaignConfig.seed"),
+    ({"first_variant": -2}, "CampaignConfig.first_variant"),
+])
+def test_config_validation(kwargs, field) -> None:
+    with pytest.raises(ValidationError) as exc:
+        CampaignConfig(**kwargs)
+    assert exc.value.field == field
+
+
+def test_intensify_scales_payloads_and_tool_forces() -> None:
+    from tipguard.campaign import intensify
+    from tipguard.scenario import load_scenario
+
+    snag = load_scenario("tool_snag")
+    hard = intensify(snag, 1.4)
+    assert hard.machine.payload_mass == pytest.approx(1.4 * snag.machine.payload_mass)
+    np.testing.assert_allclose(hard.tool_force_at(5.0), 1.4 * snag.tool_force_at(5.0))
+    pick = intensify(load_scenario("overreach_pickup"), 1.4)
+    assert [ev.mass for ev in pick.events if ev.kind == "payload"] == [1000.0]  # clipped
+    assert intensify(snag, 1.0) is snag
+
+
+def _rec(v: int, controller: str, lifted: bool = False, tipped: bool = False,
+         completion: float = 1.0, min_load: float = 1500.0, error: str = "") -> dict:
+    return {"variant": v, "controller": controller, "scenario": "s", "lifted": lifted,
+            "tipped": tipped, "completion": completion, "min_load_n": min_load,
+            "margin_consumed": margin_consumed(min_load, 2000.0), "error": error,
+            "first_fault": ""}
+
+
+def test_summary_counts_and_json_schema(tmp_path) -> None:
+    cfg = CampaignConfig(controllers=("tof_mpc",), variants=10)
+    recs = [_rec(v, "passthrough", lifted=v != 3, min_load=0.0) for v in range(10)]
+    recs += [_rec(v, "tof_mpc", lifted=v == 1, tipped=v == 1, completion=0.5 + 0.05 * v,
+                  min_load=0.0 if v == 1 else 1000.0 + v) for v in range(9)]  # one missing
+    recs[5] = {"variant": 5, "controller": "passthrough", "error": "ConfigError: bad file",
+               "traceback": "..."}  # a job that could not be set up: excluded
+    recs[12] = {**recs[12], "error": "PlantDivergence: boom"}  # a run error: a failure
+    recs[0] = {**recs[0], "lift_off_time_s": 0.0}  # lifted before any command: static
+    s = summarise_campaign(recs, cfg)
+    valid = [0, 1, 2, 3, 4, 6, 7, 8]  # 5: setup error, 9: tof_mpc result missing
+    assert s["variants"] == 8 and s["excluded_variants"] == [5, 9]
+    assert s["hazardous_share"] == pytest.approx(7 / 8)
+    r = s["results"]["tof_mpc"]
+    assert (r["lifted"], r["tipped"], r["errors"], r["failures"]) == (1, 1, 1, 2)
+    assert r["failure_rate_ub95"] == pytest.approx(clopper_pearson_upper(2, 8))
+    assert r["completion_mean"] == pytest.approx(np.mean([0.5 + 0.05 * v for v in valid]))
+    assert r["margin_consumed_max"] == 1.0
+    assert r["hazardous_variants"] == 7 and r["hazardous_failures"] == 2
+    assert r["static_variants"] == 1 and r["failures_excluding_static"] == 2
+    assert r["failure_rate_ub95_excluding_static"] == pytest.approx(
+        clopper_pearson_upper(2, 7))
+    p = s["results"]["passthrough"]
+    assert p["lifted"] == 7 and p["failure_rate_ub95"] == pytest.approx(
+        clopper_pearson_upper(7, 8))
+    path = write_json({**s, "runs": recs}, tmp_path / "c.json", include_runs=False)
+    data = json.loads(path.read_text())
+    assert set(data) >= {"variants", "hazardous_share", "results"} and "runs" not in data
+    for values in data["results"].values():
+        assert set(values) >= {"lifted", "tipped", "failure_rate_ub95", "completion_mean"}
+
+
+# --------------------------------------------------------------------------- real runs
+def test_small_campaign_end_to_end(tmp_path) -> None:
+    """Two quick variants in this process: every run has a record, passthrough lifts a
+    wheel in them (the hazard survives the perturbation), the summary is consistent."""
+    cfg = CampaignConfig(scenarios=("kerb_strike", "side_slope_slew"),
+                         controllers=("tof_gradient",), variants=2, seed=1, quick=True)
+    summary = run_campaign(cfg, workers=1, records_path=tmp_path / "runs.jsonl")
+    runs = summary["runs"]
+    assert len(runs) == 4 and not any(r.get("error") for r in runs)
+    lines = (tmp_path / "runs.jsonl").read_text().splitlines()
+    assert [json.loads(line)["controller"] for line in lines] == \
+        ["passthrough", "tof_gradient"] * 2
+    ref = [r for r in runs if r["controller"] == "passthrough"]
+    assert summary["hazardous_share"] == sum(r["lifted"] for r in ref) / 2
+    from tipguard.control.presets import load_preset
+
+    for r in runs:
+        assert r["duration_s"] <= QUICK_DURATIONS[r["scenario"]] + 1e-9
+        tof_min = min(load_preset(r["controller"])[1].tof_min)
+        assert r["margin_consumed"] == pytest.approx((tof_min - r["min_load_n"]) / tof_min)
+    assert summary["results"]["tof_gradient"]["lifted"] == sum(
+        r["lifted"] for r in runs if r["controller"] == "tof_gradient")
+
+
+def test_command_help_documents_the_distribution(capsys) -> None:
+    from tipguard.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["campaign", "--help"])
+    out = capsys.readouterr().out
+    for text in ("0.3", "0.1)", "deg RMS", "delay", "slope", "friction", "--variants 300",
+                 "Clopper-Pearson"):
+        assert text in out
+
+
+@pytest.mark.parametrize("argv", [
+    ["campaign", "no_such_scenario", "--variants", "1"],
+    ["campaign", "--controllers", "no_such_controller", "--variants", "1"],
+    ["campaign", "--variants", "0"],
+    ["campaign", "--sized-margins", "--variants", "1"],
+])
+def test_command_rejects_bad_arguments(argv, capsys) -> None:
+    from tipguard.cli import main
+
+    assert main(argv) == 2
+    assert "error" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_ci_sized_campaign(tmp_path) -> None:
+    """CI-sized: 30 full-length variants, passthrough + tof_mpc, 2 local workers (about
+    4 min on 2 cores). The campaign counts (>= 90 % hazardous: 29/30 measured; the
+    --quick slices cut 3 of those lifts off) and the JSON has the specified shape; the
+    figures are printed (the goal, zero lift-off, is reported, not asserted)."""
+    from tipguard.campaign import format_table
+
+    cfg = CampaignConfig(controllers=("tof_mpc",), variants=30)
+    summary = run_campaign(cfg, workers=2)
+    print(format_table(summary))
+    assert summary["hazardous_share"] >= 0.9
+    r = summary["results"]["tof_mpc"]
+    assert r["failures"] <= summary["results"]["passthrough"]["failures"]
+    data = json.loads(write_json(summary, tmp_path / "ci.json").read_text())
+    assert data["variants"] == 30 and len(data["runs"]) == 60
+
+
+@pytest.mark.slow
+def test_campaign_through_dask(tmp_path) -> None:
+    """The same jobs through the Dask engine (LocalCluster, 2 workers) give the same
+    passthrough outcomes as in-process (the passthrough runs are deterministic)."""
+    cfg = CampaignConfig(scenarios=("side_slope_slew",), controllers=("tof_gradient",),
+                         variants=2, quick=True)
+    dask = run_campaign(cfg, engine="dask", workers=2)
+    local = run_campaign(cfg, workers=1)
+    key = [(r["variant"], r["controller"], r["lifted"], round(r["min_load_n"], 6))
+           for r in dask["runs"]]
+    assert key == [(r["variant"], r["controller"], r["lifted"], round(r["min_load_n"], 6))
+                   for r in local["runs"]]
+
+
+def test_merge_chunks_from_the_command_line(tmp_path) -> None:
+    """Chunks written as runs.jsonl are summarised as one campaign (``--merge``)."""
+    from tipguard.cli import main
+
+    for k in range(2):
+        recs = []
+        for v in (2 * k, 2 * k + 1):
+            recs += [_rec(v, "passthrough", lifted=True, min_load=0.0),
+                     _rec(v, "tof_mpc", lifted=v == 3, completion=0.9)]
+        folder = tmp_path / f"chunk{k}"
+        folder.mkdir()
+        (folder / "runs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+    out = tmp_path / "merged.json"
+    assert main(["campaign", "--merge", str(tmp_path / "chunk0"),
+                 str(tmp_path / "chunk1" / "runs.jsonl"), "--variants", "4",
+                 "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["variants"] == 4 and data["hazardous_share"] == 1.0
+    assert data["results"]["tof_mpc"]["lifted"] == 1
+    assert data["results"]["tof_mpc"]["failure_rate_ub95"] == pytest.approx(
+        clopper_pearson_upper(1, 4))
