@@ -39,7 +39,10 @@ def models():
 
 def make_mpc(models, **overrides) -> TofMpc:
     machine, arm = models
-    cfg = TofMpcConfig(**{**MARGINS, **overrides})
+    # Unit tests check the plan, not the clock: a generous CPU budget keeps a busy CI
+    # machine from turning a slow solve into a time-out fault (timing: benchmarks/).
+    budget = {"time_limit_ms": 1e3, "cold_time_limit_ms": 1e3}
+    cfg = TofMpcConfig(**{**MARGINS, **budget, **overrides})
     return TofMpc(cfg, ControllerContext(machine, arm, 0.01, LoadModel(machine)))
 
 
