@@ -1,6 +1,7 @@
 """tof_mpc: linearisation vs finite differences, the plan against its constraints
 (recomputed with the numpy load formula and the arm model, not the QP's own model),
-a safe situation left alone, direction selectivity, solver selection."""
+a safe situation left alone, direction selectivity, solver selection, ADMM iteration
+counts against a tight reference solve."""
 
 from __future__ import annotations
 
@@ -208,3 +209,67 @@ def test_qpsolvers_backend_matches_direct_osqp(models):
     assert direct.fault is None and viaqp.fault is None
     assert np.allclose(direct.command.twist, viaqp.command.twist, atol=5e-3)
     assert np.allclose(direct.command.arm_qd, viaqp.command.arm_qd, atol=5e-3)
+
+
+def _capture_qps(mpc: TofMpc) -> list[dict]:
+    """Record the QP data and OSQP's answer of every solve of ``mpc`` (direct OSQP)."""
+    record: list[dict] = []
+    solve = mpc.solver.solve
+
+    def spy(a_values, q, lower, upper, x0, y0):
+        res = solve(a_values, q, lower, upper, x0, y0)
+        record.append(dict(a=a_values.copy(), q=q.copy(), l=lower.copy(), u=upper.copy(),
+                           res=res))
+        return res
+
+    mpc.solver.solve = spy
+    return record
+
+
+def _reference_solution(mpc: TofMpc, qp: dict) -> np.ndarray:
+    """The same QP solved cold to 1e-8 (an independent OSQP instance, no warm start)."""
+    import osqp
+    import scipy.sparse as sp
+
+    a = sp.csc_matrix(mpc.a_mask.astype(float))
+    a.data[:] = qp["a"]  # a_index is the CSC order of this pattern
+    prob = osqp.OSQP()
+    prob.setup(sp.csc_matrix(mpc.p_upper), qp["q"], a, qp["l"], qp["u"], verbose=False,
+               eps_abs=1e-8, eps_rel=1e-8, max_iter=200000, polishing=True)
+    res = prob.solve(raise_error=False)
+    assert str(res.info.status) == "solved"
+    return np.asarray(res.x)
+
+
+@pytest.mark.parametrize("case", ["deep_violation", "riding_margin"])
+def test_admm_converges_in_few_iterations(models, case):
+    """Issue 6 gap (21/250 campaign runs timed out at max_iter): with the shipped penalty
+    (ρ, μ) and OSQP settings every warm solve of a closed loop converges ("solved", not
+    max-iter / inaccurate) in far fewer than max_iter iterations, both with a wheel
+    ≈ 640 N below TOF_min (the exact penalty active at every node: large duals) and
+    riding the margin (plan ≈ nominal, a guard for the easy regime). Iteration counts are
+    deterministic (fixed ``adaptive_rho_interval``), not timing. The accepted plan equals
+    a cold 1e-8 solve of the same QP within OSQP's tolerance (node velocities [m/s,
+    rad/s]). Measured: deep case max 120 iterations (p50 10); with ρ = 10 /kN,
+    μ = 1000 /kN² and OSQP's duality-gap test on it was 590."""
+    defaults = TofMpcConfig()
+    margins = {"tof_min": defaults.tof_min, "tof_opt": defaults.tof_opt}
+    if case == "deep_violation":
+        q0, payload, nominal = CRITICAL_Q, 350.0, Command([0.3, 0, -0.2], [0.1, 0, 0, 0.2])
+    else:
+        q0, payload, nominal = SELECTIVE_Q, 200.0, Command([0, 0, 0], [0, 0, 0, 0.2])
+        margins = {"tof_min": (1000.0,) * 4, "tof_opt": (2000.0,) * 4}
+    models[1].set_payload(payload)
+    mpc = make_mpc(models, **margins)
+    record = _capture_qps(mpc)
+    _, loads, _ = kinematic_loop(mpc, q0, nominal, 60, payload=payload)
+    if case == "deep_violation":
+        assert loads[:, 2].min() < float(defaults.tof_min[2]) - 400.0  # really below
+    its = np.array([r["res"].iterations for r in record])
+    statuses = {r["res"].status for r in record}
+    assert statuses == {"solved"}, statuses
+    assert its.max() <= 250, (np.percentile(its, 50), its.max())
+    nv = mpc.n * mpc.nu
+    for qp in record[::15]:
+        ref = _reference_solution(mpc, qp)
+        assert np.abs(qp["res"].x[:nv] - ref[:nv]).max() < 0.02

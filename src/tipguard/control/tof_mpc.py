@@ -112,8 +112,9 @@ class TofMpcConfig(ControllerConfig):
         sigma_deadband: δ, the σ target is τ = min(TOF_opt, max(TOF^nom − δ, TOF_min)) [N]:
             the nominal's own loads lie strictly inside (no degenerate active set).
         rho_slack: L1 penalty on TOF_min violations [1/kN]; with ``slack_quadratic`` the
-            marginal cost of a violation s is ρ + μ s (60 /kN at 50 N by default), above
-            the multipliers of the tracking terms seen in the scenarios (≈ 35 /kN).
+            marginal cost of a violation s is ρ_k + μ s (ρ_k = ρ (2 − (k−1)/(N−1)): 35-65
+            /kN at 50 N by default), above the multipliers of the tracking terms seen in
+            the scenarios (≈ 35 /kN).
         relax_to_reference: where a wheel is already below TOF_min (its load at the first
             node of the reference plan), the exactly-penalised bound at every node is that
             load (no worse than now) and the recovery up to TOF_min is quadratic (σ);
@@ -121,7 +122,12 @@ class TofMpcConfig(ControllerConfig):
         rho_joint: exact penalty on joint-limit violations [1/(rad or m)].
         slack_quadratic: μ of ½ μ s² added to the L1 slack penalty [1/kN²]. ADMM
             (OSQP) converges slowly on a saturated pure L1 penalty; the quadratic part
-            keeps the QP smooth where a wheel is already below TOF_min.
+            keeps the QP smooth where a wheel is already below TOF_min. Keep μ moderate:
+            the load-row multipliers are ρ_k + μ s, so with a wheel s ≈ 0.7 kN below
+            TOF_min (campaign variants) μ = 1000 made them ≈ 700 and the velocity-box
+            multipliers 5-8·10³, and ADMM ran to max_iter (≈ 10 ms) solve after solve;
+            μ = 100 with ρ = 30 keeps the marginal cost of a 50 N violation (35-65 /kN)
+            and bounds the multipliers ≈ 10× lower.
         selective: velocities confined to hull{0, reference, nominal} (module docstring).
         solver: "osqp" (direct, fixed sparsity, warm start) or "qpsolvers:<name>".
         time_limit_ms: solver time-out (CPU time of update + solve) [ms]; a time-out is a
@@ -155,9 +161,9 @@ class TofMpcConfig(ControllerConfig):
     w_sigma: float = 20.0
     sigma_deadband: float = 100.0
     relax_to_reference: bool = False
-    rho_slack: float = 10.0
+    rho_slack: float = 30.0
     rho_joint: float = 100.0
-    slack_quadratic: float = 1000.0
+    slack_quadratic: float = 100.0
     selective: bool = True
     solver: str = "osqp"
     time_limit_ms: float = 10.0
@@ -246,7 +252,8 @@ class OsqpSolver:
                         warm_starting=True, polishing=self.config.polish, verbose=False,
                         eps_abs=config.eps_abs, eps_rel=config.eps_rel,
                         max_iter=config.max_iter, time_limit=1e3,
-                        adaptive_rho=True, check_termination=10, scaling=10)
+                        adaptive_rho=True, adaptive_rho_interval=25,
+                        check_termination=10, check_dualgap=False, scaling=10)
 
     def solve(self, a_values: np.ndarray, q: np.ndarray, lower: np.ndarray,
               upper: np.ndarray, x0: np.ndarray | None, y0: np.ndarray | None) -> QpResult:
@@ -258,6 +265,15 @@ class OsqpSolver:
         mistaken for a solver that failed to converge in time. OSQP's own (wall-clock)
         ``time_limit`` is disabled; ``max_iter`` bounds a runaway solve. The wall time is
         reported in ``solve_time_ms``.
+
+        Settings (``__init__``): termination on the primal and dual residuals only
+        (``check_dualgap = False``): OSQP ≥ 1.0 also requires the duality gap within
+        eps_abs + eps_rel·|objective terms|, and this QP's objective omits its constant
+        (the tracking cost of the nominal), so |objective| ≈ 0 whenever the plan ≈ the
+        nominal and that test ran ADMM to max_iter on solutions already accurate to
+        eps (polishing then restores the active set exactly). ``adaptive_rho_interval``
+        = 25 iterations instead of OSQP's default, a fraction of the measured setup
+        time: iteration counts no longer depend on the machine's load.
         """
         t0 = time.perf_counter()
         c0 = time.thread_time()
