@@ -202,6 +202,10 @@ class Supervisor:
         self.latch = FaultLatch()
         self._term_names = _term_names()
         self._joint_names = tuple(getattr(self.arm, "joint_names", ()))
+        self._change_names = TWIST_NAMES + (self._joint_names or tuple(
+            f"arm_{j}" for j in range(self.context.nq)))
+        self._a_max = tuple(float(x) for x in self.config.a_max)
+        self._plaus_bounds = self._plausibility_bounds()
         self._reset_state()
 
     # ---------------------------------------------------------------- construction
@@ -244,7 +248,91 @@ class Supervisor:
         return self.latch.latched
 
     # ---------------------------------------------------------------- the cycle
+    def _fast_plausible(self, obs: Any) -> bool:
+        """True when ``obs`` is well-formed, finite, plausible and fresh, decided on plain
+        floats (float64 ndarrays of the expected shapes only). False means "not sure":
+        ``_check_observation`` then runs the full checks, which give the reason, so the
+        outcome is exactly theirs. Cheap (~10 µs) where the full path costs ~80 µs."""
+        bounds = self._plaus_bounds
+        if type(obs) is not Observation or bounds is None or bounds[0] is not self.plausibility:
+            return False
+        nq = self.context.nq
+        arrays = (obs.rotation, obs.angular_velocity, obs.linear_velocity, obs.accel_body,
+                  obs.angular_acceleration, obs.arm_q, obs.arm_qd, obs.arm_qdd)
+        shapes = ((3, 3), (3,), (3,), (3,), (3,), (nq,), (nq,), (nq,))
+        for a, shape in zip(arrays, shapes, strict=True):
+            if type(a) is not np.ndarray or a.dtype != np.float64 or a.shape != shape:
+                return False
+        effort, m, t = obs.arm_effort, obs.payload_mass, obs.time
+        if (type(effort) is not np.ndarray or effort.dtype != np.float64
+                or type(m) not in (float, int, np.float64)
+                or type(t) not in (float, int, np.float64)):
+            return False
+        flat = arrays[0].ravel().tolist()
+        for a in arrays[1:]:
+            flat += a.tolist()
+        if not math.isfinite(sum(flat) + float(effort.sum()) + m + t):
+            return False  # non-finite (or a sum that overflows): the full path decides
+        lim = self.plausibility
+        (r11, r12, r13, r21, r22, r23, r31, r32, r33) = flat[:9]
+        ortho = max(abs(r11 * r11 + r21 * r21 + r31 * r31 - 1.0),
+                    abs(r12 * r12 + r22 * r22 + r32 * r32 - 1.0),
+                    abs(r13 * r13 + r23 * r23 + r33 * r33 - 1.0),
+                    abs(r11 * r12 + r21 * r22 + r31 * r32),
+                    abs(r11 * r13 + r21 * r23 + r31 * r33),
+                    abs(r12 * r13 + r22 * r23 + r32 * r33))
+        det = (r11 * (r22 * r33 - r23 * r32) - r12 * (r21 * r33 - r23 * r31)
+               + r13 * (r21 * r32 - r22 * r31))
+        _, cos_tilt, vec_limits, q_lo, q_hi, qd_lim = bounds
+        # margins keep the fast decision away from rounding differences at the borders
+        if ortho > 0.5 * lim.rotation_tol or det <= 0.5 or r33 < cos_tilt:
+            return False
+        k = 9
+        for limit in vec_limits[:4]:
+            if max(abs(flat[k]), abs(flat[k + 1]), abs(flat[k + 2])) > limit:
+                return False
+            k += 3
+        q, qd, qdd = flat[k:k + nq], flat[k + nq:k + 2 * nq], flat[k + 2 * nq:]
+        for j in range(nq):
+            if (not q_lo[j] <= q[j] <= q_hi[j] or abs(qd[j]) > qd_lim[j]
+                    or abs(qdd[j]) > vec_limits[4]):
+                return False
+        if not 0.0 <= m <= lim.payload_mass:
+            return False
+        t = float(t)
+        if self._last_time is not None:
+            if t <= self._last_time:
+                return False
+            assert self._clock is not None
+            if self._clock - t > self.config.stale_periods * self.control_dt + 1e-9:
+                return False
+        return True
+
+    def _plausibility_bounds(self) -> tuple[Any, ...] | None:
+        """Per-machine constants of ``_fast_plausible`` (None: custom limits class), with
+        the limits object they were built from (a replaced ``plausibility`` disables the
+        fast path rather than using stale bounds)."""
+        lim = self.plausibility
+        if type(lim) is not PlausibilityLimits:
+            return None
+        try:
+            q_min = np.asarray(self.arm.q_min, dtype=float).reshape(-1).tolist()
+            q_max = np.asarray(self.arm.q_max, dtype=float).reshape(-1).tolist()
+            qd_max = np.asarray(self.arm.qd_max, dtype=float).reshape(-1).tolist()
+        except (AttributeError, TypeError, ValueError):
+            return None
+        nq = self.context.nq
+        if not len(q_min) == len(q_max) == len(qd_max) == nq:
+            return None
+        return (lim, math.cos(math.radians(lim.max_tilt_deg)),
+                (lim.angular_velocity, lim.linear_velocity, lim.accel_body,
+                 lim.angular_acceleration, lim.arm_qdd),
+                [x - lim.arm_q_slack for x in q_min], [x + lim.arm_q_slack for x in q_max],
+                [lim.arm_qd_factor * x for x in qd_max])
+
     def _check_observation(self, obs: Any) -> str | None:
+        if self._fast_plausible(obs):
+            return None
         if not isinstance(obs, Observation):
             return f"observation is a {type(obs).__name__}, not an Observation"
         nq = self.context.nq
@@ -291,8 +379,7 @@ class Supervisor:
         nominal_ok = (isinstance(nominal, Command)
                       and nominal.twist.shape == (3,)
                       and nominal.arm_qd.shape == (self.context.nq,)
-                      and bool(np.all(np.isfinite(nominal.twist)))
-                      and bool(np.all(np.isfinite(nominal.arm_qd))))
+                      and _all_finite(nominal.twist) and _all_finite(nominal.arm_qd))
         if reason is None and not nominal_ok:
             reason = "nominal command malformed or not finite"
         if reason is not None:
@@ -312,7 +399,9 @@ class Supervisor:
             return self._stop(None, nominal)
         if self._previous is None:
             self._previous = self.controller.clip_command(obs.twist, obs.arm_qd)
-        cycle = Cycle(obs, nominal, self._previous, angles_from_rotation(obs.rotation))
+        orientation = angles_from_rotation(obs.rotation)
+        orientation_list = orientation.tolist()  # taken before the controller runs
+        cycle = Cycle(obs, nominal, self._previous, orientation)
         t0 = time.perf_counter()
         try:
             out = self.controller.compute(cycle)
@@ -321,8 +410,7 @@ class Supervisor:
                                 fault=f"controller error: {type(exc).__name__}: {exc}")
         solve_ms = (time.perf_counter() - t0) * 1e3
         cmd = out.command
-        if out.fault is None and not (np.all(np.isfinite(cmd.twist))
-                                      and np.all(np.isfinite(cmd.arm_qd))
+        if out.fault is None and not (_all_finite(cmd.twist) and _all_finite(cmd.arm_qd)
                                       and cmd.arm_qd.shape == (self.context.nq,)):
             out = ControlOutput(cmd, fault="controller returned a non-finite command")
         if out.fault is not None:
@@ -330,20 +418,24 @@ class Supervisor:
             return self._stop(obs, nominal, solve_ms, out.info)
         try:
             predicted = out.info.get("predicted")
-            if not isinstance(predicted, LoadEvaluation):
-                predicted = self.predict_loads(obs, cmd, self._previous)
+            if isinstance(predicted, LoadEvaluation):
+                predicted = (predicted.tof, predicted.terms)
+            else:
+                predicted = self._predict_tof_terms(obs, cmd, self._previous,
+                                                    orientation_list)
         except Exception as exc:
             self.latch.trip(f"load prediction failed: {type(exc).__name__}: {exc}")
             return self._stop(obs, nominal, solve_ms, out.info)
         self._previous = cmd
-        margins = np.asarray(predicted.tof, dtype=float) - self.tof_min
+        margins = np.asarray(predicted[0], dtype=float) - self.tof_min
         if out.limited:
             level: Level = "limit"
         elif float(margins.min()) < self.config.warn_margin:
             level = "warn"
         else:
             level = "ok"
-        info = {k: v for k, v in out.info.items() if k != "predicted"}
+        info = ({k: v for k, v in out.info.items() if k != "predicted"}
+                if "predicted" in out.info else dict(out.info))
         return self._decision(cmd, predicted, level, nominal, solve_ms, None,
                               out.plan_min_loads, info)
 
@@ -370,6 +462,35 @@ class Supervisor:
             self.controller.tof_opt = self.tof_opt0 + (tof_min - self.tof_min0)
         return obs
 
+    def _motion(self, obs: Observation, command: Command,
+                previous: Command) -> tuple[list[float], list[float], list[float]]:
+        """(ξ, ξ̇, ^BM F) for ``command`` (see ``predict_loads``), as lists of floats."""
+        dt = self.control_dt
+        xi = command.twist.tolist()
+        xi_prev = previous.twist.tolist()
+        xi_dot = [min(max((x - p) / dt, -a), a) for x, p, a in zip(xi, xi_prev, self._a_max,
+                                                                  strict=True)]
+        qdd_max = np.asarray(self.arm.qdd_max, dtype=float)
+        # np.minimum(np.maximum(·)) is np.clip's definition, without its dispatch cost
+        qdd = np.minimum(np.maximum((command.arm_qd - previous.arm_qd) / dt, -qdd_max),
+                         qdd_max)
+        w = np.array(obs.angular_velocity, dtype=float)
+        v = np.array(obs.linear_velocity, dtype=float)
+        a = np.array(obs.accel_body, dtype=float)
+        al = np.array(obs.angular_acceleration, dtype=float)
+        v[0], v[1], w[2], a[0], a[1], al[2] = xi[0], xi[1], xi[2], xi_dot[0], xi_dot[1], \
+            xi_dot[2]
+        wrench = self.arm.wrench_on_chassis(obs.arm_q, command.arm_qd, qdd, obs.rotation,
+                                            w, v, a, al)
+        return xi, xi_dot, np.asarray(wrench, dtype=float).tolist()
+
+    def _predict_tof_terms(self, obs: Observation, command: Command, previous: Command,
+                           orientation: list[float]) -> tuple[FloatArray, FloatArray]:
+        """(TOF (4,), ζ (4, 11)) of ``predict_loads`` without its Jacobians [N];
+        ``orientation`` = ``angles_from_rotation(obs.rotation)`` as floats."""
+        xi, xi_dot, wrench = self._motion(obs, command, previous)
+        return self.context.loads.loads_and_terms(orientation, xi, xi_dot, wrench)
+
     def predict_loads(self, obs: Observation, command: Command,
                       previous: Command) -> LoadEvaluation:
         """TOF and ζ for ``command`` at the measured posture and orientation.
@@ -377,21 +498,9 @@ class Supervisor:
         The accelerations a command change causes are (command − previous)/Δt, clipped to
         a_max (chassis) and qdd_max (arm) — what the drives can deliver.
         """
-        dt = self.control_dt
-        a_max = np.asarray(self.config.a_max, dtype=float)
-        xi = np.asarray(command.twist, dtype=float)
-        xi_dot = np.clip((xi - previous.twist) / dt, -a_max, a_max)
-        qdd_max = np.asarray(self.arm.qdd_max, dtype=float)
-        qdd = np.clip((command.arm_qd - previous.arm_qd) / dt, -qdd_max, qdd_max)
-        w = np.asarray(obs.angular_velocity, dtype=float).copy()
-        v = np.asarray(obs.linear_velocity, dtype=float).copy()
-        a = np.asarray(obs.accel_body, dtype=float).copy()
-        al = np.asarray(obs.angular_acceleration, dtype=float).copy()
-        v[:2], w[2], a[:2], al[2] = xi[:2], xi[2], xi_dot[:2], xi_dot[2]
-        wrench = self.arm.wrench_on_chassis(obs.arm_q, command.arm_qd, qdd, obs.rotation,
-                                            w, v, a, al)
-        return self.context.loads.evaluate(angles_from_rotation(obs.rotation), xi, xi_dot,
-                                           np.asarray(wrench, dtype=float))
+        xi, xi_dot, wrench = self._motion(obs, command, previous)
+        return self.context.loads.evaluate(angles_from_rotation(obs.rotation),
+                                           np.array(xi), np.array(xi_dot), np.array(wrench))
 
     def _stop(self, obs: Observation | None, nominal: Command | None, solve_ms: float = 0.0,
               info: dict[str, Any] | None = None) -> Decision:
@@ -421,27 +530,41 @@ class Supervisor:
         if predicted is None:
             tof = np.full(4, np.nan)
             terms = np.full((4, 11), np.nan)
-        else:
+        elif isinstance(predicted, LoadEvaluation):
             tof = np.asarray(predicted.tof, dtype=float).reshape(4)
             terms = np.asarray(predicted.terms, dtype=float).reshape(4, -1)
+        else:
+            tof = np.asarray(predicted[0], dtype=float).reshape(4)
+            terms = np.asarray(predicted[1], dtype=float).reshape(4, -1)
         margins = tof - self.tof_min
-        k = int(np.nanargmin(margins)) if np.any(np.isfinite(margins)) else 0
+        m_list = margins.tolist()
+        if _all_finite(margins):
+            k = m_list.index(min(m_list))  # first minimum, as np.argmin
+        else:
+            k = int(np.nanargmin(margins)) if np.any(np.isfinite(margins)) else 0
         row = terms[k]
-        if np.all(np.isfinite(row)):
-            order = np.argsort(row)[:3]
-            dominant = tuple((self._term_names[j], float(row[j])) for j in order)
+        if _all_finite(row):
+            order = row.argsort()[:3].tolist()
+            r_list = row.tolist()
+            dominant = tuple((self._term_names[j], r_list[j]) for j in order)
         else:
             dominant = ()
         changed: dict[str, float] = {}
         if nominal is not None:
-            names = TWIST_NAMES + (self._joint_names or tuple(
-                f"arm_{j}" for j in range(self.context.nq)))
-            delta = np.concatenate([cmd.twist - nominal.twist, cmd.arm_qd - nominal.arm_qd])
-            for name, d in zip(names, delta, strict=True):
+            delta = (cmd.twist - nominal.twist).tolist() + (cmd.arm_qd - nominal.arm_qd).tolist()
+            for name, d in zip(self._change_names, delta, strict=True):
                 if abs(d) > CHANGE_TOL and math.isfinite(d):
-                    changed[name] = float(d)
+                    changed[name] = d
         return Decision(cmd, tof, margins, WHEELS[k], dominant, level, changed, solve_ms,
                         fault, plan, info)
+
+
+def _all_finite(a: FloatArray) -> bool:
+    """True when every entry of the float array is finite (one reduction, no temporaries:
+    a sum of finite floats can only be non-finite by overflow, then the exact test)."""
+    if math.isfinite(float(a.sum())):
+        return True
+    return bool(np.all(np.isfinite(a)))
 
 
 def _preset_estimator(arm: Any) -> Any:

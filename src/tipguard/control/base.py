@@ -140,6 +140,7 @@ class LoadModel:
                 self.function = build_load_function(machine)
         self.backend = "casadi" if self.function is not None else "numpy"
         self._maps: dict[int, Any] = {}
+        self._load_triples: Any = None  # tipguard.loads.load_triples, imported on first use
 
     def _mapped(self, n: int) -> Any:
         f = self._maps.get(n)
@@ -172,16 +173,84 @@ class LoadModel:
         coef = np.linalg.solve(design, tof)  # (4 points) → TOF = r3 @ K^T + c, exact
         self._d_r3 = coef[:3].T  # (4 wheels, 3)
 
-    def _evaluate_fast(self, o: FloatArray, xi: FloatArray, xi_dot: FloatArray,
-                       wrench: FloatArray) -> LoadEvaluation:
+    def _fast_triples(self, o: Any, xi: Any, xi_dot: Any,
+                      wrench: Any) -> tuple[list[float], tuple[Any, ...]] | None:
+        """TOF (eqs. 59-61, 112) as 4 floats and the 11 float triples b_k (eq. 58) of one
+        point, through ``tipguard.loads.load_triples`` with ``math`` (the same formula and
+        summation order as ``wheel_loads``' scalar path). None when any input is not
+        finite: the caller then takes ``wheel_loads``, which raises its ValidationError."""
+        load_triples = getattr(self, "_load_triples", None)
+        if load_triples is None:
+            from tipguard.loads import load_triples
+
+            self._load_triples = load_triples
+        o_l = o if type(o) is list else o.tolist()
+        x_l = xi if type(xi) is list else xi.tolist()
+        xd_l = xi_dot if type(xi_dot) is list else xi_dot.tolist()
+        w_l = wrench if type(wrench) is list else wrench.tolist()
+        if not math.isfinite(sum(o_l) + sum(x_l) + sum(xd_l) + sum(w_l)):
+            return None
+        c = self.machine.load_constants
+        triples = load_triples(c, tuple(o_l), tuple(x_l), tuple(xd_l), tuple(w_l), math)
+        b1 = b2 = b3 = 0.0
+        for t1, t2, t3 in triples:
+            b1 += t1
+            b2 += t2
+            b3 += t3
+        (a10, a11, a12, a13), (a20, a21, a22, a23), (a30, a31, a32, a33) = c.load_map_rows
+        total = [a10 * b1 + a20 * b2 + a30 * b3, a11 * b1 + a21 * b2 + a31 * b3,
+                 a12 * b1 + a22 * b2 + a32 * b3, a13 * b1 + a23 * b2 + a33 * b3]
+        return total, triples
+
+    def _slow_loads(self, o: FloatArray, xi: FloatArray, xi_dot: FloatArray,
+                    wrench: FloatArray) -> Any:
         from tipguard.loads import wheel_loads
         from tipguard.state import ChassisState
 
-        if not hasattr(self, "_d_xi0"):
-            self._build_fast()
         phi, theta, psi = (float(v) for v in o)
-        loads = wheel_loads(self.machine, ChassisState(phi, theta, psi, *xi.tolist(),
-                                                       *xi_dot.tolist()), wrench.tolist())
+        return wheel_loads(self.machine, ChassisState(phi, theta, psi, *xi.tolist(),
+                                                      *xi_dot.tolist()), wrench.tolist())
+
+    @staticmethod
+    def _vector(x: Any, n: int) -> FloatArray:
+        """``x`` as a float (n,) array (no copy when it already is one)."""
+        if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (n,):
+            return x
+        return np.asarray(x, dtype=float).reshape(n)
+
+    def loads_and_terms(self, orientation: Any, xi: Any, xi_dot: Any,
+                        wrench: Any) -> tuple[FloatArray, FloatArray]:
+        """(TOF (4,), ζ (4, 11)) [N] at one point, without the Jacobians (eqs. 64-112).
+
+        Inputs (3,), (3,), (3,), (6,): arrays, or lists of Python floats (taken as they
+        are: the supervisor's own prediction, built from validated floats). The values
+        of ``evaluate`` (with ``fast_single = False`` it is ``evaluate``)."""
+        if not self.fast_single:
+            ev = self.evaluate(orientation, xi, xi_dot, wrench)
+            return ev.tof, ev.terms
+        if (type(orientation) is list and type(xi) is list and type(xi_dot) is list
+                and type(wrench) is list):
+            fast = self._fast_triples(orientation, xi, xi_dot, wrench)
+            if fast is not None:
+                total, triples = fast
+                c = self.machine.load_constants
+                return np.array(total), c.load_map_t @ np.array(triples, dtype=float).T
+            orientation, xi, xi_dot, wrench = (np.array(v, dtype=float)
+                                               for v in (orientation, xi, xi_dot, wrench))
+        o, x = self._vector(orientation, 3), self._vector(xi, 3)
+        xd, w = self._vector(xi_dot, 3), self._vector(wrench, 6)
+        fast = self._fast_triples(o, x, xd, w)
+        if fast is None:
+            loads = self._slow_loads(o, x, xd, w)
+            return (np.asarray(loads.total, dtype=float),
+                    np.asarray(loads.terms, dtype=float))
+        total, triples = fast
+        c = self.machine.load_constants
+        return np.array(total), c.load_map_t @ np.array(triples, dtype=float).T
+
+    def _jacobians_fast(self, phi: float, theta: float, psi: float,
+                        xi: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(∂TOF/∂(φ, θ, ψ), ∂TOF/∂ξ) (4, 3) each, from the tabulated constants."""
         # ∂r_3/∂(φ, θ, ψ), r_3 the third row of R_y(θ) R_x(φ) R_z(ψ) (eq. 8):
         # r31 = −sθ cψ + cθ sφ sψ,  r32 = sθ sψ + cθ sφ cψ,  r33 = cθ cφ
         cp, sp = math.cos(phi), math.sin(phi)
@@ -193,10 +262,33 @@ class LoadModel:
             [-ct * sp, -st * cp, 0.0],
         ])
         d_xi = self._d_xi0 + np.einsum("c,cij->ij", xi, self._d_xi_lin)
-        return LoadEvaluation(np.asarray(loads.total, dtype=float),
-                              np.asarray(loads.terms, dtype=float),
-                              np.einsum("ik,kj->ij", self._d_r3, dr3), d_xi,
-                              self._d_xi_dot, self._d_wrench)
+        return np.einsum("ik,kj->ij", self._d_r3, dr3), d_xi
+
+    def _evaluate_fast(self, o: FloatArray, xi: FloatArray, xi_dot: FloatArray,
+                       wrench: FloatArray) -> LoadEvaluation:
+        if not hasattr(self, "_d_xi0"):
+            self._build_fast()
+        tof, terms = self.loads_and_terms(o, xi, xi_dot, wrench)
+        d_or, d_xi = self._jacobians_fast(float(o[0]), float(o[1]), float(o[2]), xi)
+        return LoadEvaluation(tof, terms, d_or, d_xi, self._d_xi_dot, self._d_wrench)
+
+    def evaluate_tof(self, orientation: Any, xi: Any, xi_dot: Any,
+                     wrench: Any) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray,
+                                           FloatArray]:
+        """(TOF, ∂TOF/∂(φ, θ, ψ), ∂TOF/∂ξ, ∂TOF/∂ξ̇, ∂TOF/∂F) at one point, without ζ:
+        the values of ``evaluate`` (same formula, same tabulated Jacobians)."""
+        if not self.fast_single:
+            ev = self.evaluate(orientation, xi, xi_dot, wrench)
+            return ev.tof, ev.d_orientation, ev.d_xi, ev.d_xi_dot, ev.d_wrench
+        if not hasattr(self, "_d_xi0"):
+            self._build_fast()
+        o, x = self._vector(orientation, 3), self._vector(xi, 3)
+        xd, w = self._vector(xi_dot, 3), self._vector(wrench, 6)
+        fast = self._fast_triples(o, x, xd, w)
+        tof = (np.asarray(self._slow_loads(o, x, xd, w).total, dtype=float) if fast is None
+               else np.array(fast[0]))
+        d_or, d_xi = self._jacobians_fast(float(o[0]), float(o[1]), float(o[2]), x)
+        return tof, d_or, d_xi, self._d_xi_dot, self._d_wrench
 
     def evaluate(self, orientation: Any, xi: Any, xi_dot: Any, wrench: Any) -> LoadEvaluation:
         """Loads at one point; inputs (3,), (3,), (3,), (6,).
@@ -456,8 +548,11 @@ class Controller(ABC):
     def clip_command(self, twist: Any, arm_qd: Any) -> Command:
         """Clip to |ξ| <= v_max and |q̇| <= qd_max."""
         qd_max = np.asarray(self.context.arm.qd_max, dtype=float)
-        return Command(np.clip(twist, -self.v_max, self.v_max),
-                       np.clip(arm_qd, -qd_max, qd_max))
+        # np.minimum(np.maximum(·)) is np.clip's definition, without its dispatch cost
+        return Command(np.minimum(np.maximum(np.asarray(twist, dtype=float), -self.v_max),
+                                  self.v_max),
+                       np.minimum(np.maximum(np.asarray(arm_qd, dtype=float), -qd_max),
+                                  qd_max))
 
     def wrench_linearisation(self, obs: Observation, qd: Any, qdd: Any, xi: Any,
                              xi_dot: Any) -> Any:

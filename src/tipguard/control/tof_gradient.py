@@ -58,8 +58,16 @@ from tipguard.observation import Command
 
 def smoothstep(x: Any) -> Any:
     """3x² − 2x³ on [0, 1], clipped: a C¹ switch from 0 to 1."""
+    if isinstance(x, float):  # scalar fast path (np.clip on a scalar costs ~5 µs)
+        x = min(max(float(x), 0.0), 1.0)
+        return x * x * (3.0 - 2.0 * x)
     x = np.clip(x, 0.0, 1.0)
     return x * x * (3.0 - 2.0 * x)
+
+
+def _clip(x: np.ndarray, lo: Any, hi: Any) -> np.ndarray:
+    """np.clip's definition (minimum(maximum(x, lo), hi)) without its dispatch cost."""
+    return np.minimum(np.maximum(x, lo), hi)
 
 
 @dataclass(frozen=True)
@@ -122,9 +130,8 @@ class GradientScheme(Controller):
     def _inputs(self, cycle: Cycle, u: np.ndarray) -> dict[str, Any]:
         """The predicted state of a command u = (ξ, q̇) (module docstring)."""
         cfg: GradientConfig = self.config  # type: ignore[assignment]
-        arm = self.context.arm
         tau, tp = self.context.control_dt, cfg.preview_time
-        qdd_max = np.asarray(arm.qdd_max, dtype=float)
+        qdd_max, qdd_tol, a_tol, q_min, q_max = self._limits()
         xi, qd = u[:3], u[3:]
         raw_xid = (xi - cycle.previous.twist) / tau
         raw_qdd = (qd - cycle.previous.arm_qd) / tau
@@ -132,15 +139,36 @@ class GradientScheme(Controller):
         orient[2] += tp * xi[2]
         return {
             "xi": xi, "qd": qd,
-            "xi_dot": np.clip(raw_xid, -self.a_max, self.a_max),
-            "qdd": np.clip(raw_qdd, -qdd_max, qdd_max),
-            "free_xid": (np.abs(raw_xid) <= self.a_max * (1.0 + 1e-9)).astype(float),
-            "free_qdd": (np.abs(raw_qdd) <= qdd_max * (1.0 + 1e-9)).astype(float),
-            "q": np.clip(np.asarray(cycle.obs.arm_q, dtype=float) + tp * qd,
-                         np.asarray(arm.q_min, dtype=float),
-                         np.asarray(arm.q_max, dtype=float)),
+            "xi_dot": _clip(raw_xid, -self.a_max, self.a_max),
+            "qdd": _clip(raw_qdd, -qdd_max, qdd_max),
+            "free_xid": (np.abs(raw_xid) <= a_tol).astype(float),
+            "free_qdd": (np.abs(raw_qdd) <= qdd_tol).astype(float),
+            "q": _clip(np.asarray(cycle.obs.arm_q, dtype=float) + tp * qd, q_min, q_max),
             "orientation": orient,
         }
+
+    def _gains(self) -> np.ndarray:
+        """K = diag(gain_twist, gain_arm) as a (3 + nq,) array (the config is frozen)."""
+        gains = getattr(self, "_gains_cache", None)
+        if gains is None:
+            cfg: GradientConfig = self.config  # type: ignore[assignment]
+            gains = np.concatenate([cfg.gain_twist, cfg.gain_arm])
+            gains.setflags(write=False)
+            self._gains_cache = gains
+        return gains
+
+    def _limits(self) -> tuple[np.ndarray, ...]:
+        """(q̈_max, q̈_max (1 + 1e-9), a_max (1 + 1e-9), q_min, q_max) as float arrays,
+        built once per arm model (its limits are constants of the model)."""
+        arm = self.context.arm
+        cached = getattr(self, "_limits_cache", None)
+        if cached is None or cached[0] is not arm:
+            qdd_max = np.asarray(arm.qdd_max, dtype=float).copy()
+            cached = (arm, (qdd_max, qdd_max * (1.0 + 1e-9), self.a_max * (1.0 + 1e-9),
+                            np.asarray(arm.q_min, dtype=float).copy(),
+                            np.asarray(arm.q_max, dtype=float).copy()))
+            self._limits_cache = cached
+        return cached[1]
 
     def predict(self, cycle: Cycle, u: Any) -> np.ndarray:
         """P(u): the measure predicted for command u (nonlinear, module docstring)."""
@@ -171,8 +199,8 @@ class GradientScheme(Controller):
         grad[:, :3] = (ev.d_xi + d_w @ lin.d_xi
                        + (ev.d_xi_dot + d_w @ lin.d_xi_dot) * (x["free_xid"] / tau)[None, :])
         grad[:, 2] += tp * (ev.d_orientation[:, 2] + d_w @ lin.d_orientation[:, 2])
-        free_q = ((x["q"] > np.asarray(self.context.arm.q_min))
-                  & (x["q"] < np.asarray(self.context.arm.q_max))).astype(float)
+        _, _, _, q_min, q_max = self._limits()
+        free_q = ((x["q"] > q_min) & (x["q"] < q_max)).astype(float)
         arm_accel = d_w @ (lin.d_qdd * (x["free_qdd"] / tau)[None, :])
         grad[:, 3:] = d_w @ (lin.d_qd + tp * lin.d_q * free_q[None, :]) + arm_accel
         return ev.value, grad, arm_accel
@@ -184,17 +212,20 @@ class GradientScheme(Controller):
         qd_max = np.asarray(arm.qd_max, dtype=float)
         xi_prev, qd_prev = cycle.previous.twist, cycle.previous.arm_qd
         dt = self.context.control_dt
-        qdd_max = np.asarray(arm.qdd_max, dtype=float)
+        qdd_max = self._limits()[0]
         # the nominal as the drives can follow it: rate-limited over one control period
-        xi_nom = np.clip(cycle.nominal.twist, -self.v_max, self.v_max)
-        xi_nom = xi_prev + np.clip(xi_nom - xi_prev, -self.a_max * dt, self.a_max * dt)
-        qd_nom = np.clip(cycle.nominal.arm_qd, -qd_max, qd_max)
-        qd_nom = qd_prev + np.clip(qd_nom - qd_prev, -qdd_max * dt, qdd_max * dt)
-        u_nom = np.concatenate([xi_nom, qd_nom])
+        # (elementwise in Python floats: the same IEEE operations as the array form
+        # clip(clip(nominal, ±v_max) − prev, ±a_max Δt) + prev, at a tenth of the cost)
+        nominal = cycle.nominal.twist.tolist() + cycle.nominal.arm_qd.tolist()
+        u_nom_l = [p + min(max(min(max(n, -vm), vm) - p, -am * dt), am * dt)
+                   for n, p, vm, am in zip(nominal, xi_prev.tolist() + qd_prev.tolist(),
+                                           self.v_max.tolist() + qd_max.tolist(),
+                                           self.a_max.tolist() + qdd_max.tolist(), strict=True)]
+        u_nom = np.array(u_nom_l)
+        xi_nom, qd_nom = np.array(u_nom_l[:3]), np.array(u_nom_l[3:])
         value, grad, arm_accel = self._linearise(cycle, u_nom)
         p_min, p_opt = self.targets()
         info: dict[str, Any] = {"measure": value}
-        worst = int(np.argmin(value - p_min))
         # the correction direction: for the chassis the acceleration a command change
         # causes (its only authority at ψ̇ = 0), for the arm its posture and velocity
         # effects; the arm's own start/stop transient (∂F/∂q̈ / τ) enters the predicted
@@ -204,7 +235,7 @@ class GradientScheme(Controller):
         g_dir[:, 3:] -= arm_accel
         # likewise the value the scheme corrects: without the arm's start/stop transient
         value = value - arm_accel @ (qd_nom - qd_prev)
-        worst = int(np.argmin(value - p_min))
+        worst = int((value - p_min).argmin())
         u_hold = np.concatenate([xi_prev, np.zeros(nq)])
         if cfg.selective:
             # does the nominal raise the lightest wheel compared with holding (chassis at
@@ -217,9 +248,9 @@ class GradientScheme(Controller):
         value_hold = value + g_dir @ (u_hold - u_nom)
         target = np.maximum(p_min, np.minimum(p_opt, value_hold))
         short = np.maximum(target - value, 0.0)
-        if not np.any(short > 0.0):
+        if not (short > 0.0).any():
             return ControlOutput(Command(xi_nom, qd_nom), info=info)
-        gains = np.concatenate([cfg.gain_twist, cfg.gain_arm])
+        gains = self._gains()
         h = g_dir.T @ short  # = −∇σ (direction part)
         step_dir = gains * h
         u_prev = np.concatenate([xi_prev, qd_prev])
@@ -238,9 +269,9 @@ class GradientScheme(Controller):
         alpha = float(smoothstep((p_opt[worst] - value[worst]) / span))
         u = u_nom + alpha * max(gamma, 0.0) * step_dir
         if cfg.selective:
-            u = np.clip(u, lo, hi)
+            u = _clip(u, lo, hi)
         command = self.clip_command(u[:3], u[3:])
-        changed = bool(np.max(np.abs(np.concatenate([command.twist, command.arm_qd]) - u_nom))
+        changed = bool(np.abs(np.concatenate([command.twist, command.arm_qd]) - u_nom).max()
                        > 1e-9)
         info.update(alpha=alpha, gamma=gamma)
         return ControlOutput(command, limited=changed, info=info)
@@ -261,5 +292,6 @@ class TofGradient(GradientScheme):
 
     def measure(self, orientation: np.ndarray, xi: np.ndarray, xi_dot: np.ndarray,
                 wrench: np.ndarray) -> MeasureEvaluation:
-        ev = self.context.loads.evaluate(orientation, xi, xi_dot, wrench)
-        return MeasureEvaluation(ev.tof, ev.d_orientation, ev.d_xi, ev.d_xi_dot, ev.d_wrench)
+        # the ζ breakdown is not needed here: ``evaluate_tof`` skips it (same values)
+        return MeasureEvaluation(*self.context.loads.evaluate_tof(orientation, xi, xi_dot,
+                                                                  wrench))
