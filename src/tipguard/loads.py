@@ -348,21 +348,27 @@ def _wheel_loads_scalar(c: LoadConstants, state: ChassisState, w: tuple[float, .
         w,
         math,
     )
+    total = np.array(totals_from_triples(c, triples))
+    return WheelLoads(total, terms_source=lambda: _terms_scalar(c, triples))
+
+
+def totals_from_triples(
+    c: LoadConstants, triples: tuple[tuple[float, float, float], ...]
+) -> list[float]:
+    """Wheel loads (FL, FR, RR, RL) [N] of one state from its float triples.
+
+    Σ_k (b1, b2, b3)_k, then the fixed map of eqs. 57-58 written out (12 products), in
+    plain floats: the scalar fast paths of ``wheel_loads`` and of the controllers' load
+    model share this one summation order.
+    """
     b1 = b2 = b3 = 0.0
     for t1, t2, t3 in triples:
         b1 += t1
         b2 += t2
         b3 += t3
     (a10, a11, a12, a13), (a20, a21, a22, a23), (a30, a31, a32, a33) = c.load_map_rows
-    total = np.array(
-        (
-            a10 * b1 + a20 * b2 + a30 * b3,
-            a11 * b1 + a21 * b2 + a31 * b3,
-            a12 * b1 + a22 * b2 + a32 * b3,
-            a13 * b1 + a23 * b2 + a33 * b3,
-        )
-    )
-    return WheelLoads(total, terms_source=lambda: _terms_scalar(c, triples))
+    return [a10 * b1 + a20 * b2 + a30 * b3, a11 * b1 + a21 * b2 + a31 * b3,
+            a12 * b1 + a22 * b2 + a32 * b3, a13 * b1 + a23 * b2 + a33 * b3]
 
 
 def _terms_scalar(c: LoadConstants, triples: tuple[tuple[Any, Any, Any], ...]) -> FloatArray:

@@ -140,7 +140,7 @@ class LoadModel:
                 self.function = build_load_function(machine)
         self.backend = "casadi" if self.function is not None else "numpy"
         self._maps: dict[int, Any] = {}
-        self._load_triples: Any = None  # tipguard.loads.load_triples, imported on first use
+        self._load_triples: Any = None  # (load_triples, totals_from_triples), on first use
 
     def _mapped(self, n: int) -> Any:
         f = self._maps.get(n)
@@ -179,11 +179,12 @@ class LoadModel:
         point, through ``tipguard.loads.load_triples`` with ``math`` (the same formula and
         summation order as ``wheel_loads``' scalar path). None when any input is not
         finite: the caller then takes ``wheel_loads``, which raises its ValidationError."""
-        load_triples = getattr(self, "_load_triples", None)
-        if load_triples is None:
-            from tipguard.loads import load_triples
+        fns = getattr(self, "_load_triples", None)
+        if fns is None:
+            from tipguard.loads import load_triples, totals_from_triples
 
-            self._load_triples = load_triples
+            fns = self._load_triples = (load_triples, totals_from_triples)
+        load_triples, totals_from_triples = fns
         o_l = o if type(o) is list else o.tolist()
         x_l = xi if type(xi) is list else xi.tolist()
         xd_l = xi_dot if type(xi_dot) is list else xi_dot.tolist()
@@ -192,15 +193,7 @@ class LoadModel:
             return None
         c = self.machine.load_constants
         triples = load_triples(c, tuple(o_l), tuple(x_l), tuple(xd_l), tuple(w_l), math)
-        b1 = b2 = b3 = 0.0
-        for t1, t2, t3 in triples:
-            b1 += t1
-            b2 += t2
-            b3 += t3
-        (a10, a11, a12, a13), (a20, a21, a22, a23), (a30, a31, a32, a33) = c.load_map_rows
-        total = [a10 * b1 + a20 * b2 + a30 * b3, a11 * b1 + a21 * b2 + a31 * b3,
-                 a12 * b1 + a22 * b2 + a32 * b3, a13 * b1 + a23 * b2 + a33 * b3]
-        return total, triples
+        return totals_from_triples(c, triples), triples
 
     def _slow_loads(self, o: FloatArray, xi: FloatArray, xi_dot: FloatArray,
                     wrench: FloatArray) -> Any:
