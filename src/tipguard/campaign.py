@@ -154,6 +154,8 @@ class CampaignConfig:
             actuation lag, slopes) remove that hazard in a third of the variants at s = 1;
             s is raised until >= 90 % of the variants are hazardous (``DEFAULT_SEVERITY``,
             docs/CAMPAIGN.md).
+        redraw_static: condition the distribution on a machine that stands at rest
+            (``standing_variant``: a draw with a wheel lifted at t = 0 is redrawn).
     """
 
     scenarios: tuple[str, ...] = HAZARDOUS_SCENARIOS
@@ -166,6 +168,7 @@ class CampaignConfig:
     quick: bool = False
     first_variant: int = 0
     severity: float = DEFAULT_SEVERITY
+    redraw_static: bool = True
 
     def __post_init__(self) -> None:
         if not self.scenarios:
@@ -238,18 +241,19 @@ def intensify(scenario: Any, severity: float) -> Any:
     return dataclasses.replace(scenario, machine=machine, events=tuple(events))
 
 
-def build_variant_loop(scenario: Any, perturbation: Perturbation, controller: str | Path,
-                       *, estimator: bool = False, sized_margins: bool = False,
-                       faults: tuple[Fault, ...] = ()) -> tuple[PerturbedPlant, Any]:
-    """(perturbed plant, supervisor) of one variant.
+#: a variant must stand at rest: every wheel carries at least this after settling [N]
+STANDING_MIN_LOAD_N = 1.0
+#: redraws allowed before a variant that cannot stand is kept (and counted) anyway
+MAX_REDRAWS = 20
 
-    The supervisor is built from the scenario's declared machine (its own variant MJCF
-    when ``supervisor_knows_variant``, else the shipped model); the plant from the
-    perturbed machine (``actual_robot_xml``) and ``perturbed_plant_config``.
-    """
+
+def build_variant_plant(scenario: Any, perturbation: Perturbation, *,
+                        faults: tuple[Fault, ...] = ()) -> PerturbedPlant:
+    """The perturbed plant of one variant (``actual_robot_xml``,
+    ``perturbed_plant_config``), wrapped in its sensing/actuation side."""
     from tipguard.model import default_model_path, machine_from_model
     from tipguard.plant import Plant
-    from tipguard.runner import make_supervisor, variant_robot_xml
+    from tipguard.runner import variant_robot_xml
 
     with tempfile.TemporaryDirectory(prefix="tipguard-campaign-") as tmp:
         folder = Path(tmp)
@@ -263,8 +267,57 @@ def build_variant_loop(scenario: Any, perturbation: Perturbation, controller: st
         actual.write_text(actual_robot_xml(scenario, perturbation, z_c), encoding="utf-8")
         scene = write_scene(scenario, actual, folder, "actual")
         plant = Plant(perturbed_plant_config(scenario, perturbation, scene))
-        sup = make_supervisor(scenario, controller, declared if scenario.is_variant else None)
-    wrapped = PerturbedPlant(plant, perturbation, faults=faults)
+    return PerturbedPlant(plant, perturbation, faults=faults)
+
+
+def rest_min_load(plant: Any) -> float:
+    """Smallest ground-truth wheel load of ``plant`` at rest after ``reset`` [N] (the
+    initial posture and payload, settled with a zero command)."""
+    plant.reset()
+    return float(np.min(np.asarray(plant.ground_truth().wheel_loads, dtype=float)))
+
+
+def standing_variant(scenario: Any, perturbation: Perturbation, key: Sequence[int],
+                     ranges: PerturbationRanges) -> tuple[Perturbation, int, Any]:
+    """The declared distribution conditioned on a machine that stands at rest.
+
+    A perturbed machine that already has a wheel below ``STANDING_MIN_LOAD_N`` at t = 0,
+    before any command (steep extra slope + heavy payload), is no test of a supervisor
+    that only slows or holds the operator's motions: the draw is rejected and redrawn
+    from ``[*key, a]``, a = 1, 2, ... (at most ``MAX_REDRAWS``; after that the last draw
+    is kept and fails as it will). Returns (perturbation, redraws a, its plant).
+    """
+    plant = build_variant_plant(scenario, perturbation)
+    redraws = 0
+    while rest_min_load(plant) < STANDING_MIN_LOAD_N and redraws < MAX_REDRAWS:
+        redraws += 1
+        perturbation = draw_perturbation([*key, redraws], ranges)
+        plant.close()
+        plant = build_variant_plant(scenario, perturbation)
+    return perturbation, redraws, plant
+
+
+def build_variant_loop(scenario: Any, perturbation: Perturbation, controller: str | Path,
+                       *, estimator: bool = False, sized_margins: bool = False,
+                       faults: tuple[Fault, ...] = (), plant: Any = None
+                       ) -> tuple[PerturbedPlant, Any]:
+    """(perturbed plant, supervisor) of one variant (``plant``: one already built by
+    ``build_variant_plant`` for this perturbation).
+
+    The supervisor is built from the scenario's declared machine (its own variant MJCF
+    when ``supervisor_knows_variant``, else the shipped model); the plant from the
+    perturbed machine (``actual_robot_xml``) and ``perturbed_plant_config``.
+    """
+    from tipguard.runner import make_supervisor, variant_robot_xml
+
+    wrapped = plant if plant is not None else build_variant_plant(scenario, perturbation,
+                                                                  faults=faults)
+    with tempfile.TemporaryDirectory(prefix="tipguard-campaign-") as tmp:
+        declared = None
+        if scenario.is_variant:
+            declared = Path(tmp) / "robot_declared.xml"
+            declared.write_text(variant_robot_xml(scenario), encoding="utf-8")
+        sup = make_supervisor(scenario, controller, declared)
     if estimator:
         from tipguard.estimation import PayloadEstimator, RobustSupervisor
 
@@ -308,6 +361,8 @@ class CampaignJob:
     label: str = ""
     severity: float = 1.0
     preset_text: str = ""
+    redraw_key: tuple[int, ...] | None = None
+    ranges: PerturbationRanges | None = None
 
     def __call__(self) -> dict[str, Any]:
         return run_variant(self)
@@ -326,9 +381,14 @@ def run_variant(job: CampaignJob) -> dict[str, Any]:
         if job.preset_text:  # the snapshot taken when the campaign was planned
             controller = Path(tmp) / f"{Path(job.controller).stem}.toml"
             controller.write_text(job.preset_text, encoding="utf-8")
-        plant, sup = build_variant_loop(scenario, job.perturbation, controller,
+        perturbation, redraws, built = job.perturbation, 0, None
+        if job.redraw_key is not None:
+            perturbation, redraws, built = standing_variant(
+                scenario, job.perturbation, job.redraw_key,
+                job.ranges if job.ranges is not None else PerturbationRanges())
+        plant, sup = build_variant_loop(scenario, perturbation, controller,
                                         estimator=job.estimator,
-                                        sized_margins=job.sized_margins)
+                                        sized_margins=job.sized_margins, plant=built)
         tof_min = _preset_tof_min(controller)
     result = run_scenario(scenario, job.controller, progress=False, duration=job.duration,
                           plant_factory=lambda _s: plant, supervisor=sup)
@@ -349,7 +409,8 @@ def run_variant(job: CampaignJob) -> dict[str, Any]:
         "duration_s": float(s["duration_s"]),
         "p99_step_ms": float(s["p99_step_ms"]),
         "wall_s": time.perf_counter() - t0,
-        "perturbation": job.perturbation.to_dict(),
+        "perturbation": perturbation.to_dict(),
+        "redraws": redraws,
     }
     estimate = getattr(sup, "estimate", None)
     if estimate is not None and hasattr(estimate, "mass"):
@@ -391,7 +452,9 @@ def campaign_jobs(config: CampaignConfig, snapshot: Mapping[str, str] | None = N
             controller = label[: -len(ESTIMATOR_SUFFIX)] if est else label
             jobs.append(CampaignJob(v, scenario, p, controller, est,
                                     config.sized_margins and est, duration, label,
-                                    config.severity, snapshot.get(controller, "")))
+                                    config.severity, snapshot.get(controller, ""),
+                                    (config.seed, v) if config.redraw_static else None,
+                                    config.ranges))
     return jobs
 
 
@@ -422,6 +485,7 @@ def summarise_campaign(records: Sequence[Mapping[str, Any]], config: CampaignCon
     ref = by_label.get(REFERENCE, {})
     hazardous = {v for v in valid if ref[v].get("lifted") and not ref[v].get("error")}
     static = {v for v in hazardous if ref[v].get("lift_off_time_s") == 0.0}
+    redrawn = sorted(v for v in valid if int(ref[v].get("redraws", 0) or 0) > 0)
     share = len(hazardous) / n if n else float("nan")
     results: dict[str, Any] = {}
     for label in config.run_labels():
@@ -476,6 +540,8 @@ def summarise_campaign(records: Sequence[Mapping[str, Any]], config: CampaignCon
         "hazardous_share": share,
         "variants_requested": config.variants,
         "excluded_variants": excluded,
+        "redrawn_variants": len(redrawn),
+        "redraws_total": int(sum(int(ref[v].get("redraws", 0) or 0) for v in valid)),
         "results": results,
         "counts": share >= MIN_HAZARDOUS_SHARE,
         "config": {
@@ -483,6 +549,7 @@ def summarise_campaign(records: Sequence[Mapping[str, Any]], config: CampaignCon
             "seed": config.seed, "estimator": config.estimator,
             "sized_margins": config.sized_margins, "quick": config.quick,
             "first_variant": config.first_variant, "severity": config.severity,
+            "redraw_static": config.redraw_static,
         },
         "distribution": dataclasses.asdict(config.ranges),
         "distribution_text": config.ranges.describe(),
@@ -558,7 +625,8 @@ def format_table(summary: Mapping[str, Any]) -> str:
     lines = [
         f"variants {summary['variants']}, hazardous share "
         f"{summary['hazardous_share']:.3f} (>= {MIN_HAZARDOUS_SHARE} to count: "
-        f"{'yes' if summary.get('counts') else 'NO'})",
+        f"{'yes' if summary.get('counts') else 'NO'}); "
+        f"{summary.get('redrawn_variants', 0)} variants redrawn to stand at rest",
         f"{'controller':<22}{'lifted':>7}{'tipped':>7}{'errors':>7}{'ub95':>8}"
         f"{'compl.':>8}{'consumed':>10}{'min N':>9}",
     ]

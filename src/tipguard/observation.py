@@ -58,6 +58,11 @@ class Observation:
         payload_mass: The payload declared by the operator [kg].
         arm_effort: Measured arm joint torques/forces [N·m, N] (cylinder forces mapped
             to the joints), if the machine has the sensors; else empty.
+        strut_force: Measured suspension strut forces per corner FL, FR, RR, RL [N]
+            (spring + damper force along the chassis z axis, compression positive, e.g.
+            from suspension-cylinder pressures or load pins), if the machine has the
+            sensors; else empty. ``tipguard.load_feedback`` turns them into measured wheel
+            loads.
     """
 
     time: float
@@ -71,6 +76,7 @@ class Observation:
     arm_qdd: FloatArray
     payload_mass: float
     arm_effort: FloatArray = field(default_factory=lambda: np.zeros(0))
+    strut_force: FloatArray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def twist(self) -> FloatArray:
@@ -92,5 +98,6 @@ class Observation:
             self.rotation, self.angular_velocity, self.linear_velocity, self.accel_body,
             self.angular_acceleration, self.arm_q, self.arm_qd, self.arm_qdd,
             np.atleast_1d(self.payload_mass), np.atleast_1d(self.time), self.arm_effort,
+            self.strut_force,
         )
         return all(bool(np.all(np.isfinite(np.asarray(p, dtype=float)))) for p in parts)

@@ -20,6 +20,9 @@ Sensing / actuation side (:class:`PerturbedPlant`, a wrapper of ``tipguard.plant
 
 - attitude: (Φ̃, Θ̃) = (Φ + b_Φ + n_Φ, Θ + b_Θ + n_Θ), n ~ N(0, σ²) per sample, the
   observed rotation rebuilt with eq. 8, ^G R̃_BC = R_y(Θ̃) R_x(Φ̃) R_z(Ψ);
+- strut force sensors (``Observation.strut_force``, the input of
+  ``tipguard.load_feedback``): F̃_i = F_i + b_i + n_i, b_i drawn once, n_i ~ N(0, σ_F²)
+  per sample (a separate noise stream, so the attitude noise is unchanged);
 - actuation: a delay line of d control periods followed by a first-order lag of time
   constant τ [s], discretised exactly for a piecewise-constant input::
 
@@ -74,7 +77,7 @@ WHEELS: tuple[str, ...] = ("FL", "FR", "RR", "RL")
 #: observation fields a fault may target (arrays)
 OBSERVATION_FIELDS: tuple[str, ...] = (
     "rotation", "angular_velocity", "linear_velocity", "accel_body", "angular_acceleration",
-    "arm_q", "arm_qd", "arm_qdd", "payload_mass", "arm_effort", "time",
+    "arm_q", "arm_qd", "arm_qdd", "payload_mass", "arm_effort", "strut_force", "time",
 )
 #: the plant's largest payload, also the largest declaration it accepts [kg]
 MAX_DECLARED_KG = 1000.0
@@ -106,6 +109,9 @@ class PerturbationRanges:
         lag_max_s: τ ~ U(0, r) of the first-order actuation lag [s].
         slope_max_deg: α ~ U(0, r) [deg], direction β ~ U(0, 2π) [rad].
         friction_min, friction_max: μ ~ U(min, max) [-].
+        strut_bias_n: b_i ~ U(−r, r) per strut force sensor [N] (not in the issue's list:
+            the sensor of ``tipguard.load_feedback``).
+        strut_noise_n: σ of the white strut force noise, per sample [N] (fixed).
     """
 
     payload_mass_rel: float = 0.30
@@ -119,9 +125,12 @@ class PerturbationRanges:
     slope_max_deg: float = 15.0
     friction_min: float = 0.3
     friction_max: float = 1.0
+    strut_bias_n: float = 150.0
+    strut_noise_n: float = 100.0
 
     def __post_init__(self) -> None:
-        for name, hi, unit in (("payload_mass_rel", 0.9, "[-]"), ("payload_com", 1.0, "m"),
+        for name, hi, unit in (("strut_bias_n", 1e4, "N"), ("strut_noise_n", 1e4, "N"),
+                               ("payload_mass_rel", 0.9, "[-]"), ("payload_com", 1.0, "m"),
                                ("chassis_mass_rel", 0.9, "[-]"), ("com_height_rel", 0.9, "[-]"),
                                ("attitude_bias_deg", 20.0, "deg"),
                                ("attitude_noise_deg", 10.0, "deg"), ("lag_max_s", 1.0, "s"),
@@ -139,7 +148,7 @@ class PerturbationRanges:
     @classmethod
     def none(cls) -> PerturbationRanges:
         """A degenerate distribution: every draw is the nominal machine (μ = 1)."""
-        return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0, 1.0, 1.0)
+        return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0)
 
     def describe(self) -> str:
         """One line per component, for ``--help`` and reports."""
@@ -152,7 +161,9 @@ class PerturbationRanges:
             f"deg + {self.attitude_noise_deg:g} deg RMS noise; actuation delay "
             f"U{{0..{self.delay_periods_max}}} periods + first-order lag tau U(0, "
             f"{self.lag_max_s:g}) s; extra slope U(0, {self.slope_max_deg:g}) deg towards "
-            f"U(0, 360) deg; friction U({self.friction_min:g}, {self.friction_max:g})"
+            f"U(0, 360) deg; friction U({self.friction_min:g}, {self.friction_max:g}); "
+            f"strut force sensors bias U(-{self.strut_bias_n:g}, {self.strut_bias_n:g}) N + "
+            f"{self.strut_noise_n:g} N RMS noise"
         )
 
 
@@ -172,6 +183,8 @@ class Perturbation:
         slope: extra slope α [rad]; slope_direction: β [rad] (0 = falls towards +x).
         friction: μ [-], or None to keep the scenario's.
         seed: seed of the sensor noise.
+        strut_bias: bias of each strut force sensor FL, FR, RR, RL [N] (4,).
+        strut_noise: σ of the strut force noise per sample [N].
     """
 
     payload_mass_error: float = 0.0
@@ -187,6 +200,8 @@ class Perturbation:
     slope_direction: float = 0.0
     friction: float | None = None
     seed: int = 0
+    strut_bias: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    strut_noise: float = 0.0
 
     def __post_init__(self) -> None:
         _real("Perturbation.payload_mass_error", self.payload_mass_error, -0.99, 10.0,
@@ -213,6 +228,12 @@ class Perturbation:
             _real("Perturbation.friction", self.friction, 1e-3, 3.0, "0.001 to 3")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
             raise ValidationError("Perturbation.seed", self.seed, "an integer")
+        bias = np.asarray(self.strut_bias, dtype=float).reshape(-1)
+        if bias.shape != (4,) or not np.all(np.isfinite(bias)) or np.any(np.abs(bias) > 1e5):
+            raise ValidationError("Perturbation.strut_bias", self.strut_bias,
+                                  "4 finite values, |.| <= 1e5 N")
+        object.__setattr__(self, "strut_bias", tuple(float(b) for b in bias))
+        _real("Perturbation.strut_noise", self.strut_noise, 0.0, 1e5, "0 to 1e5 N")
 
     @property
     def is_nominal(self) -> bool:
@@ -235,6 +256,8 @@ class Perturbation:
             "slope_direction_deg": math.degrees(self.slope_direction),
             "friction": self.friction,
             "seed": self.seed,
+            "strut_bias_n": list(self.strut_bias),
+            "strut_noise_n": self.strut_noise,
         }
 
 
@@ -245,7 +268,7 @@ def draw_perturbation(seed: int | np.random.SeedSequence | list[int],
     rng = np.random.default_rng(seed)
     u = rng.uniform
     noise_seed = int(rng.integers(0, 2**31 - 1))
-    return Perturbation(
+    drawn = Perturbation(
         payload_mass_error=float(u(-r.payload_mass_rel, r.payload_mass_rel)),
         payload_com_error=tuple(float(x) for x in u(-r.payload_com, r.payload_com, 3)),
         chassis_mass_scale=float(u(1.0 - r.chassis_mass_rel, 1.0 + r.chassis_mass_rel)),
@@ -260,6 +283,10 @@ def draw_perturbation(seed: int | np.random.SeedSequence | list[int],
         friction=float(u(r.friction_min, r.friction_max)),
         seed=noise_seed,
     )
+    # drawn after the rest, so adding the strut sensor left every other draw unchanged
+    return dataclasses.replace(
+        drawn, strut_bias=tuple(float(x) for x in u(-r.strut_bias_n, r.strut_bias_n, 4)),
+        strut_noise=float(r.strut_noise_n))
 
 
 # --------------------------------------------------------------------------- geometry
@@ -499,6 +526,7 @@ class PerturbedPlant:
                                          perturbation.lag_time_constant, self.control_dt,
                                          Command.stop(plant.n_arm))
         self._rng = np.random.default_rng(perturbation.seed)
+        self._strut_rng = np.random.default_rng([perturbation.seed, 1])
         self._cache: tuple[float, Observation] | None = None
         self._frozen: Observation | None = None
         self._stale: Observation | None = None
@@ -512,6 +540,8 @@ class PerturbedPlant:
     def reset(self, seed: int | None = None) -> Observation:
         self.plant.reset(seed)
         self._rng = np.random.default_rng(self.perturbation.seed if seed is None else seed)
+        self._strut_rng = np.random.default_rng(
+            [self.perturbation.seed if seed is None else seed, 1])
         self.actuation.reset()
         self._cache = self._frozen = self._stale = None
         cfg = self.plant.config
@@ -551,6 +581,12 @@ class PerturbedPlant:
     # ------------------------------------------------------------------ internals
     def _sense(self, obs: Observation) -> Observation:
         p = self.perturbation
+        strut = np.asarray(obs.strut_force, dtype=float)
+        if strut.size == 4 and (p.strut_noise > 0.0 or any(p.strut_bias)):
+            noise = (self._strut_rng.normal(0.0, p.strut_noise, 4) if p.strut_noise > 0
+                     else np.zeros(4))
+            obs = dataclasses.replace(obs, strut_force=strut + np.asarray(p.strut_bias)
+                                      + noise)
         if p.roll_bias == 0.0 and p.pitch_bias == 0.0 and p.attitude_noise == 0.0:
             return obs
         noise = self._rng.normal(0.0, p.attitude_noise, 2) if p.attitude_noise > 0 else \

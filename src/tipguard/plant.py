@@ -138,6 +138,7 @@ class PlantConfig:
         accel_noise: Accelerometer (accel_body) noise standard deviation [m/s²].
         attitude_noise: Attitude noise standard deviation (small rotation) [rad].
         joint_noise: Arm joint position noise standard deviation [rad or m].
+        strut_noise: Suspension strut force sensor noise standard deviation [N].
         max_speed: Any chassis speed above this is treated as divergence [m/s].
         measurement: ``"period_mean"`` (default): the observation's accelerations and the
             ground truth's loads and mount wrench are means over the last control period
@@ -170,6 +171,7 @@ class PlantConfig:
     accel_noise: float = 0.0
     attitude_noise: float = 0.0
     joint_noise: float = 0.0
+    strut_noise: float = 0.0
     max_speed: float = 50.0
     measurement: str = "period_mean"
 
@@ -211,6 +213,7 @@ class PlantConfig:
         _real("position_gain", self.position_gain, 0.0, 0.5 / dt, f"0 to {0.5 / dt} 1/s")
         for name in ("gyro_noise", "accel_noise", "attitude_noise", "joint_noise"):
             _real(name, getattr(self, name), 0.0, 10.0, "0 to 10 (standard deviation)")
+        _real("strut_noise", self.strut_noise, 0.0, 1e4, "0 to 1e4 N (standard deviation)")
         _real("max_speed", self.max_speed, 1.0, 1e3, "1 to 1000 m/s")
         if self.measurement not in ("period_mean", "instant"):
             raise ValidationError("PlantConfig.measurement", self.measurement,
@@ -383,6 +386,7 @@ class Plant:
         self.wheel_command: WheelCommand | None = None
         self._loads_mean = np.zeros(4)
         self._wrench_mean = np.zeros(6)
+        self._strut_mean: FloatArray | None = None
         self._accel_mean: FloatArray | None = None
         self._diverged: str | None = None
 
@@ -416,6 +420,7 @@ class Plant:
         self._drive_qadr = np.array([joint(f"drive_{w}")[0] for w in WHEELS])
         self._drive_vadr = np.array([joint(f"drive_{w}")[1] for w in WHEELS])
         self._susp_qadr = np.array([joint(f"susp_{w}")[0] for w in WHEELS])
+        self._susp_vadr = np.array([joint(f"susp_{w}")[1] for w in WHEELS])
 
         def act(name: str) -> int:
             return mujoco.mj_name2id(m, obj.mjOBJ_ACTUATOR, name)
@@ -523,6 +528,7 @@ class Plant:
             self._advance(stop)
         d.time = 0.0
         self._accel_mean = None
+        self._strut_mean = None
         self._refs.tool_force_until = math.inf
         mujoco.mj_forward(m, d)
         self._check_warnings()
@@ -619,6 +625,8 @@ class Plant:
         vel_start = self._body_velocities()
         load_sum = np.zeros(4)
         wrench_sum = np.zeros(6)
+        strut_sum = np.zeros(4)
+        susp = self._susp_vadr
         touch = self._touch_adr
         ctrl_end = d.ctrl.copy()
         ctrl_step = (ctrl_end - ctrl_start) / self.n_substeps
@@ -637,6 +645,8 @@ class Plant:
             d.qacc[:] = (qvel - qvel_before) / h
             mujoco.mj_rnePostConstraint(m, d)
             wrench_sum += self._mount_wrench()
+            strut_sum -= d.qfrc_passive[susp]
+        self._strut_mean = strut_sum / self.n_substeps
         self._loads_mean = np.maximum(load_sum / self.n_substeps, 0.0)
         self._wrench_mean = wrench_sum / self.n_substeps
         mujoco.mj_forward(m, d)  # kinematics, qacc and contact forces at the new state
@@ -766,6 +776,12 @@ class Plant:
             acc = acc + self._rng.normal(0.0, cfg.accel_noise, 3)
         if cfg.joint_noise > 0:
             arm_q = arm_q + self._rng.normal(0.0, cfg.joint_noise, self.n_arm)
+        if self._strut_mean is None or cfg.measurement == "instant":
+            strut = -d.qfrc_passive[self._susp_vadr]
+        else:
+            strut = self._strut_mean.copy()
+        if cfg.strut_noise > 0:
+            strut = strut + self._rng.normal(0.0, cfg.strut_noise, 4)
         return Observation(
             time=float(d.time),
             rotation=rot,
@@ -778,6 +794,7 @@ class Plant:
             arm_qdd=arm_qdd,
             payload_mass=float(self._payload_declared),
             arm_effort=d.qfrc_actuator[self._arm_vadr].copy(),
+            strut_force=strut,
         )
 
     def ground_truth(self) -> GroundTruth:

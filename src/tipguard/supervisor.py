@@ -76,6 +76,7 @@ class PlausibilityLimits:
         arm_qd_factor: max |q̇| as a multiple of the arm's qd_max [-].
         arm_qdd: max |q̈| component [rad/s², m/s²].
         payload_mass: max declared payload [kg] (and >= 0).
+        strut_force: max |strut force| [N].
     """
 
     rotation_tol: float = 1e-3
@@ -88,6 +89,7 @@ class PlausibilityLimits:
     arm_qd_factor: float = 5.0
     arm_qdd: float = 100.0
     payload_mass: float = 20000.0
+    strut_force: float = 1e6
 
     def check(self, obs: Observation, arm: Any) -> str | None:
         """None when plausible, else the reason."""
@@ -116,6 +118,10 @@ class PlausibilityLimits:
         m = float(obs.payload_mass)
         if not 0.0 <= m <= self.payload_mass:
             return f"implausible observation: payload_mass = {m:g} kg"
+        strut = np.asarray(obs.strut_force, dtype=float)
+        if strut.size and float(np.max(np.abs(strut))) > self.strut_force:
+            return (f"implausible observation: |strut_force| = "
+                    f"{float(np.max(np.abs(strut))):.3g} N > {self.strut_force:g} N")
         return None
 
 
@@ -169,13 +175,19 @@ class Supervisor:
             estimate) and TOF_opt,i shifted by the same amount; the controlled stop keeps
             the preset TOF_min.
         correct_attitude: see ``estimator``.
+        load_feedback: measured-load feedback (``tipguard.load_feedback``): ``True`` (or
+            ``None`` with the preset key ``load_feedback = true``) for the default
+            ``LoadFeedbackConfig``, a ``LoadFeedbackConfig``, a ``LoadFeedback``, or
+            ``False``. Each cycle the controller's TOF_min,i and TOF_opt,i are shifted by
+            −c_i (eq. L3), i.e. it keeps TOF_i + c_i ≥ TOF_min,i, and the decision's
+            predicted loads include c_i.
         plausibility: ``PlausibilityLimits`` (default ranges); a finite observation value
             outside them is a fault (a sensor failure), not a state to act on.
     """
 
     def __init__(self, machine: Any, arm: Any, controller_or_preset: Any = "tof_mpc", *,
                  control_dt: float = 0.01, estimator: Any = None, uncertainty: Any = None,
-                 correct_attitude: bool = False,
+                 correct_attitude: bool = False, load_feedback: Any = None,
                  plausibility: PlausibilityLimits | None = None) -> None:
         if isinstance(controller_or_preset, Controller):
             self.controller = controller_or_preset
@@ -197,6 +209,7 @@ class Supervisor:
             getattr(self.config, "payload_estimator", False))
         self.estimator = _preset_estimator(self.arm) if self._own_estimator else estimator
         self.uncertainty = uncertainty
+        self.load_feedback = self._build_load_feedback(load_feedback)
         self.correct_attitude = bool(correct_attitude)
         self.plausibility = plausibility if plausibility is not None else PlausibilityLimits()
         self.latch = FaultLatch()
@@ -209,6 +222,26 @@ class Supervisor:
         self._reset_state()
 
     # ---------------------------------------------------------------- construction
+    def _build_load_feedback(self, spec: Any) -> Any:
+        from tipguard.load_feedback import LoadFeedback, LoadFeedbackConfig
+
+        if spec is None:
+            spec = bool(getattr(self.config, "load_feedback", False))
+        if spec is False:
+            return None
+        if spec is True:
+            spec = LoadFeedbackConfig(
+                time_constant=float(getattr(self.config, "load_feedback_tau", 0.15)),
+                positive_gain=float(getattr(self.config, "load_feedback_gain", 1.0)),
+                lead_time=float(getattr(self.config, "load_feedback_lead", 0.0)))
+        if isinstance(spec, LoadFeedbackConfig):
+            return LoadFeedback(self.machine, self.arm, self.context.loads, spec,
+                                self.control_dt)
+        if isinstance(spec, LoadFeedback):
+            return spec
+        raise ValidationError("load_feedback", spec,
+                              "None, a bool, a LoadFeedbackConfig or a LoadFeedback")
+
     @classmethod
     def from_preset(cls, name_or_path: str | Path = "tof_mpc", machine: Any = None,
                     arm: Any = None, *, control_dt: float = 0.01) -> Supervisor:
@@ -233,6 +266,7 @@ class Supervisor:
         self._last_time: float | None = None
         self._clock: float | None = None
         self._payload: float | None = None
+        self._offset: FloatArray | None = None
 
     def reset(self) -> None:
         """Clear the fault latch and restart from the measured state next cycle."""
@@ -240,6 +274,8 @@ class Supervisor:
         self.controller.reset()
         if self._own_estimator:
             self.estimator.reset()
+        if self.load_feedback is not None:
+            self.load_feedback.reset()
         self._reset_state()
 
     @property
@@ -264,14 +300,18 @@ class Supervisor:
             if type(a) is not np.ndarray or a.dtype != np.float64 or a.shape != shape:
                 return False
         effort, m, t = obs.arm_effort, obs.payload_mass, obs.time
+        strut = obs.strut_force
         if (type(effort) is not np.ndarray or effort.dtype != np.float64
+                or type(strut) is not np.ndarray or strut.dtype != np.float64
+                or strut.shape not in ((0,), (4,))
                 or type(m) not in (float, int, np.float64)
                 or type(t) not in (float, int, np.float64)):
             return False
         flat = arrays[0].ravel().tolist()
         for a in arrays[1:]:
             flat += a.tolist()
-        if not math.isfinite(sum(flat) + float(effort.sum()) + m + t):
+        strut_l = strut.tolist()
+        if not math.isfinite(sum(flat) + float(effort.sum()) + sum(strut_l) + m + t):
             return False  # non-finite (or a sum that overflows): the full path decides
         lim = self.plausibility
         (r11, r12, r13, r21, r22, r23, r31, r32, r33) = flat[:9]
@@ -298,6 +338,8 @@ class Supervisor:
                     or abs(qdd[j]) > vec_limits[4]):
                 return False
         if not 0.0 <= m <= lim.payload_mass:
+            return False
+        if strut_l and max(abs(x) for x in strut_l) > lim.strut_force:
             return False
         t = float(t)
         if self._last_time is not None:
@@ -343,7 +385,8 @@ class Supervisor:
                                                            obs.accel_body,
                                                            obs.angular_acceleration))
                          and all(np.size(v) == nq for v in (obs.arm_q, obs.arm_qd,
-                                                            obs.arm_qdd)))
+                                                            obs.arm_qdd))
+                         and np.size(obs.strut_force) in (0, 4))
             finite = obs.is_finite()
         except (TypeError, ValueError):
             return "observation malformed"
@@ -401,6 +444,12 @@ class Supervisor:
             self._previous = self.controller.clip_command(obs.twist, obs.arm_qd)
         orientation = angles_from_rotation(obs.rotation)
         orientation_list = orientation.tolist()  # taken before the controller runs
+        if self.load_feedback is not None:
+            try:
+                self._apply_load_feedback(obs, orientation_list)
+            except Exception as exc:  # never raise in the loop
+                self.latch.trip(f"load feedback failed: {type(exc).__name__}: {exc}")
+                return self._stop(None, nominal)
         cycle = Cycle(obs, nominal, self._previous, orientation)
         t0 = time.perf_counter()
         try:
@@ -428,6 +477,8 @@ class Supervisor:
             return self._stop(obs, nominal, solve_ms, out.info)
         self._previous = cmd
         margins = np.asarray(predicted[0], dtype=float) - self.tof_min
+        if self._offset is not None:
+            margins = margins + self._offset
         if out.limited:
             level: Level = "limit"
         elif float(margins.min()) < self.config.warn_margin:
@@ -461,6 +512,18 @@ class Supervisor:
             self.controller.tof_min = tof_min
             self.controller.tof_opt = self.tof_opt0 + (tof_min - self.tof_min0)
         return obs
+
+    def _apply_load_feedback(self, obs: Observation, orientation: list[float]) -> None:
+        """Shift the controller's margins by the measured-load correction c (eq. L3):
+        TOF_min,i − c_i and TOF_opt,i − c_i (on top of any sized margins)."""
+        res = self.load_feedback.update(obs, orientation)
+        if res is None:
+            return
+        c = res.correction
+        base_opt = self.tof_opt0 + (self.tof_min - self.tof_min0)
+        self.controller.tof_min = self.tof_min - c
+        self.controller.tof_opt = base_opt - c
+        self._offset = c
 
     def _motion(self, obs: Observation, command: Command,
                 previous: Command) -> tuple[list[float], list[float], list[float]]:
@@ -536,6 +599,9 @@ class Supervisor:
         else:
             tof = np.asarray(predicted[0], dtype=float).reshape(4)
             terms = np.asarray(predicted[1], dtype=float).reshape(4, -1)
+        if self._offset is not None:
+            tof = tof + self._offset
+            info["load_correction"] = self._offset.tolist()
         margins = tof - self.tof_min
         m_list = margins.tolist()
         if _all_finite(margins):

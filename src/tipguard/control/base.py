@@ -412,6 +412,16 @@ class ControllerConfig:
             feeds the controller its converged payload estimate instead of the declared
             mass (``Supervisor(..., estimator=)``); a tool pull that loads the arm joints
             shows up as payload. Needs a pinocchio ``ArmModel`` arm.
+        load_feedback: the supervisor built from this preset corrects the predicted
+            loads by the measured ones (``tipguard.load_feedback``, eqs. L1-L3: the
+            filtered residual of the strut-force loads against the model at the measured
+            state); inactive when the observation carries no strut forces.
+        load_feedback_tau: τ of the residual filter (eq. L2) [s], 0.01 to 10.
+        load_feedback_gain: γ of eq. L3, the share of an under-prediction (a wheel
+            carrying more than the model says) that is credited [-], 0 to 1.
+        load_feedback_lead: T_L of eq. L4 [s], 0 to 2: a falling residual is
+            extrapolated this far ahead (compensates the filter lag and anticipates a
+            load loss the model cannot explain, e.g. a wheel climbing a kerb).
     """
 
     tof_min: tuple[float, ...] = (1500.0, 1500.0, 1500.0, 1500.0)
@@ -422,6 +432,10 @@ class ControllerConfig:
     stop_decel: tuple[float, ...] = (0.5, 0.3, 0.4)
     stale_periods: int = 5
     payload_estimator: bool = False
+    load_feedback: bool = False
+    load_feedback_tau: float = 0.15
+    load_feedback_gain: float = 1.0
+    load_feedback_lead: float = 0.0
 
     name: ClassVar[str] = "base"
 
@@ -441,8 +455,12 @@ class ControllerConfig:
         if not isinstance(self.stale_periods, int) or isinstance(self.stale_periods, bool):
             raise ValidationError("stale_periods", self.stale_periods, "an integer 1..1000")
         check_range("stale_periods", self.stale_periods, 1, 1000)
-        if not isinstance(self.payload_estimator, bool):
-            raise ValidationError("payload_estimator", self.payload_estimator, "true or false")
+        for key in ("payload_estimator", "load_feedback"):
+            if not isinstance(getattr(self, key), bool):
+                raise ValidationError(key, getattr(self, key), "true or false")
+        check_range("load_feedback_tau", self.load_feedback_tau, 0.01, 10.0, unit="s")
+        check_range("load_feedback_gain", self.load_feedback_gain, 0.0, 1.0)
+        check_range("load_feedback_lead", self.load_feedback_lead, 0.0, 2.0, unit="s")
 
 
 # --------------------------------------------------------------------------- context
