@@ -264,3 +264,39 @@ def test_merge_chunks_from_the_command_line(tmp_path) -> None:
     assert data["results"]["tof_mpc"]["lifted"] == 1
     assert data["results"]["tof_mpc"]["failure_rate_ub95"] == pytest.approx(
         clopper_pearson_upper(1, 4))
+
+
+# --------------------------------------------------------------------------- standing at rest
+def test_variants_that_cannot_stand_are_redrawn() -> None:
+    """Variant 22 (downhill_brake) of seed 0 is drawn with a wheel off the ground at
+    rest (measured: 0 N at t = 0); the conditioned draw stands, and is reproducible."""
+    from tipguard.campaign import (
+        STANDING_MIN_LOAD_N,
+        build_variant_plant,
+        intensify,
+        rest_min_load,
+        standing_variant,
+    )
+    from tipguard.scenario import load_scenario
+
+    cfg = CampaignConfig()
+    name, drawn = cfg.variant(22)
+    scenario = intensify(load_scenario(name), cfg.severity)
+    assert rest_min_load(build_variant_plant(scenario, drawn)) < STANDING_MIN_LOAD_N
+    p, redraws, plant = standing_variant(scenario, drawn, (cfg.seed, 22), cfg.ranges)
+    assert redraws >= 1 and p != drawn
+    assert rest_min_load(plant) >= STANDING_MIN_LOAD_N
+    again, n_again, _ = standing_variant(scenario, drawn, (cfg.seed, 22), cfg.ranges)
+    assert (again, n_again) == (p, redraws)
+    # a draw that stands is kept as it is
+    name, ok = cfg.variant(21)
+    kept, n_kept, _ = standing_variant(intensify(load_scenario(name), cfg.severity), ok,
+                                       (cfg.seed, 21), cfg.ranges)
+    assert (kept, n_kept) == (ok, 0)
+
+
+def test_jobs_carry_the_redraw_key_unless_static_draws_are_kept() -> None:
+    jobs = campaign_jobs(CampaignConfig(variants=2, first_variant=3))
+    assert [j.redraw_key for j in jobs] == [(0, 3), (0, 3), (0, 4), (0, 4)]
+    kept = campaign_jobs(CampaignConfig(variants=1, redraw_static=False))
+    assert all(j.redraw_key is None for j in kept)

@@ -139,13 +139,41 @@ def test_payload_spike_is_rejected_as_implausible(rest_observation, controller: 
 
 
 # --------------------------------------------------------------------------- solver
-def test_qp_failure_latches_the_stop_for_tof_mpc(tmp_path) -> None:
-    """A single injected QP failure at the 4th solve (1 s solver time-out otherwise, so a
-    loaded test machine cannot time out first)."""
+def _slow_solver_preset(tmp_path, **overrides):
+    """tof_mpc with a 1 s solver time-out (a loaded test machine cannot time out first)."""
     from tipguard.engine import write_preset_with_overrides
 
-    preset = write_preset_with_overrides(
-        "tof_mpc", {"time_limit_ms": 1000.0, "cold_time_limit_ms": 1000.0}, tmp_path)
+    return write_preset_with_overrides(
+        "tof_mpc", {"time_limit_ms": 1000.0, "cold_time_limit_ms": 1000.0, **overrides},
+        tmp_path)
+
+
+def test_single_qp_failure_is_bridged_by_the_last_plan(tmp_path) -> None:
+    """One injected QP failure at the 4th solve: the last plan, shifted and re-checked on
+    the current state, stands in for that cycle (level "limit", no fault); the loop goes
+    on solving."""
+    result, counter = _run((), 0.6, controller=str(_slow_solver_preset(tmp_path)),
+                           scenario="turn_at_speed", solver_fail=(3, 1))
+    assert counter["failed"] == 1 and counter["calls"] == 60
+    levels = result.log["level"]
+    assert levels[3] == "limit"
+    assert not np.any(levels == "fault") and not result.summary["first_fault"]
+    assert np.all(np.isfinite(result.log["command_twist"]))
+
+
+def test_persistent_qp_failure_latches_the_stop_after_the_fallback_cycles(tmp_path) -> None:
+    """Failures from the 4th solve on: 3 cycles on the last plan (``fallback_cycles``),
+    then the controlled stop latches with the QP's reason."""
+    result, counter = _run((), 0.6, controller=str(_slow_solver_preset(tmp_path)),
+                           scenario="turn_at_speed", solver_fail=(3, None))
+    assert np.all(result.log["level"][3:6] == "limit")
+    _assert_latched_stop_from(result, 6, "QP not solved: injected failure")
+    assert counter["failed"] == 4  # no solve is attempted while the stop is latched
+
+
+def test_without_fallback_a_single_qp_failure_latches_the_stop(tmp_path) -> None:
+    """``fallback_cycles = 0``: the strict reading, the first failed solve latches."""
+    preset = _slow_solver_preset(tmp_path, fallback_cycles=0)
     result, counter = _run((), 0.6, controller=str(preset), scenario="turn_at_speed",
                            solver_fail=(3, 1))
     assert counter["failed"] == 1

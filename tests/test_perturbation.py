@@ -47,6 +47,8 @@ def test_draws_stay_inside_the_declared_distribution(seed: int, variant: int) ->
     assert 0.0 <= p.slope <= math.radians(RANGES.slope_max_deg)
     assert 0.0 <= p.slope_direction < 2 * math.pi
     assert RANGES.friction_min <= p.friction <= RANGES.friction_max
+    assert max(abs(b) for b in p.strut_bias) <= RANGES.strut_bias_n
+    assert p.strut_noise == RANGES.strut_noise_n
     assert draw_perturbation([seed, variant], RANGES) == p  # deterministic
 
 
@@ -253,6 +255,33 @@ def test_sensor_noise_is_deterministic_per_seed() -> None:
         plant.close()
     np.testing.assert_array_equal(runs[0], runs[1])
     assert np.std(np.diff(runs[0][:, 0])) > 0.1 * math.radians(0.5)
+
+
+def test_strut_sensors_get_their_bias_and_noise() -> None:
+    """F̃ = F + b + n: the bias per strut exactly, the noise white with the declared σ,
+    on a separate stream (the attitude noise is the same with and without it)."""
+    from tipguard.plant import Plant, PlantConfig
+
+    bias = (120.0, -80.0, 0.0, 40.0)
+    noisy = Perturbation(attitude_noise=math.radians(0.5), strut_bias=bias, strut_noise=100.0,
+                         seed=3)
+    quiet = Perturbation(attitude_noise=math.radians(0.5), seed=3)
+    err, rot = [], []
+    for p in (noisy, quiet):
+        plant = PerturbedPlant(Plant(PlantConfig(settle_time=0.5)), p)
+        plant.reset()
+        rows, rots = [], []
+        for _ in range(400):
+            obs = plant.step(Command.stop(4))
+            rows.append(obs.strut_force - plant.plant.observation().strut_force)
+            rots.append(obs.rotation)
+        err.append(np.array(rows))
+        rot.append(np.array(rots))
+        plant.close()
+    np.testing.assert_allclose(err[0].mean(axis=0), bias, atol=5 * 100.0 / math.sqrt(400))
+    assert err[0].std(axis=0) == pytest.approx(np.full(4, 100.0), rel=0.15)
+    np.testing.assert_array_equal(err[1], 0.0)
+    np.testing.assert_array_equal(rot[0], rot[1])
 
 
 def test_fault_validation() -> None:

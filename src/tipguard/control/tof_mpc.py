@@ -149,6 +149,14 @@ class TofMpcConfig(ControllerConfig):
             acceleration boxes) by an accepted solution, beyond OSQP's relative tolerance
             eps_rel ‖Ax‖∞ [m/s, rad/s, m/s², rad/s²]; the load and joint rows are soft
             (slacks). The command is clipped to the boxes in any case.
+        fallback_cycles: consecutive cycles the last plan may stand in for an unsolved
+            QP (time-out, solver failure, a solution failing the constraint check) before
+            the fault stop latches [-], 0..100 (0: latch on the first failure). The
+            stand-in is the last solution shifted by one control period, re-evaluated on
+            the current state (nonlinear loads); it is used only while every predicted
+            load of it stays ≥ ``fallback_load_fraction`` × TOF_min,i, else the stop
+            latches at once. Reported as level "limit" with ``info["fallback"]``.
+        fallback_load_fraction: see ``fallback_cycles`` [-], 0..1.
     """
 
     horizon_nodes: int = 10
@@ -176,6 +184,8 @@ class TofMpcConfig(ControllerConfig):
     arm_linearisation_nodes: int = 3
     sqp_iterations: int = 1
     constraint_tol: float = 0.05
+    fallback_cycles: int = 3
+    fallback_load_fraction: float = 0.5
 
     name: ClassVar[str] = "tof_mpc"
 
@@ -187,6 +197,7 @@ class TofMpcConfig(ControllerConfig):
             object.__setattr__(self, key, _as_tuple(key, getattr(self, key), n))
             check_range(key, getattr(self, key), 0.0, 1e8)
         for key, lo, hi in (("horizon_nodes", 1, 60), ("max_iter", 10, 100000),
+                            ("fallback_cycles", 0, 100),
                             ("arm_linearisation_nodes", 1, 60), ("sqp_iterations", 1, 10)):
             v = getattr(self, key)
             if not isinstance(v, int) or isinstance(v, bool):
@@ -212,6 +223,7 @@ class TofMpcConfig(ControllerConfig):
         check_range("eps_abs", self.eps_abs, 0.0, 1.0, lo_open=True)
         check_range("eps_rel", self.eps_rel, 0.0, 1.0)
         check_range("constraint_tol", self.constraint_tol, 0.0, 100.0, lo_open=True)
+        check_range("fallback_load_fraction", self.fallback_load_fraction, 0.0, 1.0)
         for key in ("selective", "first_interval_control", "polish", "accept_inaccurate",
                     "relax_to_reference"):
             if not isinstance(getattr(self, key), bool):
@@ -476,6 +488,7 @@ class TofMpc(Controller):
         self._u_prev: np.ndarray | None = None
         self._x_prev: np.ndarray | None = None
         self._y_prev: np.ndarray | None = None
+        self._failures = 0
 
     # ----------------------------------------------------------------- prediction
     def rollout(self, xi0: np.ndarray, q0: np.ndarray, qd0: np.ndarray, psi0: float,
@@ -545,7 +558,7 @@ class TofMpc(Controller):
     # ----------------------------------------------------------------- the cycle
     def compute(self, cycle: Cycle) -> ControlOutput:
         cfg = self.cfg
-        n, nu, nq = self.n, self.nu, self.nq
+        n, nu = self.n, self.nu
         obs = cycle.obs
         xi0 = np.clip(cycle.previous.twist, -self.v_max, self.v_max)
         qd0 = np.clip(cycle.previous.arm_qd, -self.qd_max, self.qd_max)
@@ -587,9 +600,8 @@ class TofMpc(Controller):
             info.update(status=result.status, iterations=result.iterations,
                         qp_time_ms=result.solve_time_ms)
             if not result.ok or result.x is None:
-                self.reset()
-                return ControlOutput(Command.stop(nq), fault=f"QP not solved: {result.status}",
-                                     info=info)
+                return self._fallback(f"QP not solved: {result.status}", ev, u_ref, xi0,
+                                      qd0, info)
             # hard constraints only (velocity and acceleration boxes: what the command is
             # made of); load and joint-limit rows are soft by construction (slacks)
             # (OSQP's own criterion: ‖Ax − z‖∞ ≤ eps_abs + eps_rel ‖Ax‖∞ over all rows;
@@ -601,10 +613,8 @@ class TofMpc(Controller):
             resid = np.concatenate([np.maximum(lower[hard] - ax - scale, 0.0),
                                     np.maximum(ax - upper[hard] - scale, 0.0)])
             if not np.all(np.isfinite(result.x)) or float(resid.max()) > cfg.constraint_tol:
-                self.reset()
-                return ControlOutput(Command.stop(nq),
-                                     fault=f"QP solution violates constraints by "
-                                           f"{float(resid.max()):.3g}", info=info)
+                return self._fallback(f"QP solution violates constraints by "
+                                      f"{float(resid.max()):.3g}", ev, u_ref, xi0, qd0, info)
             x_v = result.x
             x = x_v.copy()
             v_blocks = x_v[: n * nu].reshape(n, nu)
@@ -616,6 +626,7 @@ class TofMpc(Controller):
         self._u_prev = u
         self._x_prev = x_v
         self._y_prev = result.y
+        self._failures = 0
         # command: the rate-limited nominal one control period ahead plus the plan's
         # correction of the first interval's acceleration (exactly the nominal when the
         # plan is the nominal plan), within the drive limits and the velocity boxes
@@ -641,6 +652,29 @@ class TofMpc(Controller):
                     plan_loads=loads_plan, nominal_plan_loads=nominal_loads)
         return ControlOutput(command, limited=limited, plan_min_loads=loads_plan.min(axis=1),
                              info=info)
+
+    def _fallback(self, reason: str, ev: LoadEvaluation, u_ref: np.ndarray, xi0: np.ndarray,
+                  qd0: np.ndarray, info: dict[str, Any]) -> ControlOutput:
+        """An unsolved QP: the last plan shifted by one period (``u_ref``, whose loads
+        ``ev`` were just evaluated on the current state) stands in for up to
+        ``fallback_cycles`` cycles while its loads stay ≥ ``fallback_load_fraction`` ×
+        TOF_min; otherwise the fault (the supervisor latches the controlled stop)."""
+        cfg = self.cfg
+        self._failures += 1
+        tof = np.asarray(ev.tof, dtype=float)
+        floor = cfg.fallback_load_fraction * np.asarray(self.tof_min, dtype=float)
+        usable = (self._u_prev is not None and self._failures <= cfg.fallback_cycles
+                  and bool(np.all(np.isfinite(tof))) and bool(np.all(tof >= floor[None, :])))
+        if not usable:
+            self.reset()
+            return ControlOutput(Command.stop(self.nq), fault=reason, info=info)
+        dt_cmd = min(self.context.control_dt, float(self.dts[0]))
+        v_cmd = np.concatenate([xi0, qd0]) + dt_cmd * u_ref[0]
+        v_cmd = np.clip(v_cmd, self._box_lo, self._box_hi)
+        self._u_prev = u_ref  # the next cycle shifts it again (the solver stays warm)
+        info.update(fallback=reason, fallback_cycle=self._failures)
+        return ControlOutput(self.clip_command(v_cmd[:3], v_cmd[3:]), limited=True,
+                             plan_min_loads=tof.min(axis=1), info=info)
 
     def _nominal_first(self, xi0: np.ndarray, nominal: Command,
                        qd0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,247 @@
+"""Measured-load feedback (``tipguard.load_feedback``, eqs. L1-L4).
+
+The strut-force loads are checked against MuJoCo's contact forces (two independent
+measurements of the same quantity), the correction against unmodelled loads the plant
+really applies (a tool pull, a wrong payload declaration), the filter against its closed
+form, and the supervisor integration against its stated fault behaviour.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tipguard.control.base import LoadModel, angles_from_rotation
+from tipguard.control.testing import make_observation
+from tipguard.errors import ConfigError, ValidationError
+from tipguard.load_feedback import LoadFeedback, LoadFeedbackConfig
+from tipguard.observation import Command
+from tipguard.plant import Plant, PlantConfig
+from tipguard.supervisor import Supervisor
+
+SIDE_REACH = (-1.57, 0.5, -0.6, 0.4)  # slewed to the right, telescope half out
+UNSPRUNG = 60.0 * 9.8066  # m_w g of the reference machine (Machine.g) [N]
+
+
+@pytest.fixture(scope="module")
+def models():
+    from tipguard.arm import ArmModel
+    from tipguard.model import machine_from_model
+
+    return machine_from_model(), ArmModel.from_model()
+
+
+def _feedback(models, payload: float, **cfg) -> LoadFeedback:
+    machine, arm = models
+    arm.set_payload(payload)
+    return LoadFeedback(machine, arm, LoadModel(machine), LoadFeedbackConfig(**cfg))
+
+
+def _update(fb: LoadFeedback, obs):
+    return fb.update(obs, angles_from_rotation(obs.rotation).tolist())
+
+
+# --------------------------------------------------------------------------- L1 vs MuJoCo
+def test_strut_loads_match_the_contact_forces_at_rest_and_driving(models):
+    """N_meas (L1, from the strut forces) against the normal contact forces."""
+    fb = _feedback(models, 300.0)
+    with Plant(PlantConfig(payload_mass=300.0, arm_q0=SIDE_REACH)) as plant:
+        obs = plant.reset()
+        rest = fb.measured_loads(obs) - plant.ground_truth().wheel_loads
+        assert np.max(np.abs(rest)) < 5.0, rest
+        errors = []
+        for k in range(400):  # accelerate, ramp into a turn, brake (ramped commands)
+            v = min(1.0, 0.01 * k) if k < 250 else max(0.0, 1.0 - 0.01 * (k - 250))
+            yaw = 0.3 * min(1.0, max(0.0, (k - 100) / 100.0)) if k < 250 else 0.0
+            obs = plant.step(Command([v, 0.0, yaw], [0.0, 0.0, 0.0, 0.0]))
+            errors.append(fb.measured_loads(obs) - plant.ground_truth().wheel_loads)
+    errors = np.abs(np.array(errors))
+    # the contact forces carry the tyres' short hops (single samples) that the struts
+    # smooth out: the bulk agrees to tens of N
+    assert np.all(np.percentile(errors, 90, axis=0) < 30.0), np.percentile(errors, 90, 0)
+    assert np.mean(errors > 200.0) < 0.03
+
+
+def test_residual_of_the_nominal_machine_is_small(models):
+    """No mismatch: the filtered residual d stays near zero (the model is right)."""
+    fb = _feedback(models, 300.0)
+    with Plant(PlantConfig(payload_mass=300.0, arm_q0=SIDE_REACH)) as plant:
+        obs = plant.reset()
+        d = []
+        for k in range(200):
+            obs = plant.step(Command([min(0.8, 0.01 * k), 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]))
+            d.append(_update(fb, obs).filtered)
+    assert np.max(np.abs(np.array(d))) < 200.0
+
+
+# --------------------------------------------------------------------------- what it corrects
+def _settled(plant: Plant, n: int = 150):
+    obs = None
+    for _ in range(n):
+        obs = plant.step(Command.stop(4))
+    return obs
+
+
+def test_correction_recovers_an_unmodelled_tool_pull(models):
+    """A 2 kN pull on the tool is not in the model; model + c matches the truth."""
+    fb = _feedback(models, 200.0)
+    with Plant(PlantConfig(payload_mass=200.0, arm_q0=SIDE_REACH)) as plant:
+        plant.reset()
+        plant.set_tool_force([0.0, -300.0, -2000.0])
+        obs = _settled(plant)
+        for _ in range(100):
+            obs = plant.step(Command.stop(4))
+            res = _update(fb, obs)
+        truth = plant.ground_truth().wheel_loads
+    model_error = np.abs(res.model - truth)
+    corrected_error = np.abs(res.model + res.correction - truth)
+    assert model_error.max() > 500.0, model_error  # the pull matters
+    assert corrected_error.max() < 60.0, corrected_error
+
+
+def test_correction_recovers_a_wrong_payload_declaration(models):
+    """Declared 0 kg, actually 400 kg: the corrected prediction follows the truth."""
+    fb = _feedback(models, 0.0)  # the supervisor's belief
+    with Plant(PlantConfig(payload_mass=400.0, arm_q0=SIDE_REACH)) as plant:
+        obs = plant.reset()
+        for _ in range(100):
+            obs = plant.step(Command.stop(4))
+            res = _update(fb, obs)
+        truth = plant.ground_truth().wheel_loads
+    assert np.abs(res.model - truth).max() > 1000.0
+    assert np.abs(res.model + res.correction - truth).max() < 60.0
+
+
+# --------------------------------------------------------------------------- filter, L3, L4
+class _ConstantModel(LoadFeedback):
+    """The model part replaced by a given value (the filter and L3/L4 alone)."""
+
+    model_value = np.zeros(4)
+
+    def model_loads(self, obs, orientation):
+        return self.model_value.copy()
+
+
+def _strut_obs(t: float, loads) -> object:
+    """An observation whose strut forces give N_meas = ``loads`` on level ground."""
+    obs = make_observation(t)
+    return dataclasses.replace(obs, strut_force=np.asarray(loads, dtype=float) - UNSPRUNG)
+
+
+def _constant_feedback(models, **cfg) -> _ConstantModel:
+    machine, arm = models
+    return _ConstantModel(machine, arm, None, LoadFeedbackConfig(**cfg), 0.01)
+
+
+def test_filter_is_the_exact_first_order_discretisation(models):
+    fb = _constant_feedback(models, time_constant=0.2)
+    fb.model_value = np.full(4, 5000.0)
+    _update(fb, _strut_obs(0.0, np.full(4, 5000.0)))  # initialises d = 0
+    step = np.array([-800.0, 300.0, 0.0, -50.0])
+    alpha = 1.0 - math.exp(-0.01 / 0.2)
+    for k in range(1, 41):
+        res = _update(fb, _strut_obs(0.01 * k, 5000.0 + step))
+        np.testing.assert_allclose(res.filtered, step * (1.0 - (1.0 - alpha) ** k),
+                                   rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(res.correction, res.filtered, atol=1e-9)  # γ = 1
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.lists(st.floats(-5000.0, 5000.0), min_size=4, max_size=4),
+                min_size=1, max_size=30),
+       st.floats(0.0, 1.0), st.floats(0.0, 1.0))
+def test_correction_invariants(models, residuals, gain, lead):
+    """c ≤ γ max(d, 0) + 0 (a rise is never credited beyond γ, nor in advance),
+    c = d where d ≤ 0 without lead, |c| ≤ c_max, and the lead only lowers c."""
+    fb = _constant_feedback(models, positive_gain=gain, lead_time=lead, max_correction=3000.0)
+    plain = _constant_feedback(models, positive_gain=gain, max_correction=3000.0)
+    for k, r in enumerate(residuals):
+        res = _update(fb, _strut_obs(0.01 * k, r))
+        ref = _update(plain, _strut_obs(0.01 * k, r))
+        d = res.filtered
+        assert np.all(res.correction <= gain * np.maximum(d, 0.0) + 1e-9)
+        assert np.all(np.abs(res.correction) <= 3000.0 + 1e-9)
+        assert np.all(res.correction <= ref.correction + 1e-9)
+        low = d <= 0.0
+        np.testing.assert_allclose(ref.correction[low], np.maximum(d[low], -3000.0),
+                                   atol=1e-9)
+
+
+def test_without_strut_sensors_the_feedback_is_inactive(models):
+    fb = _feedback(models, 0.0)
+    assert fb.update(make_observation(0.0), [0.0, 0.0, 0.0]) is None
+    np.testing.assert_array_equal(fb.correction, 0.0)
+
+
+# --------------------------------------------------------------------------- validation
+@pytest.mark.parametrize("field,value", [("time_constant", 0.0), ("positive_gain", 1.5),
+                                         ("max_correction", -1.0), ("lead_time", 5.0),
+                                         ("time_constant", math.nan), ("positive_gain", True)])
+def test_bad_config_names_the_field(field, value):
+    with pytest.raises(ValidationError) as err:
+        LoadFeedbackConfig(**{field: value})
+    assert field in str(err.value)
+
+
+def test_bad_preset_value_names_the_key(tmp_path):
+    from tipguard.control.presets import find_preset, load_preset
+
+    text = find_preset("tof_mpc").read_text().replace("load_feedback_gain = 1.0",
+                                                       "load_feedback_gain = 2.0")
+    path = tmp_path / "tof_mpc.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as err:
+        load_preset(path)
+    assert "load_feedback_gain" in str(err.value)
+
+
+# --------------------------------------------------------------------------- supervisor
+def _sup_pair(models):
+    machine, arm = models
+    on = Supervisor(machine, arm, "tof_gradient", load_feedback=True)
+    off = Supervisor(machine, arm, "tof_gradient", load_feedback=False)
+    return on, off
+
+
+def test_supervisor_without_struts_decides_exactly_as_without_feedback(models):
+    on, off = _sup_pair(models)
+    nominal = Command([0.3, 0.0, 0.0], [0.1, 0.0, 0.0, 0.05])
+    for k in range(5):
+        obs = make_observation(0.01 * k, arm_q=SIDE_REACH, payload_mass=300.0)
+        a, b = on.step(obs, nominal), off.step(obs, nominal)
+        np.testing.assert_array_equal(a.command.twist, b.command.twist)
+        np.testing.assert_array_equal(a.command.arm_qd, b.command.arm_qd)
+        np.testing.assert_array_equal(a.predicted_loads, b.predicted_loads)
+
+
+def test_supervisor_reports_and_constrains_the_corrected_loads(models):
+    """A wheel measured 2 kN lighter than modelled: the decision's loads include c and
+    the controller's margins are shifted by it."""
+    on, off = _sup_pair(models)
+    nominal = Command([0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0])
+    obs = make_observation(0.0, arm_q=SIDE_REACH, payload_mass=300.0)
+    base = off.step(obs, nominal).predicted_loads
+    strut = base - UNSPRUNG + np.array([0.0, 0.0, 0.0, -2000.0])
+    d = on.step(dataclasses.replace(obs, strut_force=strut), nominal)
+    np.testing.assert_allclose(d.predicted_loads - base, [0.0, 0.0, 0.0, -2000.0], atol=1.0)
+    np.testing.assert_allclose(d.info["load_correction"], [0.0, 0.0, 0.0, -2000.0], atol=1.0)
+    np.testing.assert_allclose(on.controller.tof_min - on.tof_min, [0, 0, 0, 2000.0], atol=1.0)
+
+
+@pytest.mark.parametrize("strut,reason", [
+    (np.array([1e3, math.nan, 1e3, 1e3]), "not finite"),
+    (np.array([1e3, 1e3, 1e3, 5e7]), "strut_force"),
+    (np.array([1e3, 1e3, 1e3]), "wrong shapes"),
+])
+def test_bad_strut_forces_latch_the_controlled_stop(models, strut, reason):
+    on, _ = _sup_pair(models)
+    obs = make_observation(0.0, arm_q=SIDE_REACH)
+    d = on.step(dataclasses.replace(obs, strut_force=strut), Command([0.5, 0, 0], [0, 0, 0, 0]))
+    assert d.level == "fault"
+    assert reason in d.fault
+    assert on.faulted
