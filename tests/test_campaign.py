@@ -300,3 +300,20 @@ def test_jobs_carry_the_redraw_key_unless_static_draws_are_kept() -> None:
     assert [j.redraw_key for j in jobs] == [(0, 3), (0, 3), (0, 4), (0, 4)]
     kept = campaign_jobs(CampaignConfig(variants=1, redraw_static=False))
     assert all(j.redraw_key is None for j in kept)
+
+
+def test_held_before_a_lift_off() -> None:
+    """``held_at_lift``: every command of the 0.5 s before the lift-off was zero."""
+    from tipguard.campaign import held_before
+
+    t = np.round(np.arange(300) * 0.01, 9)
+    twist = np.zeros((300, 3))
+    arm = np.zeros((300, 4))
+    twist[:150, 0] = 0.5  # drives until 1.5 s, then holds
+    log = {"time": t, "command_twist": twist, "command_arm_qd": arm}
+    assert held_before(log, 2.0) is True  # held since 1.5 s
+    assert held_before(log, 1.9) is False  # 1.4-1.5 s still driving
+    arm[180, 3] = 0.01  # a small arm motion at 1.8 s
+    assert held_before(log, 2.0) is False
+    assert held_before(log, None) is None
+    assert held_before(log, 0.0) is False

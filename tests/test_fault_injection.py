@@ -7,12 +7,14 @@ over 0.3-2.0 s (≈ 1.05 m/s when the faults start at 1.5 s).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from tipguard.campaign import build_variant_loop
+from tipguard.control.testing import make_observation
 from tipguard.observation import Command
 from tipguard.perturbation import Fault, Perturbation, PerturbedPlant, inject_solver_failure
 from tipguard.runner import run_scenario
@@ -79,16 +81,31 @@ def test_stale_observation_latches_on_the_first_repeat() -> None:
     _assert_latched_stop_from(result, K_FAULT, "does not advance")
 
 
-def test_stuck_sensor_with_advancing_time_is_not_detected() -> None:
-    """Measured behaviour (a gap, see docs/CAMPAIGN.md): values frozen, time advancing ->
-    no fault; the supervisor keeps acting on the frozen state while the machine moves."""
+def test_stuck_sensor_with_advancing_time_latches_the_stop() -> None:
+    """Values frozen, time advancing, the machine moving (≈ 1.05 m/s): after
+    ``TrackingLimits.stuck_samples`` identical samples the stuck-observation check of
+    ``tipguard.tracking`` latches the controlled stop."""
+    from tipguard.tracking import TrackingLimits
+
+    n = TrackingLimits().stuck_samples
     result, _ = _run((Fault("stuck", t_start=T_FAULT),), 2.5)
-    log = result.log
-    assert not np.any(log["level"] == "fault")
-    frozen = log["measured_twist"][K_FAULT:]
-    np.testing.assert_array_equal(frozen, np.broadcast_to(frozen[0], frozen.shape))
-    travelled = np.linalg.norm(log["chassis_position"][-1] - log["chassis_position"][K_FAULT])
-    assert travelled > 0.5  # [m]: the machine kept moving, unseen
+    levels = result.log["level"]
+    first = int(np.flatnonzero(levels == "fault")[0])
+    assert K_FAULT < first <= K_FAULT + n + 1
+    _assert_latched_stop_from(result, first, "stuck observation")
+    travelled = np.linalg.norm(result.log["chassis_position"][-1]
+                               - result.log["chassis_position"][first])
+    assert travelled < 1.5  # [m]: braking from ≈ 1 m/s at the stop's deceleration
+
+
+def test_stuck_sensor_of_a_machine_at_rest_is_not_a_fault() -> None:
+    """A machine standing still may repeat its (noise-free) values: not a fault."""
+    from tipguard.tracking import TrackingMonitor
+
+    mon = TrackingMonitor()
+    obs = make_observation(0.0)
+    for k in range(10):
+        assert mon.update(dataclasses.replace(obs, time=0.01 * k), Command.stop(4)) is None
 
 
 # --------------------------------------------------------------------------- spikes
@@ -197,8 +214,11 @@ def _wheel_run(fault: Fault | None) -> dict[str, float]:
                            Perturbation(), faults=() if fault is None else (fault,))
     obs = plant.reset()
     faults, err, vx, min_load = 0, 0.0, [], math.inf
+    reason, first_t = "", math.nan
     for k in range(300):
         d = sup.step(obs, Command([1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]))
+        if d.level == "fault" and not faults:
+            reason, first_t = d.fault, float(obs.time)
         faults += d.level == "fault"
         obs = plant.step(d.command)
         gt = plant.ground_truth()
@@ -207,18 +227,20 @@ def _wheel_run(fault: Fault | None) -> dict[str, float]:
             vx.append(obs.twist[0])
             min_load = min(min_load, float(gt.wheel_loads.min()))
     plant.close()
-    return {"faults": faults, "err": err, "vx": float(np.mean(vx)), "min_load": min_load}
+    return {"faults": faults, "err": err, "vx": float(np.mean(vx)), "min_load": min_load,
+            "reason": reason, "first_fault_t": first_t}
 
 
-def test_locked_wheel_is_not_detected_and_drags_the_machine() -> None:
-    """Measured behaviour: FL drive servo ignoring its command from t = 1 s (holds the
-    wheel still) while driving straight at 1 m/s with 300 kg on the arm: no fault (the
-    observation has no wheel-speed feedback); the machine is braked (mean v_x < 0.9 m/s,
-    ≈ 0.77 measured, vs 1.0 healthy) and the supervisor's load prediction is off by
-    several kN (≈ 8 kN measured, ≈ 1 kN healthy); the loads stay above zero."""
+def test_locked_wheel_is_detected_by_the_tracking_check() -> None:
+    """FL drive servo ignoring its command from t = 1 s (holds the wheel still) while
+    driving straight at 1 m/s with 300 kg on the arm: the machine is dragged below its
+    steady command (measured ≈ 0.77 m/s without the check) and the command-tracking
+    check of ``tipguard.tracking`` latches the controlled stop within 1.5 s; the healthy
+    machine gets no fault; the loads stay above zero."""
     healthy = _wheel_run(None)
     locked = _wheel_run(Fault("wheel", t_start=1.0, wheel="FL", actuator="drive"))
-    assert healthy["faults"] == locked["faults"] == 0
-    assert healthy["vx"] > 0.98 and locked["vx"] < 0.9
-    assert locked["err"] > 2.0 * healthy["err"] and locked["err"] > 3000.0
+    assert healthy["faults"] == 0 and healthy["vx"] > 0.98
+    assert locked["faults"] > 0
+    assert "does not follow its command" in locked["reason"]
+    assert 1.0 < locked["first_fault_t"] < 2.5  # 2.17 s measured
     assert locked["min_load"] > 0.0

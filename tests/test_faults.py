@@ -1,6 +1,11 @@
 """Faults by injection: NaN and stale observations, a failed QP, a solver time-out and a
 controller crash each give the controlled stop (decelerating, arm held), level "fault",
-latched until ``reset()``; the stop never sends the nominal nor re-sends a stale command."""
+latched until ``reset()``; the stop never sends the nominal nor re-sends a stale command.
+
+The observations here are synthetic (the chassis "moves" while its attitude and arm
+stay put), so the tracking checks of ``tipguard.tracking``, which would rightly call
+them stuck, are off; ``tof_mpc`` runs with ``fallback_cycles = 0`` (the first unsolved
+QP latches; the fallback is tested in tests/test_fault_injection.py)."""
 
 from __future__ import annotations
 
@@ -31,8 +36,8 @@ def models():
 
 def supervisor(models, config=None) -> Supervisor:
     machine, arm = models
-    cfg = config if config is not None else TofMpcConfig(time_limit_ms=1e3)
-    return Supervisor(machine, arm, cfg)
+    cfg = config if config is not None else TofMpcConfig(time_limit_ms=1e3, fallback_cycles=0)
+    return Supervisor(machine, arm, cfg, tracking=False)
 
 
 def drive(sup: Supervisor, steps: int, t0: float = 0.0, nominal: Command = MOVING):
@@ -130,7 +135,8 @@ def test_failed_qp_stops(models, monkeypatch):
 
 def test_solver_time_out_stops(models):
     """A real OSQP run with a time limit no solve can meet (CPU time, measured)."""
-    sup = supervisor(models, TofMpcConfig(time_limit_ms=1e-4, cold_time_limit_ms=1e3))
+    sup = supervisor(models, TofMpcConfig(time_limit_ms=1e-4, cold_time_limit_ms=1e3,
+                                                fallback_cycles=0))
     d = None
     t = 0.0
     d, t = drive(sup, 1)  # the cold first solve has its own (large) limit

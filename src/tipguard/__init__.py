@@ -77,6 +77,11 @@ _EXPORTS: dict[str, str] = {
     "load_preset": "tipguard.control.presets",
     "PointMassArm": "tipguard.control.testing",
     # estimation and uncertainty (issue 6)
+    "LoadFeedback": "tipguard.load_feedback",
+    "LoadFeedbackConfig": "tipguard.load_feedback",
+    "LoadResidual": "tipguard.load_feedback",
+    "TrackingLimits": "tipguard.tracking",
+    "TrackingMonitor": "tipguard.tracking",
     "PayloadEstimator": "tipguard.estimation",
     "PayloadEstimatorConfig": "tipguard.estimation",
     "PayloadEstimate": "tipguard.estimation",

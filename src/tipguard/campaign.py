@@ -393,6 +393,7 @@ def run_variant(job: CampaignJob) -> dict[str, Any]:
     result = run_scenario(scenario, job.controller, progress=False, duration=job.duration,
                           plant_factory=lambda _s: plant, supervisor=sup)
     s = result.summary
+    held = held_before(result.log, s["lift_off_time_s"]) if s["lifted"] else None
     error = s.get("plant_error") or s.get("supervisor_error") or ""
     record: dict[str, Any] = {
         "variant": job.index,
@@ -411,11 +412,34 @@ def run_variant(job: CampaignJob) -> dict[str, Any]:
         "wall_s": time.perf_counter() - t0,
         "perturbation": perturbation.to_dict(),
         "redraws": redraws,
+        "held_at_lift": held,
     }
     estimate = getattr(sup, "estimate", None)
     if estimate is not None and hasattr(estimate, "mass"):
         record["payload_estimate_kg"] = float(estimate.mass)
     return record
+
+
+#: how long the sent command must have been zero before a lift-off for ``held_at_lift`` [s]
+HELD_WINDOW_S = 0.5
+
+
+def held_before(log: Mapping[str, Any], t_lift: float | None,
+                window: float = HELD_WINDOW_S) -> bool | None:
+    """True when every command sent in the ``window`` before ``t_lift`` was zero (|ξ|,
+    |q̇| < 1e-3): the wheel lifted with the machine held still, driven by something no
+    slowing or holding of the operator's motion could change (a payload picked up, a
+    tool pull, the terrain). None without a lift-off time."""
+    if t_lift is None:
+        return None
+    t = np.asarray(log["time"], dtype=float)
+    k = int(np.searchsorted(t, float(t_lift) - 1e-9))
+    lo = max(0, k - round(window / max(float(t[1] - t[0]), 1e-9))) if t.size > 1 else 0
+    if k - lo < 1:
+        return False
+    cmd = np.hstack([np.asarray(log["command_twist"], dtype=float)[lo:k],
+                     np.asarray(log["command_arm_qd"], dtype=float)[lo:k]])
+    return bool(np.all(np.abs(cmd) < 1e-3))
 
 
 def preset_snapshot(controllers: Sequence[str]) -> dict[str, str]:
@@ -501,6 +525,7 @@ def summarise_campaign(records: Sequence[Mapping[str, Any]], config: CampaignCon
         haz_rows = [r for r in rows if int(r.get("variant", -1)) in hazardous]
         haz_fail = sum(_failed(r) for r in haz_rows)
         faulted = sum(bool(r.get("first_fault")) for r in rows)
+        held = sum(bool(r.get("held_at_lift")) for r in rows)
         dyn_rows = [r for r in rows if int(r.get("variant", -1)) not in static]
         dyn_fail = sum(_failed(r) for r in dyn_rows)
         per_scenario: dict[str, dict[str, int]] = {}
@@ -524,6 +549,7 @@ def summarise_campaign(records: Sequence[Mapping[str, Any]], config: CampaignCon
             "min_load_n_min": _nan_stat(np.nanmin, mins),
             "min_load_n_p05": _nan_stat(lambda a: np.nanpercentile(a, 5), mins),
             "latched_fault_runs": int(faulted),
+            "lifted_while_held": int(held),
             "hazardous_variants": len(haz_rows),
             "hazardous_failures": int(haz_fail),
             "hazardous_failure_rate_ub95": (clopper_pearson_upper(int(haz_fail),
@@ -626,8 +652,9 @@ def format_table(summary: Mapping[str, Any]) -> str:
         f"variants {summary['variants']}, hazardous share "
         f"{summary['hazardous_share']:.3f} (>= {MIN_HAZARDOUS_SHARE} to count: "
         f"{'yes' if summary.get('counts') else 'NO'}); "
-        f"{summary.get('redrawn_variants', 0)} variants redrawn to stand at rest",
-        f"{'controller':<22}{'lifted':>7}{'tipped':>7}{'errors':>7}{'ub95':>8}"
+        f"{summary.get('redrawn_variants', 0)} variants redrawn to stand at rest; "
+        f"held = lifted with every command zero for {HELD_WINDOW_S:g} s before",
+        f"{'controller':<22}{'lifted':>7}{'held':>6}{'tipped':>7}{'errors':>7}{'ub95':>8}"
         f"{'compl.':>8}{'consumed':>10}{'min N':>9}",
     ]
     for label, r in summary["results"].items():
@@ -636,7 +663,8 @@ def format_table(summary: Mapping[str, Any]) -> str:
         mn = r["min_load_n_min"]
         ub = r["failure_rate_ub95"]
         lines.append(
-            f"{label:<22}{r['lifted']:>7}{r['tipped']:>7}{r['errors']:>7}"
+            f"{label:<22}{r['lifted']:>7}{r.get('lifted_while_held', 0):>6}"
+            f"{r['tipped']:>7}{r['errors']:>7}"
             f"{(ub if ub is not None else math.nan):>8.3f}"
             f"{(comp if comp is not None else math.nan):>8.3f}"
             f"{(cons if cons is not None else math.nan):>10.3f}"

@@ -42,16 +42,22 @@ docs/CAMPAIGN.md lists it):
   reason "observation not finite", controlled stop latched until ``reset()``;
 - ``"stale"``: the whole observation repeated, time included -> "stale observation: time
   does not advance" on the first repeat, stop latched;
-- ``"stuck"``: the sensor values frozen while the time stamp advances -> NOT detected (no
-  plausibility check in the supervisor); it keeps supervising on the frozen state;
+- ``"stuck"``: the sensor values frozen while the time stamp advances -> "stuck
+  observation" once ``TrackingLimits.stuck_samples`` identical samples of a machine that
+  reports motion have arrived (``tipguard.tracking``), stop latched; a machine at rest
+  that repeats its values is not a fault;
 - ``"spike"``: one huge finite value for one sample -> "implausible observation" (the
   supervisor's ``PlausibilityLimits``), stop latched; a time-stamp spike is caught one
   sample later as "does not advance";
-- ``"solver"``: the QP of ``tof_mpc`` reports a failure -> "QP not solved", stop latched;
+- ``"solver"``: the QP of ``tof_mpc`` reports a failure -> the last plan, shifted and
+  re-checked on the current state, stands in (level "limit") for up to
+  ``fallback_cycles`` cycles, then "QP not solved", stop latched (at once with
+  ``fallback_cycles = 0`` or when the old plan's loads fall below half of TOF_min);
   for controllers without a QP the controller raises -> "controller error", stop latched;
 - ``"wheel"``: one wheel's drive and/or steering servo ignores its command and holds its
-  joint still (valve stuck closed) -> not detected by the supervisor (no wheel-speed
-  feedback in ``Observation``); the machine skids/yaws, measured in the tests.
+  joint still (valve stuck closed) -> the machine is dragged below its steady command and
+  the command-tracking check (``tipguard.tracking``, eq. T1) reports "machine does not
+  follow its command", stop latched (≈ 1.2 s after the fault at 1 m/s, measured).
 """
 
 from __future__ import annotations

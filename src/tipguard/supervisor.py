@@ -183,12 +183,16 @@ class Supervisor:
             predicted loads include c_i.
         plausibility: ``PlausibilityLimits`` (default ranges); a finite observation value
             outside them is a fault (a sensor failure), not a state to act on.
+        tracking: ``tipguard.tracking.TrackingLimits`` for the stuck-observation and
+            command-tracking checks, ``False`` to disable them, or ``None`` (default:
+            the preset key ``tracking_monitor`` decides, default limits).
     """
 
     def __init__(self, machine: Any, arm: Any, controller_or_preset: Any = "tof_mpc", *,
                  control_dt: float = 0.01, estimator: Any = None, uncertainty: Any = None,
                  correct_attitude: bool = False, load_feedback: Any = None,
-                 plausibility: PlausibilityLimits | None = None) -> None:
+                 plausibility: PlausibilityLimits | None = None,
+                 tracking: Any = None) -> None:
         if isinstance(controller_or_preset, Controller):
             self.controller = controller_or_preset
             self.context = controller_or_preset.context
@@ -212,6 +216,7 @@ class Supervisor:
         self.load_feedback = self._build_load_feedback(load_feedback)
         self.correct_attitude = bool(correct_attitude)
         self.plausibility = plausibility if plausibility is not None else PlausibilityLimits()
+        self.tracking = self._build_tracking(tracking)
         self.latch = FaultLatch()
         self._term_names = _term_names()
         self._joint_names = tuple(getattr(self.arm, "joint_names", ()))
@@ -222,6 +227,20 @@ class Supervisor:
         self._reset_state()
 
     # ---------------------------------------------------------------- construction
+    def _build_tracking(self, spec: Any) -> Any:
+        from tipguard.tracking import TrackingLimits, TrackingMonitor
+
+        if spec is None:
+            spec = bool(getattr(self.config, "tracking_monitor", True))
+        if spec is False:
+            return None
+        if spec is True:
+            spec = TrackingLimits()
+        if not isinstance(spec, TrackingLimits):
+            raise ValidationError("tracking", spec, "None, a bool or a TrackingLimits")
+        return TrackingMonitor(spec, self.control_dt, getattr(self.arm, "q_min", None),
+                               getattr(self.arm, "q_max", None))
+
     def _build_load_feedback(self, spec: Any) -> Any:
         from tipguard.load_feedback import LoadFeedback, LoadFeedbackConfig
 
@@ -276,6 +295,8 @@ class Supervisor:
             self.estimator.reset()
         if self.load_feedback is not None:
             self.load_feedback.reset()
+        if self.tracking is not None:
+            self.tracking.reset()
         self._reset_state()
 
     @property
@@ -425,6 +446,8 @@ class Supervisor:
                       and _all_finite(nominal.twist) and _all_finite(nominal.arm_qd))
         if reason is None and not nominal_ok:
             reason = "nominal command malformed or not finite"
+        if reason is None and self.tracking is not None and not self.latch.latched:
+            reason = self.tracking.update(obs, self._previous)
         if reason is not None:
             self.latch.trip(reason)
         if self.latch.latched:

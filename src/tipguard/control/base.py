@@ -419,6 +419,10 @@ class ControllerConfig:
         load_feedback_tau: τ of the residual filter (eq. L2) [s], 0.01 to 10.
         load_feedback_gain: γ of eq. L3, the share of an under-prediction (a wheel
             carrying more than the model says) that is credited [-], 0 to 1.
+        tracking_monitor: the supervisor checks that the machine does what it is told
+            (``tipguard.tracking``: stuck observations, steady-state command tracking);
+            a failed check latches the controlled stop. Off for ``passthrough`` (the
+            unsupervised reference).
         load_feedback_lead: T_L of eq. L4 [s], 0 to 2: a falling residual is
             extrapolated this far ahead (compensates the filter lag and anticipates a
             load loss the model cannot explain, e.g. a wheel climbing a kerb).
@@ -436,6 +440,7 @@ class ControllerConfig:
     load_feedback_tau: float = 0.15
     load_feedback_gain: float = 1.0
     load_feedback_lead: float = 0.0
+    tracking_monitor: bool = True
 
     name: ClassVar[str] = "base"
 
@@ -455,7 +460,7 @@ class ControllerConfig:
         if not isinstance(self.stale_periods, int) or isinstance(self.stale_periods, bool):
             raise ValidationError("stale_periods", self.stale_periods, "an integer 1..1000")
         check_range("stale_periods", self.stale_periods, 1, 1000)
-        for key in ("payload_estimator", "load_feedback"):
+        for key in ("payload_estimator", "load_feedback", "tracking_monitor"):
             if not isinstance(getattr(self, key), bool):
                 raise ValidationError(key, getattr(self, key), "true or false")
         check_range("load_feedback_tau", self.load_feedback_tau, 0.01, 10.0, unit="s")

@@ -1,0 +1,171 @@
+"""Does the machine do what it was told? Stuck sensors and actuators that ignore commands.
+
+Two checks on consecutive observations, run by the supervisor every cycle (a failed
+check is a fault: the controlled stop latches, as for any other sensor failure):
+
+**Stuck observation.** A sensor whose values freeze while the machine moves: every value
+field of the observation (attitude, rates, accelerations, arm q, q̇, q̈, efforts, strut
+forces) bit-identical to the previous sample's for ``stuck_samples`` consecutive samples
+while the observation itself reports motion (max |ξ|, |q̇| > ``moving_rate``). A machine
+that moves changes its attitude, joint positions or at least their noise; a real sensor
+never repeats itself exactly. (An observation repeated *with* its time stamp is already
+the supervisor's "stale" fault.)
+
+**Command tracking.** Steady-state innovation of the executed motion against the command
+sent (an actuator that ignores it: a locked wheel, a stuck valve, the machine sliding
+on low friction)::
+
+    e_k = |u_{k−1} − y_k|   (u: the command sent last cycle, y: the measured ξ and q̇)
+    ē_k = ē_{k−1} + β (e_k − ē_{k−1}),  β = 1 − exp(−Δt/τ)                           (T1)
+
+evaluated only while the command has been steady (every component within
+``steady_tolerance`` of its value ``steady_time`` ago; drives that are still
+accelerating towards a new command are not a fault) and reset when it changes. A fault
+when any component of ē exceeds its limit (``twist``, ``arm_qd``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from tipguard.errors import ValidationError
+
+_VALUE_FIELDS = ("rotation", "angular_velocity", "linear_velocity", "accel_body",
+                 "angular_acceleration", "arm_q", "arm_qd", "arm_qdd", "arm_effort",
+                 "strut_force")
+
+
+@dataclass(frozen=True)
+class TrackingLimits:
+    """Thresholds of :class:`TrackingMonitor` (eq. T1).
+
+    Attributes:
+        stuck_samples: consecutive identical samples of a moving machine that make a
+            stuck sensor [-], 1..1000 (0 disables the check).
+        moving_rate: |ξ| or |q̇| component above which the observation reports motion
+            [m/s, rad/s].
+        time_constant: τ of (T1) [s].
+        twist: limits of ē for (v_x, v_y, ψ̇) [m/s, m/s, rad/s].
+        arm_qd: limit of ē for every arm joint velocity [rad/s or m/s].
+        steady_time: how long the command must have been steady before ē counts [s].
+        steady_tolerance: the steadiness band of every command component [m/s, rad/s].
+        enabled: False disables both checks.
+    """
+
+    stuck_samples: int = 3
+    moving_rate: float = 1e-3
+    time_constant: float = 0.3
+    twist: tuple[float, float, float] = (0.2, 0.2, 0.2)
+    arm_qd: float = 0.1
+    steady_time: float = 0.5
+    steady_tolerance: float = 0.02
+    enabled: bool = True
+
+    def __post_init__(self) -> None:
+        n = self.stuck_samples
+        if isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= 1000:
+            raise ValidationError("TrackingLimits.stuck_samples", n, "an integer 0..1000")
+        for name, lo, hi, unit in (("moving_rate", 0.0, 10.0, "m/s, rad/s"),
+                                   ("time_constant", 0.01, 10.0, "s"),
+                                   ("arm_qd", 1e-3, 10.0, "rad/s, m/s"),
+                                   ("steady_time", 0.0, 10.0, "s"),
+                                   ("steady_tolerance", 0.0, 10.0, "m/s, rad/s")):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
+                    math.isfinite(v) and lo <= v <= hi):
+                raise ValidationError(f"TrackingLimits.{name}", v, f"{lo:g} to {hi:g} {unit}")
+        tw = np.asarray(self.twist, dtype=float).reshape(-1)
+        if tw.shape != (3,) or not np.all(np.isfinite(tw)) or np.any(tw <= 0.0):
+            raise ValidationError("TrackingLimits.twist", self.twist, "3 positive limits")
+        object.__setattr__(self, "twist", tuple(float(x) for x in tw))
+        if not isinstance(self.enabled, bool):
+            raise ValidationError("TrackingLimits.enabled", self.enabled, "true or false")
+
+
+class TrackingMonitor:
+    """Stuck-observation and command-tracking checks (module docstring).
+
+    Args:
+        limits: :class:`TrackingLimits`.
+        control_dt: control period Δt [s].
+        q_min, q_max: the arm's joint limits [rad, m]: a joint held at a limit against
+            its command is not a tracking error (within ``LIMIT_BAND``).
+    """
+
+    LIMIT_BAND = 0.01  # [rad, m]
+
+    def __init__(self, limits: TrackingLimits | None = None, control_dt: float = 0.01,
+                 q_min: Any = None, q_max: Any = None) -> None:
+        self.limits = limits if limits is not None else TrackingLimits()
+        self.q_min = None if q_min is None else np.asarray(q_min, dtype=float).reshape(-1)
+        self.q_max = None if q_max is None else np.asarray(q_max, dtype=float).reshape(-1)
+        self.dt = float(control_dt)
+        self.beta = 1.0 - math.exp(-self.dt / self.limits.time_constant)
+        self._steady_n = max(1, round(self.limits.steady_time / self.dt))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the history (after the supervisor's reset)."""
+        self._last: tuple[Any, ...] | None = None
+        self._same = 0
+        self._commands: deque[np.ndarray] = deque(maxlen=self._steady_n + 1)
+        self._err: np.ndarray | None = None
+
+    def _values(self, obs: Any) -> tuple[Any, ...]:
+        return tuple(np.asarray(getattr(obs, f), dtype=float) for f in _VALUE_FIELDS)
+
+    def update(self, obs: Any, previous: Any) -> str | None:
+        """Check one (finite, fresh) observation against the last one and the command sent
+        last cycle (``previous``, or None on the first cycle). Returns the fault reason,
+        or None."""
+        lim = self.limits
+        if not lim.enabled:
+            return None
+        values = self._values(obs)
+        measured = np.concatenate([np.asarray(obs.twist, dtype=float),
+                                   np.asarray(obs.arm_qd, dtype=float)])
+        if lim.stuck_samples > 0 and self._last is not None and all(
+                a.shape == b.shape and np.array_equal(a, b)
+                for a, b in zip(values, self._last, strict=True)):
+            self._same += 1
+        else:
+            self._same = 0
+        self._last = values
+        if self._same >= lim.stuck_samples > 0 and float(np.max(np.abs(measured))) > \
+                lim.moving_rate:
+            return (f"stuck observation: values frozen for {self._same} samples while the "
+                    f"machine reports motion (max rate {float(np.max(np.abs(measured))):.3g})")
+        if previous is None:
+            return None
+        u = np.concatenate([np.asarray(previous.twist, dtype=float),
+                            np.asarray(previous.arm_qd, dtype=float)])
+        self._commands.append(u)
+        steady = (len(self._commands) > self._steady_n and float(np.max(np.abs(
+            np.asarray(self._commands) - u[None, :]))) <= lim.steady_tolerance)
+        if not steady:
+            self._err = None
+            return None
+        e = np.abs(u - measured)
+        if self.q_min is not None and self.q_max is not None:
+            q = np.asarray(obs.arm_q, dtype=float)
+            qd_cmd = u[3:]
+            held = (((q <= self.q_min + self.LIMIT_BAND) & (qd_cmd < 0.0))
+                    | ((q >= self.q_max - self.LIMIT_BAND) & (qd_cmd > 0.0)))
+            e[3:][held] = 0.0
+        err = np.zeros_like(e) if self._err is None else self._err  # from 0 when steady
+        self._err = err + self.beta * (e - err)
+        limit = np.concatenate([np.asarray(lim.twist), np.full(u.size - 3, lim.arm_qd)])
+        over = np.flatnonzero(self._err > limit)
+        if over.size:
+            j = int(over[0])
+            names = ("v_x", "v_y", "psi_dot", *(f"arm_qd[{i}]" for i in range(u.size - 3)))
+            return (f"machine does not follow its command: {names[j]} tracking error "
+                    f"{float(self._err[j]):.3g} > {float(limit[j]):g} (commanded "
+                    f"{float(u[j]):.3g}, measured {float(measured[j]):.3g}; a locked wheel, "
+                    f"an actuator fault or sliding)")
+        return None
