@@ -5,8 +5,12 @@ arm slewing from the front towards the front-left while luffing and extending, t
 chassis driving and turning on a 6° side slope, so the loads move through the warning
 zone and the controllers actually work. The loop is closed kinematically (the arm
 posture integrates the supervised command); loads and wrenches come from the models.
+The observation carries strut forces (the last predicted loads minus the unsprung weight,
+plus 100 N noise), so the measured-load feedback of the presets that use it runs too
+(``--no-struts``: without them, the model alone).
 
 Run:  /work/venv/bin/python benchmarks/bench_supervisor.py [--steps 1500] [--only tof_mpc]
+      [--no-struts]
 Prints a table in ms: wall time of ``step`` (median, p99, max; on a 2-core machine
 shared with other jobs p99 includes scheduler noise), the process CPU time per step, and
 ``ctl`` = ``Decision.solve_time_ms`` (the controller alone, without the supervisor's
@@ -35,8 +39,12 @@ def nominal_at(t: float) -> Command:
     return Command(twist, arm)
 
 
-def run(name: str, steps: int, machine, arm) -> dict[str, float]:
+def run(name: str, steps: int, machine, arm, struts: bool = True) -> dict[str, float]:
+    import dataclasses
+
     sup = Supervisor.from_preset(name, machine=machine, arm=arm)
+    rng = np.random.default_rng(0)
+    strut = np.full(4, 6000.0)
     q = np.array([0.2, 0.35, -0.5, 0.3])
     prev = Command.stop(4)
     psi = 0.0
@@ -46,6 +54,8 @@ def run(name: str, steps: int, machine, arm) -> dict[str, float]:
         rot = rotation_from_angles(math.radians(6.0), 0.0, psi)
         obs = make_observation(t, rotation=rot, twist=prev.twist, arm_q=q, arm_qd=prev.arm_qd,
                                payload_mass=350.0)
+        if struts:
+            obs = dataclasses.replace(obs, strut_force=strut + rng.normal(0.0, 100.0, 4))
         t0, c0 = time.perf_counter(), time.process_time()
         d = sup.step(obs, nominal_at(t))
         t1, c1 = time.perf_counter(), time.process_time()
@@ -57,6 +67,9 @@ def run(name: str, steps: int, machine, arm) -> dict[str, float]:
         q = np.clip(q + 0.01 * d.command.arm_qd, arm.q_min, arm.q_max)
         psi += 0.01 * d.command.twist[2]
         prev = d.command
+        if np.all(np.isfinite(d.predicted_loads)):
+            model = d.predicted_loads - np.asarray(d.info.get("load_correction", 0.0))
+            strut = model - machine.m_w * machine.g * rot[2, 2]
         if d.level == "fault":
             sup.reset()
     w, c = np.array(wall), np.array(cpu)
@@ -70,17 +83,20 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=1500)
     parser.add_argument("--only", default=None, help="one controller name")
+    parser.add_argument("--no-struts", action="store_true",
+                        help="observations without strut forces (no load feedback)")
     args = parser.parse_args()
     from tipguard.arm import ArmModel
     from tipguard.model import machine_from_model
 
     machine, arm = machine_from_model(), ArmModel.from_model()
     names = [args.only] if args.only else list(CONTROLLERS)
-    print(f"Supervisor.step over {args.steps} steps (100 Hz, moving state), times in ms")
+    print(f"Supervisor.step over {args.steps} steps (100 Hz, moving state"
+          f"{', no strut forces' if args.no_struts else ', with strut forces'}), times in ms")
     print(f"{'controller':15s} {'median':>8s} {'p99':>8s} {'max':>8s} {'cpu p50':>8s} "
           f"{'cpu p99':>8s} {'ctl p50':>8s} {'ctl p99':>8s}  levels")
     for name in names:
-        r = run(name, args.steps, machine, arm)
+        r = run(name, args.steps, machine, arm, struts=not args.no_struts)
         print(f"{name:15s} {r['median']:8.3f} {r['p99']:8.3f} {r['max']:8.3f} "
               f"{r['cpu_median']:8.3f} {r['cpu_p99']:8.3f} {r['solve_median']:8.3f} "
               f"{r['solve_p99']:8.3f}  {r['levels']}")

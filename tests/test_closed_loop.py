@@ -10,6 +10,8 @@ asserted.
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from tipguard.runner import run_scenario
@@ -31,29 +33,26 @@ def test_tof_mpc_prevents_the_lift_off_that_passthrough_suffers(name: str) -> No
 
 
 @pytest.mark.slow
-def test_load_feedback_prevents_the_lift_off_of_an_unmodelled_tool_pull(tmp_path) -> None:
-    """tool_snag with its pull and payload × 1.4 (the campaign's severity), nominal
-    machine: the pull is outside the model. Without the strut-load feedback tof_mpc lets
-    the far wheel lift; with it (the shipped preset) the wheel keeps a reserve — both
-    read from the plant's contact forces."""
-    from tipguard.campaign import build_variant_loop, intensify
+def test_load_feedback_prevents_the_lift_off_of_a_kerb_warp(tmp_path) -> None:
+    """Campaign variant 16 (seed 0: kerb_strike × 1.4 on a 5.7° extra slope, IMU bias,
+    delay, lag, strut sensor bias and noise): the chassis warp over the kerb is outside
+    the flat-ground model. Without the strut-load feedback tof_mpc lets the front-left
+    wheel lift; with it (the shipped preset) the wheel keeps a reserve (965 N measured) —
+    both read from the plant's contact forces."""
+    from tipguard.campaign import CampaignConfig, campaign_jobs, run_variant
     from tipguard.control.presets import find_preset
-    from tipguard.perturbation import Perturbation
-    from tipguard.scenario import load_scenario
 
-    scenario = intensify(load_scenario("tool_snag"), 1.4)
-    without = tmp_path / "tof_mpc.toml"
     text = find_preset("tof_mpc").read_text()
     assert "load_feedback = true" in text
-    without.write_text(text.replace("load_feedback = true", "load_feedback = false"))
-    summaries = {}
-    for preset in ("passthrough", str(without), "tof_mpc"):
-        plant, sup = build_variant_loop(scenario, Perturbation(), preset)
-        summaries[preset] = run_scenario(scenario, preset, progress=False,
-                                         plant_factory=lambda _s, p=plant: p,
-                                         supervisor=sup).summary
-    assert summaries["passthrough"]["lifted"]
-    assert summaries[str(without)]["lifted"], summaries[str(without)]
-    guarded = summaries["tof_mpc"]
+    without = text.replace("load_feedback = true", "load_feedback = false")
+    cfg = CampaignConfig(variants=1, first_variant=16, controllers=("tof_mpc",))
+    jobs = campaign_jobs(cfg, {"tof_mpc": text})
+    assert jobs[0].scenario.name == "kerb_strike"
+    runs = {j.label: run_variant(j) for j in jobs}
+    runs["without"] = run_variant(dataclasses.replace(jobs[1], preset_text=without,
+                                                      label="without"))
+    assert runs["passthrough"]["lifted"]
+    assert runs["without"]["lifted"], runs["without"]
+    guarded = runs["tof_mpc"]
     assert not guarded["lifted"] and not guarded["tipped"], guarded
     assert guarded["min_load_n"] > 300.0, guarded

@@ -245,3 +245,17 @@ def test_bad_strut_forces_latch_the_controlled_stop(models, strut, reason):
     assert d.level == "fault"
     assert reason in d.fault
     assert on.faulted
+
+
+def test_struts_dropping_out_restore_the_model_margins(models):
+    on, _ = _sup_pair(models)
+    nominal = Command([0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0])
+    obs = make_observation(0.0, arm_q=SIDE_REACH, payload_mass=300.0)
+    base = on.step(obs, nominal).predicted_loads
+    on.reset()
+    strut = base - UNSPRUNG - 1000.0
+    on.step(dataclasses.replace(obs, strut_force=strut), nominal)
+    assert np.all(on.controller.tof_min > on.tof_min + 900.0)
+    d = on.step(dataclasses.replace(obs, time=0.01), nominal)  # no struts any more
+    np.testing.assert_array_equal(on.controller.tof_min, on.tof_min)
+    assert "load_correction" not in d.info

@@ -25,10 +25,11 @@ from tipguard.state import ChassisState
 CONTROLLERS = ("passthrough", "tof_mpc", "tof_gradient", "itom_gradient", "fa_scaling")
 DT = 0.01
 FIELDS = ("time", "rotation", "angular_velocity", "linear_velocity", "accel_body",
-          "angular_acceleration", "arm_q", "arm_qd", "arm_qdd", "payload_mass", "arm_effort")
+          "angular_acceleration", "arm_q", "arm_qd", "arm_qdd", "payload_mass", "arm_effort",
+          "strut_force")
 SIZES = {"time": 1, "rotation": 9, "angular_velocity": 3, "linear_velocity": 3,
          "accel_body": 3, "angular_acceleration": 3, "arm_q": 4, "arm_qd": 4, "arm_qdd": 4,
-         "payload_mass": 1, "arm_effort": 4}
+         "payload_mass": 1, "arm_effort": 4, "strut_force": 4}
 SETTINGS = settings(max_examples=25, deadline=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture])
 
@@ -68,7 +69,8 @@ def clean_observations(draw) -> Observation:
         angular_velocity=np.array([0.0, 0.0, wz]), linear_velocity=np.array([vx, 0.0, 0.0]),
         accel_body=np.zeros(3), angular_acceleration=np.zeros(3), arm_q=np.array(q),
         arm_qd=np.zeros(4), arm_qdd=np.zeros(4), payload_mass=draw(f(0.0, 500.0)),
-        arm_effort=np.zeros(4))
+        arm_effort=np.zeros(4),
+        strut_force=np.array([draw(f(0.0, 20000.0)) for _ in range(4)]))
 
 
 NOMINAL = Command([0.8, 0.0, 0.1], [0.1, 0.05, -0.05, 0.1])
@@ -212,6 +214,21 @@ def test_implausible_observation_gives_the_fault_behaviour(supervisors, controll
     first = sup.step(obs, NOMINAL)
     d = sup.step(_set(_at(obs, DT), field, index, value), NOMINAL)
     _assert_stop(d, first.command)
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+@SETTINGS
+@given(obs=clean_observations(), index=st.integers(0, 3), value=st.floats(2e6, 1e12),
+       sign=st.sampled_from([-1.0, 1.0]))
+def test_implausible_strut_force_gives_the_fault_behaviour(supervisors, controller, obs,
+                                                          index, value, sign) -> None:
+    """|strut force| beyond ``PlausibilityLimits.strut_force`` (1e6 N) -> latched stop."""
+    sup = supervisors[controller]
+    sup.reset()
+    first = sup.step(obs, NOMINAL)
+    d = sup.step(_set(_at(obs, DT), "strut_force", index, sign * value), NOMINAL)
+    _assert_stop(d, first.command)
+    assert "strut_force" in d.fault
 
 
 @pytest.mark.parametrize("controller", CONTROLLERS)

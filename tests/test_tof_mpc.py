@@ -191,9 +191,9 @@ def test_direction_selective(models):
     assert loads[-1, 2] > loads[0, 2] + 200.0
     mpc.reset()
     extend = Command([0, 0, 0], [0, 0, 0, 0.2])
-    cmds, loads, q_end = kinematic_loop(mpc, SELECTIVE_Q, extend, 200, payload=200.0)
+    cmds, loads, q_end = kinematic_loop(mpc, SELECTIVE_Q, extend, 300, payload=200.0)
     assert cmds[:, 3].max() > 0.1  # it did move towards the nominal first
-    assert abs(cmds[-1, 3]) < 0.01  # and stopped
+    assert abs(cmds[-1, 3]) < 0.01  # and stopped (an exponential approach, ≈ 0.35 s)
     # braking the telescope itself lowers RR (its inertia): the plan rides the margin and
     # the loop overshoots it by the dynamic effect it meets at the boundary (≈ 100 N)
     assert loads[:, 2].min() > 1000.0 - 150.0
@@ -273,3 +273,31 @@ def test_admm_converges_in_few_iterations(models, case):
     for qp in record[::15]:
         ref = _reference_solution(mpc, qp)
         assert np.abs(qp["res"].x[:nv] - ref[:nv]).max() < 0.02
+
+
+def test_command_keeps_the_plans_share_of_the_nominal_step():
+    """v_c = v_0 + w (v_nom − v_0) + Δt_c (u_0 − w u_nom), w = clip(u_0/u_nom, 0, 1):
+    the nominal exactly when the plan is the nominal plan, a hold when the plan holds a
+    ramped nominal (the session-1 formula passed 90 % of each ramp step), the plan's
+    own acceleration when it departs the other way."""
+    from tipguard.control.tof_mpc import TofMpc
+
+    v0 = np.array([1.5, 0.0, 0.2])
+    dt = 0.01
+    # a ramped brake: nominal 0.0075 m/s lower this cycle; over node_dt = 0.1 s the
+    # nominal plan's first acceleration is −0.075 m/s²
+    v_first = np.array([1.4925, 0.0, 0.2])
+    u_nom = np.array([-0.075, 0.0, 0.0])
+    same = TofMpc._command_velocity(v0, v_first, u_nom, u_nom, dt)
+    np.testing.assert_allclose(same, v_first, atol=1e-15)  # plan = nominal: transparent
+    hold = TofMpc._command_velocity(v0, v_first, np.zeros(3), u_nom, dt)
+    np.testing.assert_allclose(hold, v0, atol=1e-15)  # plan holds: no step at all
+    half = TofMpc._command_velocity(v0, v_first, 0.5 * u_nom, u_nom, dt)
+    np.testing.assert_allclose(half, v0 + 0.5 * (v_first - v0), atol=1e-15)
+    # the plan brakes harder than the nominal (same direction, w = 1): nominal + extra
+    hard = TofMpc._command_velocity(v0, v_first, np.array([-1.0, 0.0, 0.0]), u_nom, dt)
+    np.testing.assert_allclose(hard, v_first + dt * np.array([-1.0 + 0.075, 0.0, 0.0]))
+    # the plan reverses a nominal acceleration (w = 0): its own acceleration
+    rev = TofMpc._command_velocity(v0, np.array([1.51, 0.0, 0.2]), np.array([-0.5, 0, 0]),
+                                   np.array([0.1, 0.0, 0.0]), dt)
+    np.testing.assert_allclose(rev, v0 + dt * np.array([-0.5, 0.0, 0.0]))

@@ -540,10 +540,14 @@ class Supervisor:
         """Shift the controller's margins by the measured-load correction c (eq. L3):
         TOF_min,i − c_i and TOF_opt,i − c_i (on top of any sized margins)."""
         res = self.load_feedback.update(obs, orientation)
-        if res is None:
+        base_opt = self.tof_opt0 + (self.tof_min - self.tof_min0)
+        if res is None:  # no strut forces in this observation: the model alone
+            if self._offset is not None:
+                self.controller.tof_min = self.tof_min.copy()
+                self.controller.tof_opt = base_opt
+                self._offset = None
             return
         c = res.correction
-        base_opt = self.tof_opt0 + (self.tof_min - self.tof_min0)
         self.controller.tof_min = self.tof_min - c
         self.controller.tof_opt = base_opt - c
         self._offset = c

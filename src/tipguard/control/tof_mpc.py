@@ -51,10 +51,19 @@ velocity boxes are the hull of {0, reference, nominal} per component, so the sup
 only slows or holds motions, never speeds or reverses them: a motion that raises the
 lightest load (retract, lower, slow down) passes; only what lowers it is limited.
 
-The command sent is the rate-limited nominal one control period Δt_c ahead plus the
-plan's correction of the first interval, v_c = v^nom(Δt_c) + Δt_c (u_0 − u_0^nom) (clipped
-to ±Δt_c a_max around v_0 and to the boxes): exactly the nominal when no constraint acts,
-(ξ_0 + Δt_c ξ̇_0, q̇_0 + Δt_c q̈_0) when the plan departs from it.
+The command sent one control period Δt_c ahead keeps the share w of the nominal's own
+step that the plan keeps of the nominal's first-interval acceleration, per component::
+
+    w = clip(u_0 / u_0^nom, 0, 1)   (w = 1 where |u_0^nom| is negligible)
+    v_c = v_0 + w (v^nom(Δt_c) − v_0) + Δt_c (u_0 − w u_0^nom)
+
+(clipped to ±Δt_c a_max around v_0 and to the boxes), with v^nom(Δt_c) the nominal
+rate-limited over one control period: exactly the nominal when the plan is the nominal
+plan (w = 1), v_0 when the plan holds a motion the nominal changes (u_0 = 0, w = 0), and
+v_0 + Δt_c u_0 when it departs the other way. (Session 1 sent v^nom(Δt_c) +
+Δt_c (u_0 − u_0^nom): since the plan's first interval is node_dt = 10 Δt_c long, a
+nominal that ramps in small steps each cycle — a ramped brake — went through almost
+unchanged whatever the plan said.)
 A QP that is not solved (infeasible, solver error, CPU time over ``time_limit_ms``) is a
 fault; an iteration-limit or "inaccurate" iterate is used only if it passes the
 hard-constraint check (``accept_inaccurate``, ``constraint_tol``).
@@ -634,7 +643,8 @@ class TofMpc(Controller):
         first_twist, first_arm = self._nominal_first(xi0, nominal, qd0)
         step = dt_cmd * np.concatenate([self.a_max, self.qdd_max])
         v0 = np.concatenate([xi0, qd0])
-        v_cmd = np.concatenate([first_twist, first_arm]) + dt_cmd * (u[0] - u_nom[0])
+        v_first = np.concatenate([first_twist, first_arm])
+        v_cmd = self._command_velocity(v0, v_first, u[0], u_nom[0], dt_cmd)
         v_cmd = np.clip(v_cmd, v0 - step, v0 + step)
         v_cmd = np.clip(v_cmd, self._box_lo, self._box_hi)
         command = self.clip_command(v_cmd[:3], v_cmd[3:])
@@ -652,6 +662,15 @@ class TofMpc(Controller):
                     plan_loads=loads_plan, nominal_plan_loads=nominal_loads)
         return ControlOutput(command, limited=limited, plan_min_loads=loads_plan.min(axis=1),
                              info=info)
+
+    @staticmethod
+    def _command_velocity(v0: np.ndarray, v_first: np.ndarray, u0: np.ndarray,
+                          u0_nom: np.ndarray, dt_cmd: float) -> np.ndarray:
+        """v_c of the module docstring: the plan's share w of the nominal's step."""
+        big = np.abs(u0_nom) > 1e-9
+        w = np.ones_like(u0)
+        w[big] = np.clip(u0[big] / u0_nom[big], 0.0, 1.0)
+        return v0 + w * (v_first - v0) + dt_cmd * (u0 - w * u0_nom)
 
     def _fallback(self, reason: str, ev: LoadEvaluation, u_ref: np.ndarray, xi0: np.ndarray,
                   qd0: np.ndarray, info: dict[str, Any]) -> ControlOutput:
