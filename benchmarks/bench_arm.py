@@ -10,11 +10,11 @@ computeRNEADerivatives on the same model.
 from __future__ import annotations
 
 import argparse
-import time
 from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
+from timing import repeat_times
 
 from tipguard.arm import ArmModel
 from tipguard.observation import Observation
@@ -22,14 +22,8 @@ from tipguard.orientation import rotation_ground_from_chassis
 
 
 def per_call_us(fun: Callable[[], object], n: int, repeats: int = 7) -> float:
-    fun()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fun()
-        times.append((time.perf_counter() - t0) / n * 1e6)
-    return min(times)
+    """Best of ``repeats`` × ``n`` calls [µs]."""
+    return min(repeat_times(fun, repeats, n)) * 1e6
 
 
 def main() -> None:

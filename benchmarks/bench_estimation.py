@@ -27,6 +27,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from timing import repeat_times
 
 from tipguard.arm import ArmModel
 from tipguard.estimation import PayloadEstimator, PayloadEstimatorConfig, PayloadRegressor
@@ -39,14 +40,8 @@ from tipguard.uncertainty import UncertaintyBounds, margin_breakdown, margin_for
 
 
 def per_call_us(fun: Callable[[], object], n: int, repeats: int = 5) -> float:
-    fun()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fun()
-        times.append((time.perf_counter() - t0) / n * 1e6)
-    return statistics.median(times)
+    """Median of ``repeats`` × ``n`` calls [µs]."""
+    return statistics.median(repeat_times(fun, repeats, n)) * 1e6
 
 
 def synthetic_observations(arm: ArmModel, n: int, rng: np.random.Generator) -> list:

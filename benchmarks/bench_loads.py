@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import time
 from collections.abc import Callable
 
 import numpy as np
+from timing import repeat_times
 
 from tipguard import (
     ChassisState,
@@ -37,13 +37,7 @@ def median_s(fun: Callable[[], object], repeats: int, inner: int = 1, key: str =
     The best repeat is kept in ``BEST[key]`` (the machine is shared; the median is the
     figure, the best shows how much of it is contention).
     """
-    fun()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(inner):
-            fun()
-        times.append((time.perf_counter() - t0) / inner)
+    times = repeat_times(fun, repeats, inner)
     if key:
         BEST[key] = min(times)
     return statistics.median(times)

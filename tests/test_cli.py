@@ -9,27 +9,14 @@ from pathlib import Path
 
 import pytest
 
+from snippets import tiny_scenario
 from tipguard.cli import main
 from tipguard.commands.tune import aggregate, parse_sweep, recommend
 from tipguard.errors import ValidationError
 
 ROOT = Path(__file__).resolve().parents[1]
 
-TINY = """[scenario]
-name = "tiny"
-description = "test"
-stands_for = "test"
-duration = 0.5
-[machine]
-payload_mass = 100.0
-[arm]
-slew_deg = 45.0
-extend_m = 0.5
-[[timeline]]
-t = 0.1
-twist = [0.5, 0.0, 0.0]
-arm_qd = [0.0, 0.0, 0.0, 0.1]
-"""
+TINY = tiny_scenario(0.5)
 
 
 def cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:

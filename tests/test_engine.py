@@ -9,23 +9,11 @@ from pathlib import Path
 
 import pytest
 
+from snippets import tiny_scenario
 from tipguard.engine import RunJob, broadcast_overrides, run_many, write_preset_with_overrides
 from tipguard.errors import ConfigError, ValidationError
 
-SCENARIO = """[scenario]
-name = "tiny"
-description = "test"
-stands_for = "test"
-duration = 0.4
-[machine]
-payload_mass = 100.0
-[arm]
-slew_deg = 45.0
-extend_m = 0.5
-[[timeline]]
-t = 0.1
-twist = [0.5, 0.0, 0.0]
-"""
+SCENARIO = tiny_scenario(0.4, arm_motion=False)
 
 
 def power(x: float, p: float) -> float:

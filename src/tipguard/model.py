@@ -15,7 +15,7 @@ supervisor path never imports it at ``import tipguard`` time.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tipguard.errors import ValidationError
+from tipguard.machine import Machine
 
 if TYPE_CHECKING:
     from tipguard.machine import Machine
@@ -128,42 +129,32 @@ def quat_to_matrix(quat: FloatArray) -> FloatArray:
     )
 
 
-@dataclass(frozen=True)
-class ChassisParameters:
-    """Chassis parameters as read from the MJCF (the fields of ``Machine`` but d_split).
+@dataclass(frozen=True, eq=False)
+class ChassisParameters(Machine):
+    """Chassis parameters as read from the MJCF: a ``Machine`` (its fields and validation;
+    ``d_split`` is not in the model and stays 0.5, see :meth:`machine`) plus where they
+    were read from.
+
+    The ``Machine`` fields as read: m_bc = body ``chassis`` alone [kg]; m_w = one corner,
+    susp + steer + wheel bodies [kg]; z_c = chassis COM height above the ground plane at
+    the ``suspension`` state [m]; g = :func:`model_gravity` [m/s²].
 
     Attributes:
-        m_bc: Chassis mass (body ``chassis`` alone) [kg].
-        l1: COM to rear axle [m].  l2: COM to front axle [m].
-        w: COM to each wheel, lateral [m].
-        m_w: Mass of one corner: susp + steer + wheel bodies [kg].
-        r_w: Tyre radius [m].
-        z_c: Chassis COM height above the ground plane [m] (see ``suspension``).
-        x_ca, y_ca, z_ca: Arm mount B_M in {B_C} (eq. 63) [m].
-        inertia: Chassis inertia tensor about its COM, {B_C} axes, I·ω convention [kg·m²].
-        g: Gravity magnitude, :func:`model_gravity` [m/s²].
         com_in_body: Chassis COM in the chassis body frame [m] (origin of {B_C}).
         wheel_centres: Wheel centres in {B_C} at the chosen suspension state [m] (4×3).
         susp_qpos: Suspension slide positions used for z_c [m] (4,).
         suspension: "static" or "qpos0", the suspension state z_c refers to.
     """
 
-    m_bc: float
-    l1: float
-    l2: float
-    w: float
-    m_w: float
-    r_w: float
-    z_c: float
-    x_ca: float
-    y_ca: float
-    z_ca: float
-    inertia: FloatArray
-    g: float
-    com_in_body: FloatArray
-    wheel_centres: FloatArray
-    susp_qpos: FloatArray
-    suspension: str
+    com_in_body: FloatArray = field(default_factory=lambda: np.zeros(3))
+    wheel_centres: FloatArray = field(default_factory=lambda: np.zeros((4, 3)))
+    susp_qpos: FloatArray = field(default_factory=lambda: np.zeros(4))
+    suspension: str = "static"
+
+    def machine(self, d_split: float = 0.5) -> Machine:
+        """The plain ``Machine`` of these parameters with D = ``d_split`` (eq. 57)."""
+        values = {f.name: getattr(self, f.name) for f in fields(Machine)}
+        return Machine(**{**values, "d_split": d_split})
 
 
 def static_suspension_qpos(
@@ -329,13 +320,7 @@ def machine_from_model(
         suspension: z_c at the static spring equilibrium ("static", default) or at
             qpos0 ("qpos0").
     """
-    from tipguard.machine import Machine
-
-    p = chassis_parameters(path, suspension=suspension)
-    return Machine(
-        m_bc=p.m_bc, l1=p.l1, l2=p.l2, w=p.w, m_w=p.m_w, r_w=p.r_w, z_c=p.z_c,
-        x_ca=p.x_ca, y_ca=p.y_ca, z_ca=p.z_ca, inertia=p.inertia, d_split=d_split, g=p.g,
-    )
+    return chassis_parameters(path, suspension=suspension).machine(d_split)
 
 
 # ---------------------------------------------------------------------------------
