@@ -7,7 +7,10 @@ also names the file (``ConfigError``).
 
 from __future__ import annotations
 
+import math
 from typing import Any
+
+import numpy as np
 
 
 class TipguardError(Exception):
@@ -42,3 +45,14 @@ class ConfigError(ValidationError):
     def __init__(self, path: Any, field: str, value: Any, allowed: str, detail: str = "") -> None:
         self.path = path
         super().__init__(f"{path}: {field}", value, allowed, detail)
+
+
+def check_real(field: str, value: Any, lo: float, hi: float, allowed: str) -> float:
+    """``value`` as a float if it is a real number (not a bool) in [lo, hi] — finite, or
+    +inf when ``hi`` is +inf; else ``ValidationError(field, value, allowed)``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValidationError(field, value, allowed, "not a real number")
+    x = float(value)
+    if not ((math.isfinite(x) or (x == math.inf and hi == math.inf)) and lo <= x <= hi):
+        raise ValidationError(field, value, allowed)
+    return x

@@ -87,7 +87,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from tipguard.errors import ValidationError
+from tipguard.errors import ValidationError, check_real
 from tipguard.observation import Observation
 
 if TYPE_CHECKING:
@@ -103,12 +103,7 @@ _MIN_MASS_FOR_COM = 1.0
 
 
 def _real(name: str, value: Any, lo: float, hi: float, allowed: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValidationError(f"PayloadEstimatorConfig.{name}", value, allowed)
-    x = float(value)
-    if not ((math.isfinite(x) or (x == math.inf and hi == math.inf)) and lo <= x <= hi):
-        raise ValidationError(f"PayloadEstimatorConfig.{name}", value, allowed)
-    return x
+    return check_real(f"PayloadEstimatorConfig.{name}", value, lo, hi, allowed)
 
 
 def _vec(name: str, value: Any, n: int, lo: float, hi: float, allowed: str) -> tuple[float, ...]:

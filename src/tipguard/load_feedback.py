@@ -54,7 +54,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from tipguard.errors import ValidationError
+from tipguard.errors import ValidationError, check_real
 
 FloatArray = NDArray[np.float64]
 
@@ -81,12 +81,9 @@ class LoadFeedbackConfig:
                                    ("positive_gain", 0.0, 1.0, ""),
                                    ("max_correction", 1.0, 1e6, "N"),
                                    ("lead_time", 0.0, 2.0, "s")):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not math.isfinite(float(value)) or not lo <= float(value) <= hi:
-                raise ValidationError(f"LoadFeedbackConfig.{name}", value,
-                                      f"{lo:g} to {hi:g} {unit}".strip())
-            object.__setattr__(self, name, float(value))
+            object.__setattr__(self, name, check_real(
+                f"LoadFeedbackConfig.{name}", getattr(self, name), lo, hi,
+                f"{lo:g} to {hi:g} {unit}".strip()))
 
 
 @dataclass(frozen=True)

@@ -75,6 +75,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tipguard.errors import ValidationError
+from tipguard.errors import check_real as _real
 from tipguard.observation import Command, Observation
 
 FloatArray = NDArray[np.float64]
@@ -88,15 +89,6 @@ OBSERVATION_FIELDS: tuple[str, ...] = (
 #: the plant's largest payload, also the largest declaration it accepts [kg]
 MAX_DECLARED_KG = 1000.0
 FAULT_KINDS: tuple[str, ...] = ("nan", "inf", "stale", "stuck", "spike", "solver", "wheel")
-
-
-def _real(name: str, value: Any, lo: float, hi: float, allowed: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValidationError(name, value, allowed)
-    x = float(value)
-    if not (math.isfinite(x) and lo <= x <= hi):
-        raise ValidationError(name, value, allowed)
-    return x
 
 
 # --------------------------------------------------------------------------- distribution

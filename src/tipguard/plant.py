@@ -37,7 +37,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from tipguard.errors import TipguardError, ValidationError
+from tipguard.errors import TipguardError, ValidationError, check_real
 from tipguard.observation import Command, Observation
 from tipguard.wheel_control import (
     WheelCommand,
@@ -91,12 +91,7 @@ def scene_file(scene: str) -> Path:
 
 
 def _real(name: str, value: Any, lo: float, hi: float, allowed: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValidationError(f"PlantConfig.{name}", value, allowed, "not a real number")
-    x = float(value)
-    if not (math.isfinite(x) and lo <= x <= hi):
-        raise ValidationError(f"PlantConfig.{name}", value, allowed)
-    return x
+    return check_real(f"PlantConfig.{name}", value, lo, hi, allowed)
 
 
 def _vector(name: str, value: Any, n: int, lo: float, hi: float, allowed: str) -> tuple:

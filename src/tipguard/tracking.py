@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from tipguard.errors import ValidationError
+from tipguard.errors import ValidationError, check_real
 
 _VALUE_FIELDS = ("rotation", "angular_velocity", "linear_velocity", "accel_body",
                  "angular_acceleration", "arm_q", "arm_qd", "arm_qdd", "arm_effort",
@@ -75,10 +75,8 @@ class TrackingLimits:
                                    ("arm_qd", 1e-3, 10.0, "rad/s, m/s"),
                                    ("steady_time", 0.0, 10.0, "s"),
                                    ("steady_tolerance", 0.0, 10.0, "m/s, rad/s")):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
-                    math.isfinite(v) and lo <= v <= hi):
-                raise ValidationError(f"TrackingLimits.{name}", v, f"{lo:g} to {hi:g} {unit}")
+            check_real(f"TrackingLimits.{name}", getattr(self, name), lo, hi,
+                       f"{lo:g} to {hi:g} {unit}")
         tw = np.asarray(self.twist, dtype=float).reshape(-1)
         if tw.shape != (3,) or not np.all(np.isfinite(tw)) or np.any(tw <= 0.0):
             raise ValidationError("TrackingLimits.twist", self.twist, "3 positive limits")
