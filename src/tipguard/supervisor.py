@@ -532,25 +532,27 @@ class Supervisor:
                                                obs, payload_com=com,
                                                control_dt=self.control_dt), dtype=float)
             self.tof_min = tof_min
-            self.controller.tof_min = tof_min
-            self.controller.tof_opt = self.tof_opt0 + (tof_min - self.tof_min0)
+            self._set_controller_margins()
         return obs
+
+    def _set_controller_margins(self, shift: FloatArray | float = 0.0) -> None:
+        """The controller's TOF_min,i = the supervisor's (preset or sized) + ``shift``,
+        and TOF_opt,i moved by the same amount from the preset's, so TOF_opt ≥ TOF_min
+        stays true [N]."""
+        self.controller.tof_min = self.tof_min + shift
+        self.controller.tof_opt = self.tof_opt0 + (self.tof_min - self.tof_min0) + shift
 
     def _apply_load_feedback(self, obs: Observation, orientation: list[float]) -> None:
         """Shift the controller's margins by the measured-load correction c (eq. L3):
         TOF_min,i − c_i and TOF_opt,i − c_i (on top of any sized margins)."""
         res = self.load_feedback.update(obs, orientation)
-        base_opt = self.tof_opt0 + (self.tof_min - self.tof_min0)
         if res is None:  # no strut forces in this observation: the model alone
             if self._offset is not None:
-                self.controller.tof_min = self.tof_min.copy()
-                self.controller.tof_opt = base_opt
+                self._set_controller_margins()
                 self._offset = None
             return
-        c = res.correction
-        self.controller.tof_min = self.tof_min - c
-        self.controller.tof_opt = base_opt - c
-        self._offset = c
+        self._set_controller_margins(-res.correction)
+        self._offset = res.correction
 
     def _motion(self, obs: Observation, command: Command,
                 previous: Command) -> tuple[list[float], list[float], list[float]]:

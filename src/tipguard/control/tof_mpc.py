@@ -371,6 +371,8 @@ class TofMpc(Controller):
         dt0 = context.control_dt if config.first_interval_control else config.node_dt
         self.dts = np.full(n, config.node_dt)
         self.dts[0] = dt0
+        #: Δt_c: one control period, at most the first interval [s]
+        self.dt_cmd = min(context.control_dt, float(self.dts[0]))
         times = np.concatenate([[0.0], np.cumsum(self.dts)])
         self.times = times
         # prediction matrices (nodes 1..N as rows 0..N-1, intervals j as columns)
@@ -636,10 +638,10 @@ class TofMpc(Controller):
         self._x_prev = x_v
         self._y_prev = result.y
         self._failures = 0
-        # command: the rate-limited nominal one control period ahead plus the plan's
-        # correction of the first interval's acceleration (exactly the nominal when the
-        # plan is the nominal plan), within the drive limits and the velocity boxes
-        dt_cmd = min(self.context.control_dt, float(self.dts[0]))
+        # command: the plan's share of the nominal's step one control period ahead
+        # (``_command_velocity``: exactly the nominal when the plan is the nominal plan),
+        # within the drive limits and the velocity boxes
+        dt_cmd = self.dt_cmd
         first_twist, first_arm = self._nominal_first(xi0, nominal, qd0)
         step = dt_cmd * np.concatenate([self.a_max, self.qdd_max])
         v0 = np.concatenate([xi0, qd0])
@@ -687,8 +689,7 @@ class TofMpc(Controller):
         if not usable:
             self.reset()
             return ControlOutput(Command.stop(self.nq), fault=reason, info=info)
-        dt_cmd = min(self.context.control_dt, float(self.dts[0]))
-        v_cmd = np.concatenate([xi0, qd0]) + dt_cmd * u_ref[0]
+        v_cmd = np.concatenate([xi0, qd0]) + self.dt_cmd * u_ref[0]
         v_cmd = np.clip(v_cmd, self._box_lo, self._box_hi)
         self._u_prev = u_ref  # the next cycle shifts it again (the solver stays warm)
         info.update(fallback=reason, fallback_cycle=self._failures)
@@ -698,7 +699,7 @@ class TofMpc(Controller):
     def _nominal_first(self, xi0: np.ndarray, nominal: Command,
                        qd0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The nominal command after rate limiting over one control period."""
-        dt = min(self.context.control_dt, float(self.dts[0]))
+        dt = self.dt_cmd
         twist = xi0 + np.clip((nominal.twist - xi0) / dt, -self.a_max, self.a_max) * dt
         if qd0 is None:
             return twist, nominal.arm_qd
