@@ -56,3 +56,16 @@ def check_real(field: str, value: Any, lo: float, hi: float, allowed: str) -> fl
     if not ((math.isfinite(x) or (x == math.inf and hi == math.inf)) and lo <= x <= hi):
         raise ValidationError(field, value, allowed)
     return x
+
+
+def check_vector(field: str, value: Any, n: int, lo: float, hi: float,
+                 allowed: str) -> tuple[float, ...]:
+    """``value`` as a tuple of ``n`` floats, each finite and in [lo, hi]; else
+    ``ValidationError(field, value, allowed)``."""
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise ValidationError(field, value, allowed, "not numeric") from exc
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr < lo) or np.any(arr > hi):
+        raise ValidationError(field, value, allowed)
+    return tuple(float(v) for v in arr)

@@ -87,7 +87,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from tipguard.errors import ValidationError, check_real
+from tipguard.errors import ValidationError, check_real, check_vector
 from tipguard.observation import Observation
 
 if TYPE_CHECKING:
@@ -107,13 +107,7 @@ def _real(name: str, value: Any, lo: float, hi: float, allowed: str) -> float:
 
 
 def _vec(name: str, value: Any, n: int, lo: float, hi: float, allowed: str) -> tuple[float, ...]:
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise ValidationError(f"PayloadEstimatorConfig.{name}", value, allowed) from exc
-    if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr < lo) or np.any(arr > hi):
-        raise ValidationError(f"PayloadEstimatorConfig.{name}", value, allowed)
-    return tuple(float(v) for v in arr)
+    return check_vector(f"PayloadEstimatorConfig.{name}", value, n, lo, hi, allowed)
 
 
 @dataclass(frozen=True)

@@ -74,7 +74,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from tipguard.errors import ValidationError
+from tipguard.errors import ValidationError, check_vector
 from tipguard.errors import check_real as _real
 from tipguard.observation import Command, Observation
 
@@ -204,11 +204,9 @@ class Perturbation:
     def __post_init__(self) -> None:
         _real("Perturbation.payload_mass_error", self.payload_mass_error, -0.99, 10.0,
               "> -1 [-]")
-        com = np.asarray(self.payload_com_error, dtype=float).reshape(-1)
-        if com.shape != (3,) or not np.all(np.isfinite(com)) or np.any(np.abs(com) > 1.0):
-            raise ValidationError("Perturbation.payload_com_error", self.payload_com_error,
-                                  "3 finite values, |.| <= 1 m")
-        object.__setattr__(self, "payload_com_error", tuple(float(c) for c in com))
+        object.__setattr__(self, "payload_com_error", check_vector(
+            "Perturbation.payload_com_error", self.payload_com_error, 3, -1.0, 1.0,
+            "3 finite values, |.| <= 1 m"))
         _real("Perturbation.chassis_mass_scale", self.chassis_mass_scale, 0.2, 5.0, "0.2 to 5")
         _real("Perturbation.com_height_scale", self.com_height_scale, 0.2, 3.0, "0.2 to 3")
         for name in ("roll_bias", "pitch_bias"):
@@ -226,11 +224,9 @@ class Perturbation:
             _real("Perturbation.friction", self.friction, 1e-3, 3.0, "0.001 to 3")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
             raise ValidationError("Perturbation.seed", self.seed, "an integer")
-        bias = np.asarray(self.strut_bias, dtype=float).reshape(-1)
-        if bias.shape != (4,) or not np.all(np.isfinite(bias)) or np.any(np.abs(bias) > 1e5):
-            raise ValidationError("Perturbation.strut_bias", self.strut_bias,
-                                  "4 finite values, |.| <= 1e5 N")
-        object.__setattr__(self, "strut_bias", tuple(float(b) for b in bias))
+        object.__setattr__(self, "strut_bias", check_vector(
+            "Perturbation.strut_bias", self.strut_bias, 4, -1e5, 1e5,
+            "4 finite values, |.| <= 1e5 N"))
         _real("Perturbation.strut_noise", self.strut_noise, 0.0, 1e5, "0 to 1e5 N")
 
     @property

@@ -37,7 +37,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from tipguard.errors import TipguardError, ValidationError, check_real
+from tipguard.errors import TipguardError, ValidationError, check_real, check_vector
 from tipguard.observation import Command, Observation
 from tipguard.wheel_control import (
     WheelCommand,
@@ -95,13 +95,7 @@ def _real(name: str, value: Any, lo: float, hi: float, allowed: str) -> float:
 
 
 def _vector(name: str, value: Any, n: int, lo: float, hi: float, allowed: str) -> tuple:
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise ValidationError(f"PlantConfig.{name}", value, allowed, "not numeric") from exc
-    if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr < lo) or np.any(arr > hi):
-        raise ValidationError(f"PlantConfig.{name}", value, allowed)
-    return tuple(float(v) for v in arr)
+    return check_vector(f"PlantConfig.{name}", value, n, lo, hi, allowed)
 
 
 @dataclass(frozen=True)
