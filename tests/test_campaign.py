@@ -283,21 +283,58 @@ def test_variants_that_cannot_stand_are_redrawn() -> None:
     name, drawn = cfg.variant(22)
     scenario = intensify(load_scenario(name), cfg.severity)
     assert rest_min_load(build_variant_plant(scenario, drawn)) < STANDING_MIN_LOAD_N
-    p, redraws, plant = standing_variant(scenario, drawn, (cfg.seed, 22), cfg.ranges)
-    assert redraws >= 1 and p != drawn
+    p, redraws, plant, reasons = standing_variant(scenario, drawn, (cfg.seed, 22),
+                                                  cfg.ranges)
+    assert redraws >= 1 and p != drawn and reasons == ("static",) * redraws
     assert rest_min_load(plant) >= STANDING_MIN_LOAD_N
-    again, n_again, _ = standing_variant(scenario, drawn, (cfg.seed, 22), cfg.ranges)
+    again, n_again, _, _ = standing_variant(scenario, drawn, (cfg.seed, 22), cfg.ranges)
     assert (again, n_again) == (p, redraws)
     # a draw that stands is kept as it is
     name, ok = cfg.variant(21)
-    kept, n_kept, _ = standing_variant(intensify(load_scenario(name), cfg.severity), ok,
-                                       (cfg.seed, 21), cfg.ranges)
-    assert (kept, n_kept) == (ok, 0)
+    kept, n_kept, _, why = standing_variant(intensify(load_scenario(name), cfg.severity),
+                                            ok, (cfg.seed, 21), cfg.ranges, idle=True)
+    assert (kept, n_kept, why) == (ok, 0, ())
+
+
+def test_variants_lifted_by_their_disturbance_alone_are_redrawn() -> None:
+    """Variant 33 (tool_snag, 10.7° extra slope, 2.1 kN pull) of seed 0 stands at rest,
+    but the pull alone lifts a wheel of the idle machine (measured: at 2.67 s, every
+    command zero): with ``idle`` it is redrawn, and the kept draw survives idle."""
+    from tipguard.campaign import (
+        STANDING_MIN_LOAD_N,
+        build_variant_plant,
+        idle_lifts,
+        idle_scenario,
+        intensify,
+        rest_min_load,
+        standing_variant,
+    )
+    from tipguard.scenario import load_scenario
+
+    cfg = CampaignConfig()
+    name, drawn = cfg.variant(33)
+    assert name == "tool_snag"
+    scenario = intensify(load_scenario(name), cfg.severity)
+    assert rest_min_load(build_variant_plant(scenario, drawn)) >= STANDING_MIN_LOAD_N
+    assert idle_lifts(scenario, drawn)
+    idle = idle_scenario(scenario)
+    assert idle.events == scenario.events
+    assert all(not any(e.twist) and not any(e.arm_qd) for e in idle.timeline)
+    p, redraws, _, reasons = standing_variant(scenario, drawn, (cfg.seed, 33), cfg.ranges,
+                                              idle=True)
+    assert redraws >= 1 and reasons[0] == "idle" and not idle_lifts(scenario, p)
+    # without the idle condition the draw is kept; a scenario without payload or tool
+    # events has no idle check
+    assert standing_variant(scenario, drawn, (cfg.seed, 33), cfg.ranges)[1] == 0
+    assert idle_scenario(load_scenario("turn_at_speed")) is None
 
 
 def test_jobs_carry_the_redraw_key_unless_static_draws_are_kept() -> None:
     jobs = campaign_jobs(CampaignConfig(variants=2, first_variant=3))
     assert [j.redraw_key for j in jobs] == [(0, 3), (0, 3), (0, 4), (0, 4)]
+    assert all(j.redraw_idle for j in jobs)
+    assert not any(j.redraw_idle for j in campaign_jobs(
+        CampaignConfig(variants=1, redraw_idle=False)))
     kept = campaign_jobs(CampaignConfig(variants=1, redraw_static=False))
     assert all(j.redraw_key is None for j in kept)
 

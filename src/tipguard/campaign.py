@@ -156,6 +156,10 @@ class CampaignConfig:
             docs/CAMPAIGN.md).
         redraw_static: condition the distribution on a machine that stands at rest
             (``standing_variant``: a draw with a wheel lifted at t = 0 is redrawn).
+        redraw_idle: (with ``redraw_static``) also on a machine that survives its
+            scenario's scripted disturbances while idle (``idle_lifts``: a draw whose
+            gripped payload or tool pull lifts a wheel with every command zero is
+            redrawn).
     """
 
     scenarios: tuple[str, ...] = HAZARDOUS_SCENARIOS
@@ -169,6 +173,7 @@ class CampaignConfig:
     first_variant: int = 0
     severity: float = DEFAULT_SEVERITY
     redraw_static: bool = True
+    redraw_idle: bool = True
 
     def __post_init__(self) -> None:
         if not self.scenarios:
@@ -277,24 +282,75 @@ def rest_min_load(plant: Any) -> float:
     return float(np.min(np.asarray(plant.ground_truth().wheel_loads, dtype=float)))
 
 
+#: scripted events that load a machine whatever its operator does (a payload gripped, a
+#: tool pulled): the disturbances an idle machine must survive (``idle_lifts``)
+DISTURBANCE_EVENTS: tuple[str, ...] = ("payload", "tool_force")
+
+
+def idle_scenario(scenario: Any) -> Any | None:
+    """``scenario`` with every command zero from t = 0 and its events kept (the machine
+    left alone by its operator), or None when it has no ``DISTURBANCE_EVENTS``."""
+    from tipguard.scenario import TimelineEntry
+
+    if not any(ev.kind in DISTURBANCE_EVENTS for ev in scenario.events):
+        return None
+    rest = TimelineEntry(0.0, (0.0, 0.0, 0.0), tuple(0.0 for _ in scenario.arm_q0))
+    return dataclasses.replace(scenario, timeline=(rest,))
+
+
+def idle_lifts(scenario: Any, perturbation: Perturbation) -> bool:
+    """Whether the perturbed machine, idle (``idle_scenario``, unsupervised), is lifted by
+    the scenario's scripted disturbances alone: the runner's lift criterion (ground-truth
+    load < 1 N for >= 2 steps) on the plant's contact forces. False without such events.
+    Runs on a plant of its own (``run_scenario`` closes the plant it runs)."""
+    from tipguard.runner import run_scenario
+
+    idle = idle_scenario(scenario)
+    if idle is None:
+        return False
+    plant = build_variant_plant(idle, perturbation)
+    result = run_scenario(idle, REFERENCE, progress=False, plant_factory=lambda _s: plant)
+    return bool(result.summary["lifted"])
+
+
+def unfit_reason(scenario: Any, perturbation: Perturbation, plant: Any,
+                 idle: bool = True) -> str | None:
+    """Why a draw is no test of a supervisor that shapes the operator's commands, or
+    None: "static" (a wheel < ``STANDING_MIN_LOAD_N`` at rest, before any command) or
+    "idle" (with ``idle``: ``idle_lifts``, a wheel lifted by the scripted payload or tool
+    force with every command zero)."""
+    if rest_min_load(plant) < STANDING_MIN_LOAD_N:
+        return "static"
+    if idle and idle_lifts(scenario, perturbation):
+        return "idle"
+    return None
+
+
 def standing_variant(scenario: Any, perturbation: Perturbation, key: Sequence[int],
-                     ranges: PerturbationRanges) -> tuple[Perturbation, int, Any]:
-    """The declared distribution conditioned on a machine that stands at rest.
+                     ranges: PerturbationRanges, *, idle: bool = False
+                     ) -> tuple[Perturbation, int, Any, tuple[str, ...]]:
+    """The declared distribution conditioned on a machine that stands (``unfit_reason``).
 
     A perturbed machine that already has a wheel below ``STANDING_MIN_LOAD_N`` at t = 0,
-    before any command (steep extra slope + heavy payload), is no test of a supervisor
-    that only slows or holds the operator's motions: the draw is rejected and redrawn
-    from ``[*key, a]``, a = 1, 2, ... (at most ``MAX_REDRAWS``; after that the last draw
-    is kept and fails as it will). Returns (perturbation, redraws a, its plant).
+    before any command (steep extra slope + heavy payload) — and, with ``idle``, one
+    that the scenario's scripted disturbances lift while it stands idle (a 1000 kg log
+    gripped on a 14° slope, a 2.1 kN pull on the tool) — is no test of a supervisor that
+    only slows or holds the operator's motions: whatever it does with the commands, the
+    wheel lifts. The draw is rejected and redrawn from ``[*key, a]``, a = 1, 2, ... (at
+    most ``MAX_REDRAWS``; after that the last draw is kept and fails as it will).
+    Returns (perturbation, redraws a, its plant, the reason of each redraw).
     """
     plant = build_variant_plant(scenario, perturbation)
-    redraws = 0
-    while rest_min_load(plant) < STANDING_MIN_LOAD_N and redraws < MAX_REDRAWS:
-        redraws += 1
-        perturbation = draw_perturbation([*key, redraws], ranges)
+    reasons: list[str] = []
+    while len(reasons) < MAX_REDRAWS:
+        reason = unfit_reason(scenario, perturbation, plant, idle)
+        if reason is None:
+            break
+        reasons.append(reason)
+        perturbation = draw_perturbation([*key, len(reasons)], ranges)
         plant.close()
         plant = build_variant_plant(scenario, perturbation)
-    return perturbation, redraws, plant
+    return perturbation, len(reasons), plant, tuple(reasons)
 
 
 def build_variant_loop(scenario: Any, perturbation: Perturbation, controller: str | Path,
@@ -363,6 +419,7 @@ class CampaignJob:
     preset_text: str = ""
     redraw_key: tuple[int, ...] | None = None
     ranges: PerturbationRanges | None = None
+    redraw_idle: bool = False
 
     def __call__(self) -> dict[str, Any]:
         return run_variant(self)
@@ -381,11 +438,12 @@ def run_variant(job: CampaignJob) -> dict[str, Any]:
         if job.preset_text:  # the snapshot taken when the campaign was planned
             controller = Path(tmp) / f"{Path(job.controller).stem}.toml"
             controller.write_text(job.preset_text, encoding="utf-8")
-        perturbation, redraws, built = job.perturbation, 0, None
+        perturbation, redraws, built, reasons = job.perturbation, 0, None, ()
         if job.redraw_key is not None:
-            perturbation, redraws, built = standing_variant(
+            perturbation, redraws, built, reasons = standing_variant(
                 scenario, job.perturbation, job.redraw_key,
-                job.ranges if job.ranges is not None else PerturbationRanges())
+                job.ranges if job.ranges is not None else PerturbationRanges(),
+                idle=job.redraw_idle)
         plant, sup = build_variant_loop(scenario, perturbation, controller,
                                         estimator=job.estimator,
                                         sized_margins=job.sized_margins, plant=built)
@@ -412,6 +470,7 @@ def run_variant(job: CampaignJob) -> dict[str, Any]:
         "wall_s": time.perf_counter() - t0,
         "perturbation": perturbation.to_dict(),
         "redraws": redraws,
+        "redraw_reasons": list(reasons),
         "held_at_lift": held,
     }
     estimate = getattr(sup, "estimate", None)
@@ -478,7 +537,8 @@ def campaign_jobs(config: CampaignConfig, snapshot: Mapping[str, str] | None = N
                                     config.sized_margins and est, duration, label,
                                     config.severity, snapshot.get(controller, ""),
                                     (config.seed, v) if config.redraw_static else None,
-                                    config.ranges))
+                                    config.ranges,
+                                    config.redraw_static and config.redraw_idle))
     return jobs
 
 
@@ -510,6 +570,7 @@ def summarise_campaign(records: Sequence[Mapping[str, Any]], config: CampaignCon
     hazardous = {v for v in valid if ref[v].get("lifted") and not ref[v].get("error")}
     static = {v for v in hazardous if ref[v].get("lift_off_time_s") == 0.0}
     redrawn = sorted(v for v in valid if int(ref[v].get("redraws", 0) or 0) > 0)
+    reasons = [str(x) for v in valid for x in ref[v].get("redraw_reasons", ()) or ()]
     share = len(hazardous) / n if n else float("nan")
     results: dict[str, Any] = {}
     for label in config.run_labels():
@@ -568,6 +629,8 @@ def summarise_campaign(records: Sequence[Mapping[str, Any]], config: CampaignCon
         "excluded_variants": excluded,
         "redrawn_variants": len(redrawn),
         "redraws_total": int(sum(int(ref[v].get("redraws", 0) or 0) for v in valid)),
+        "redraws_static": reasons.count("static"),
+        "redraws_idle": reasons.count("idle"),
         "results": results,
         "counts": share >= MIN_HAZARDOUS_SHARE,
         "config": {
@@ -575,7 +638,7 @@ def summarise_campaign(records: Sequence[Mapping[str, Any]], config: CampaignCon
             "seed": config.seed, "estimator": config.estimator,
             "sized_margins": config.sized_margins, "quick": config.quick,
             "first_variant": config.first_variant, "severity": config.severity,
-            "redraw_static": config.redraw_static,
+            "redraw_static": config.redraw_static, "redraw_idle": config.redraw_idle,
         },
         "distribution": dataclasses.asdict(config.ranges),
         "distribution_text": config.ranges.describe(),
@@ -652,7 +715,9 @@ def format_table(summary: Mapping[str, Any]) -> str:
         f"variants {summary['variants']}, hazardous share "
         f"{summary['hazardous_share']:.3f} (>= {MIN_HAZARDOUS_SHARE} to count: "
         f"{'yes' if summary.get('counts') else 'NO'}); "
-        f"{summary.get('redrawn_variants', 0)} variants redrawn to stand at rest; "
+        f"{summary.get('redrawn_variants', 0)} variants redrawn "
+        f"({summary.get('redraws_static', 0)} draws that cannot stand at rest, "
+        f"{summary.get('redraws_idle', 0)} lifted while idle); "
         f"held = lifted with every command zero for {HELD_WINDOW_S:g} s before",
         f"{'controller':<22}{'lifted':>7}{'held':>6}{'tipped':>7}{'errors':>7}{'ub95':>8}"
         f"{'compl.':>8}{'consumed':>10}{'min N':>9}",
