@@ -324,9 +324,29 @@ def test_variants_lifted_by_their_disturbance_alone_are_redrawn() -> None:
                                               idle=True)
     assert redraws >= 1 and reasons[0] == "idle" and not idle_lifts(scenario, p)
     # without the idle condition the draw is kept; a scenario without payload or tool
-    # events has no idle check
+    # events is checked idle for a second only
     assert standing_variant(scenario, drawn, (cfg.seed, 33), cfg.ranges)[1] == 0
-    assert idle_scenario(load_scenario("turn_at_speed")) is None
+    assert idle.duration == scenario.duration
+    assert idle_scenario(load_scenario("turn_at_speed")).duration == 1.0
+
+
+def test_a_draw_that_barely_stands_is_redrawn() -> None:
+    """Variant 148 (downhill_brake, 9.9° extra slope) of seed 0 settles with every wheel
+    above 1 N but lifts one within 0.15 s of standing idle (measured): redrawn."""
+    from tipguard.campaign import (
+        STANDING_MIN_LOAD_N,
+        build_variant_plant,
+        idle_lifts,
+        intensify,
+        rest_min_load,
+    )
+    from tipguard.scenario import load_scenario
+
+    cfg = CampaignConfig()
+    name, drawn = cfg.variant(148)
+    scenario = intensify(load_scenario(name), cfg.severity)
+    assert rest_min_load(build_variant_plant(scenario, drawn)) >= STANDING_MIN_LOAD_N
+    assert idle_lifts(scenario, drawn)
 
 
 def test_jobs_carry_the_redraw_key_unless_static_draws_are_kept() -> None:

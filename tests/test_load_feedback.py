@@ -1,4 +1,4 @@
-"""Measured-load feedback (``tipguard.load_feedback``, eqs. L1-L4).
+"""Measured-load feedback (``tipguard.load_feedback``, eqs. L1-L5).
 
 The strut-force loads are checked against MuJoCo's contact forces (two independent
 measurements of the same quantity), the correction against unmodelled loads the plant
@@ -154,11 +154,13 @@ def test_filter_is_the_exact_first_order_discretisation(models):
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.lists(st.floats(-5000.0, 5000.0), min_size=4, max_size=4),
                 min_size=1, max_size=30),
-       st.floats(0.0, 1.0), st.floats(0.0, 1.0))
-def test_correction_invariants(models, residuals, gain, lead):
+       st.floats(0.0, 1.0), st.floats(0.0, 1.0), st.sampled_from([0.0, 0.3, 1.0]))
+def test_correction_invariants(models, residuals, gain, lead, hold):
     """c ≤ γ max(d, 0) + 0 (a rise is never credited beyond γ, nor in advance),
-    c = d where d ≤ 0 without lead, |c| ≤ c_max, and the lead only lowers c."""
-    fb = _constant_feedback(models, positive_gain=gain, lead_time=lead, max_correction=3000.0)
+    c = d where d ≤ 0 without lead, |c| ≤ c_max, and the lead and the oscillation
+    allowance (L5, never negative) only lower c."""
+    fb = _constant_feedback(models, positive_gain=gain, lead_time=lead, max_correction=3000.0,
+                            oscillation_hold=hold)
     plain = _constant_feedback(models, positive_gain=gain, max_correction=3000.0)
     for k, r in enumerate(residuals):
         res = _update(fb, _strut_obs(0.01 * k, r))
@@ -167,9 +169,45 @@ def test_correction_invariants(models, residuals, gain, lead):
         assert np.all(res.correction <= gain * np.maximum(d, 0.0) + 1e-9)
         assert np.all(np.abs(res.correction) <= 3000.0 + 1e-9)
         assert np.all(res.correction <= ref.correction + 1e-9)
+        assert np.all(res.allowance >= 0.0) and (hold > 0.0 or not res.allowance.any())
         low = d <= 0.0
         np.testing.assert_allclose(ref.correction[low], np.maximum(d[low], -3000.0),
                                    atol=1e-9)
+
+
+def _swing(models, amplitude: float, seconds: float, noise: float = 0.0, **cfg):
+    """Feed N_meas = 5 kN + a 3 Hz swing of ``amplitude`` on FR (the chassis' roll mode,
+    measured ≈ 3 Hz) and white noise on all four, the model matching the mean; returns
+    the feedback and the allowance per sample (n, 4)."""
+    fb = _constant_feedback(models, **cfg)
+    fb.model_value = np.full(4, 5000.0)
+    rng = np.random.default_rng(3)
+    rows = []
+    for k in range(round(seconds / 0.01)):
+        t = 0.01 * k
+        loads = np.full(4, 5000.0) + noise * rng.standard_normal(4)
+        loads[1] += amplitude * math.sin(2.0 * math.pi * 3.0 * t)
+        rows.append(_update(fb, _strut_obs(t, loads)).allowance)
+    return fb, np.array(rows)
+
+
+def test_oscillation_allowance_holds_the_swing_amplitude(models):
+    """(L5): a 1.2 kN swing at 3 Hz becomes a margin of 0.45-0.85 of its amplitude on that
+    wheel only (the fast filter and the mean's own swing take the rest; measured 563-811
+    N with T_H = 1 s); it decays with T_H once the swing stops; noise alone (100 N RMS, the
+    campaign's strut noise) stays inside the deadband; T_H = 0 turns it off."""
+    fb, allowance = _swing(models, 1200.0, 2.0, oscillation_hold=1.0)
+    held = allowance[100:, 1]  # after the first second
+    assert 0.45 * 1200.0 < held.min() and held.max() < 0.85 * 1200.0
+    np.testing.assert_array_equal(allowance[:, [0, 2, 3]], 0.0)
+    peak = fb._envelope[1]
+    for k in range(300):  # the swing stops: E decays as exp(-t / T_H)
+        res = _update(fb, _strut_obs(2.0 + 0.01 * k, np.full(4, 5000.0)))
+    assert res.allowance[1] == 0.0 and fb._envelope[1] < peak * math.exp(-2.5)
+    _, quiet = _swing(models, 0.0, 5.0, noise=100.0, oscillation_hold=1.0)
+    assert quiet.max() < 50.0, quiet.max()
+    _, off = _swing(models, 1200.0, 2.0)
+    np.testing.assert_array_equal(off, 0.0)
 
 
 def test_without_strut_sensors_the_feedback_is_inactive(models):
@@ -181,7 +219,10 @@ def test_without_strut_sensors_the_feedback_is_inactive(models):
 # --------------------------------------------------------------------------- validation
 @pytest.mark.parametrize("field,value", [("time_constant", 0.0), ("positive_gain", 1.5),
                                          ("max_correction", -1.0), ("lead_time", 5.0),
-                                         ("time_constant", math.nan), ("positive_gain", True)])
+                                         ("time_constant", math.nan), ("positive_gain", True),
+                                         ("oscillation_hold", 6.0),
+                                         ("oscillation_deadband", -1.0),
+                                         ("measurement_tau", 0.0)])
 def test_bad_config_names_the_field(field, value):
     with pytest.raises(ValidationError) as err:
         LoadFeedbackConfig(**{field: value})

@@ -157,9 +157,9 @@ class CampaignConfig:
         redraw_static: condition the distribution on a machine that stands at rest
             (``standing_variant``: a draw with a wheel lifted at t = 0 is redrawn).
         redraw_idle: (with ``redraw_static``) also on a machine that survives its
-            scenario's scripted disturbances while idle (``idle_lifts``: a draw whose
-            gripped payload or tool pull lifts a wheel with every command zero is
-            redrawn).
+            scenario while idle (``idle_lifts``: a draw that lifts a wheel with every
+            command zero — a gripped payload, a tool pull, or a machine that barely
+            stands — is redrawn).
     """
 
     scenarios: tuple[str, ...] = HAZARDOUS_SCENARIOS
@@ -285,29 +285,32 @@ def rest_min_load(plant: Any) -> float:
 #: scripted events that load a machine whatever its operator does (a payload gripped, a
 #: tool pulled): the disturbances an idle machine must survive (``idle_lifts``)
 DISTURBANCE_EVENTS: tuple[str, ...] = ("payload", "tool_force")
+#: idle run of a scenario without disturbance events [s]: the settled machine left alone
+#: (a draw that barely stands lifts within a fraction of a second: measured 0.15 s)
+IDLE_WITHOUT_EVENTS_S = 1.0
 
 
-def idle_scenario(scenario: Any) -> Any | None:
-    """``scenario`` with every command zero from t = 0 and its events kept (the machine
-    left alone by its operator), or None when it has no ``DISTURBANCE_EVENTS``."""
+def idle_scenario(scenario: Any) -> Any:
+    """``scenario`` with every command zero from t = 0 and its events kept: the machine
+    left alone by its operator (the whole duration with ``DISTURBANCE_EVENTS``, else the
+    first ``IDLE_WITHOUT_EVENTS_S``)."""
     from tipguard.scenario import TimelineEntry
 
-    if not any(ev.kind in DISTURBANCE_EVENTS for ev in scenario.events):
-        return None
     rest = TimelineEntry(0.0, (0.0, 0.0, 0.0), tuple(0.0 for _ in scenario.arm_q0))
-    return dataclasses.replace(scenario, timeline=(rest,))
+    duration = scenario.duration
+    if not any(ev.kind in DISTURBANCE_EVENTS for ev in scenario.events):
+        duration = min(duration, IDLE_WITHOUT_EVENTS_S)
+    return dataclasses.replace(scenario, timeline=(rest,), duration=duration)
 
 
 def idle_lifts(scenario: Any, perturbation: Perturbation) -> bool:
-    """Whether the perturbed machine, idle (``idle_scenario``, unsupervised), is lifted by
-    the scenario's scripted disturbances alone: the runner's lift criterion (ground-truth
-    load < 1 N for >= 2 steps) on the plant's contact forces. False without such events.
-    Runs on a plant of its own (``run_scenario`` closes the plant it runs)."""
+    """Whether the perturbed machine, idle (``idle_scenario``, unsupervised), has a wheel
+    lifted — by the scenario's scripted disturbances alone, or because it barely stands:
+    the runner's lift criterion (ground-truth load < 1 N for >= 2 steps) on the plant's
+    contact forces. Runs on a plant of its own (``run_scenario`` closes the plant)."""
     from tipguard.runner import run_scenario
 
     idle = idle_scenario(scenario)
-    if idle is None:
-        return False
     plant = build_variant_plant(idle, perturbation)
     result = run_scenario(idle, REFERENCE, progress=False, plant_factory=lambda _s: plant)
     return bool(result.summary["lifted"])
@@ -317,8 +320,8 @@ def unfit_reason(scenario: Any, perturbation: Perturbation, plant: Any,
                  idle: bool = True) -> str | None:
     """Why a draw is no test of a supervisor that shapes the operator's commands, or
     None: "static" (a wheel < ``STANDING_MIN_LOAD_N`` at rest, before any command) or
-    "idle" (with ``idle``: ``idle_lifts``, a wheel lifted by the scripted payload or tool
-    force with every command zero)."""
+    "idle" (with ``idle``: ``idle_lifts``, a wheel lifted with every command zero: by the
+    scripted payload or tool force, or a machine that barely stands)."""
     if rest_min_load(plant) < STANDING_MIN_LOAD_N:
         return "static"
     if idle and idle_lifts(scenario, perturbation):

@@ -40,6 +40,25 @@ with the same α), which makes up for the filter lag and anticipates a load loss
 model cannot explain (a wheel climbing a kerb, a tool being pulled); a rising one is not
 (no credit in advance).
 
+Oscillation allowance (L5). The chassis rides on its suspension: an abrupt turn exit or
+a brake excites its roll and pitch modes, and the measured loads then swing ±1-1.5 kN
+about their mean at ≈ 3 Hz (measured: diagonal_reach_turn variants of the campaign, the
+rear-right wheel between 3 kN and 0 N within 0.3 s). The rigid model has no such mode,
+and the model at the measured state largely follows the swing through the measured
+accelerations, so the residual (L2) does not show it — but the plan, which assumes the
+accelerations it commands, predicts the mean. A mode that is swinging will dip again
+within half a period whatever the command, so its amplitude is a margin the plan must
+keep. The measured loads, lightly filtered (τ_n, against sensor noise), are compared with
+their slow mean (τ of L2); the dip below the mean is peak-held with an exponential decay
+(T_H) and what exceeds a noise deadband δ_n tightens the correction::
+
+    ñ_k = ñ_{k−1} + α_n (N^meas_k − ñ_{k−1}),   m_k = m_{k−1} + α (ñ_k − m_{k−1})
+    E_k = max(m_k − ñ_k, e^{−Δt/T_H} E_{k−1}),   c_i ← c_i − max(E_i − δ_n, 0)    (L5)
+
+(α_n = 1 − e^{−Δt/τ_n}). A falling load also opens m − ñ (the slow mean lags): the
+allowance then adds to the lead of (L4), never credits. T_H = ``oscillation_hold`` = 0
+turns (L5) off.
+
 Without strut sensors (``Observation.strut_force`` empty) the feedback is inactive
 (c = 0). Frames: loads along the ground normal of each contact (the chassis z axis on
 even ground); units N.
@@ -69,18 +88,30 @@ class LoadFeedbackConfig:
             0 to 1 (0: the feedback only tightens margins).
         max_correction: c_max of (L3) [N], > 0: the largest correction applied.
         lead_time: T_L of (L4) [s], 0 to 2: a falling residual is extrapolated this far.
+        oscillation_hold: T_H of (L5) [s], 0 to 5: how long a load dip below its mean is
+            held as a margin (0: no oscillation allowance).
+        oscillation_deadband: δ_n of (L5) [N], 0 to 1e4: dips up to this are sensor
+            noise and ignored.
+        measurement_tau: τ_n of (L5) [s], 0.001 to 1: the light filter on the measured
+            loads.
     """
 
     time_constant: float = 0.15
     positive_gain: float = 1.0
     max_correction: float = 8000.0
     lead_time: float = 0.0
+    oscillation_hold: float = 0.0
+    oscillation_deadband: float = 150.0
+    measurement_tau: float = 0.03
 
     def __post_init__(self) -> None:
         for name, lo, hi, unit in (("time_constant", 0.01, 10.0, "s"),
                                    ("positive_gain", 0.0, 1.0, ""),
                                    ("max_correction", 1.0, 1e6, "N"),
-                                   ("lead_time", 0.0, 2.0, "s")):
+                                   ("lead_time", 0.0, 2.0, "s"),
+                                   ("oscillation_hold", 0.0, 5.0, "s"),
+                                   ("oscillation_deadband", 0.0, 1e4, "N"),
+                                   ("measurement_tau", 0.001, 1.0, "s")):
             object.__setattr__(self, name, check_real(
                 f"LoadFeedbackConfig.{name}", getattr(self, name), lo, hi,
                 f"{lo:g} to {hi:g} {unit}".strip()))
@@ -94,13 +125,16 @@ class LoadResidual:
         measured: N^meas of (L1) [N] (4,).
         model: TOF at the measured state [N] (4,).
         filtered: d of (L2) [N] (4,).
-        correction: c of (L3) [N] (4,), added to every predicted load.
+        correction: c of (L3) [N] (4,), added to every predicted load (with the
+            oscillation allowance of (L5) taken off).
+        allowance: max(E − δ_n, 0) of (L5) [N] (4,), zeros with (L5) off.
     """
 
     measured: FloatArray
     model: FloatArray
     filtered: FloatArray
     correction: FloatArray
+    allowance: FloatArray
 
 
 class LoadFeedback:
@@ -124,6 +158,9 @@ class LoadFeedback:
             raise ValidationError("control_dt", control_dt, "0 to 1 s")
         self.dt = float(control_dt)
         self.alpha = 1.0 - math.exp(-self.dt / self.config.time_constant)
+        self.alpha_n = 1.0 - math.exp(-self.dt / self.config.measurement_tau)
+        hold = self.config.oscillation_hold
+        self.hold_decay = math.exp(-self.dt / hold) if hold > 0.0 else 0.0
         self._unsprung_weight = float(machine.m_w) * float(machine.g)
         self.reset()
 
@@ -131,6 +168,9 @@ class LoadFeedback:
         """Forget the filter state (the next sample initialises it)."""
         self._d: FloatArray | None = None
         self._rate = np.zeros(4)
+        self._fast: FloatArray | None = None
+        self._mean = np.zeros(4)
+        self._envelope = np.zeros(4)
         self.last: LoadResidual | None = None
 
     @property
@@ -176,6 +216,22 @@ class LoadFeedback:
         self._d = d
         lead = d + cfg.lead_time * np.minimum(self._rate, 0.0)
         c = np.minimum(lead, 0.0) + cfg.positive_gain * np.maximum(lead, 0.0)
-        c = np.clip(c, -cfg.max_correction, cfg.max_correction)
-        self.last = LoadResidual(measured, model, d.copy(), c)
+        allowance = self._allowance(measured)
+        c = np.clip(c - allowance, -cfg.max_correction, cfg.max_correction)
+        self.last = LoadResidual(measured, model, d.copy(), c, allowance)
         return self.last
+
+    def _allowance(self, measured: FloatArray) -> FloatArray:
+        """max(E − δ_n, 0) of (L5) [N] (4,) after this sample."""
+        cfg = self.config
+        if cfg.oscillation_hold <= 0.0:
+            return np.zeros(4)
+        if self._fast is None:
+            self._fast = measured.copy()
+            self._mean = measured.copy()
+        else:
+            self._fast = self._fast + self.alpha_n * (measured - self._fast)
+            self._mean = self._mean + self.alpha * (self._fast - self._mean)
+        self._envelope = np.maximum(self._mean - self._fast,
+                                    self.hold_decay * self._envelope)
+        return np.maximum(self._envelope - cfg.oscillation_deadband, 0.0)

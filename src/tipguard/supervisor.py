@@ -252,7 +252,8 @@ class Supervisor:
             spec = LoadFeedbackConfig(
                 time_constant=float(getattr(self.config, "load_feedback_tau", 0.15)),
                 positive_gain=float(getattr(self.config, "load_feedback_gain", 1.0)),
-                lead_time=float(getattr(self.config, "load_feedback_lead", 0.0)))
+                lead_time=float(getattr(self.config, "load_feedback_lead", 0.0)),
+                oscillation_hold=float(getattr(self.config, "load_feedback_hold", 0.0)))
         if isinstance(spec, LoadFeedbackConfig):
             return LoadFeedback(self.machine, self.arm, self.context.loads, spec,
                                 self.control_dt)

@@ -413,7 +413,7 @@ class ControllerConfig:
             mass (``Supervisor(..., estimator=)``); a tool pull that loads the arm joints
             shows up as payload. Needs a pinocchio ``ArmModel`` arm.
         load_feedback: the supervisor built from this preset corrects the predicted
-            loads by the measured ones (``tipguard.load_feedback``, eqs. L1-L3: the
+            loads by the measured ones (``tipguard.load_feedback``, eqs. L1-L5: the
             filtered residual of the strut-force loads against the model at the measured
             state); inactive when the observation carries no strut forces.
         load_feedback_tau: τ of the residual filter (eq. L2) [s], 0.01 to 10.
@@ -440,6 +440,7 @@ class ControllerConfig:
     load_feedback_tau: float = 0.15
     load_feedback_gain: float = 1.0
     load_feedback_lead: float = 0.0
+    load_feedback_hold: float = 0.0
     tracking_monitor: bool = True
 
     name: ClassVar[str] = "base"
@@ -466,6 +467,7 @@ class ControllerConfig:
         check_range("load_feedback_tau", self.load_feedback_tau, 0.01, 10.0, unit="s")
         check_range("load_feedback_gain", self.load_feedback_gain, 0.0, 1.0)
         check_range("load_feedback_lead", self.load_feedback_lead, 0.0, 2.0, unit="s")
+        check_range("load_feedback_hold", self.load_feedback_hold, 0.0, 5.0, unit="s")
 
 
 # --------------------------------------------------------------------------- context
