@@ -13,15 +13,23 @@ from hypothesis import strategies as st
 from tipguard.campaign import (
     HAZARDOUS_SCENARIOS,
     QUICK_DURATIONS,
+    STANDING_MIN_LOAD_N,
     CampaignConfig,
+    build_variant_plant,
     campaign_jobs,
     clopper_pearson_upper,
+    idle_lifts,
+    idle_scenario,
+    intensify,
     margin_consumed,
+    rest_min_load,
     run_campaign,
+    standing_variant,
     summarise_campaign,
     write_json,
 )
 from tipguard.errors import ValidationError
+from tipguard.scenario import load_scenario
 
 
 # --------------------------------------------------------------------------- statistics
@@ -111,9 +119,6 @@ def test_config_validation(kwargs, field) -> None:
 
 
 def test_intensify_scales_payloads_and_tool_forces() -> None:
-    from tipguard.campaign import intensify
-    from tipguard.scenario import load_scenario
-
     snag = load_scenario("tool_snag")
     hard = intensify(snag, 1.4)
     assert hard.machine.payload_mass == pytest.approx(1.4 * snag.machine.payload_mass)
@@ -270,14 +275,6 @@ def test_merge_chunks_from_the_command_line(tmp_path) -> None:
 def test_variants_that_cannot_stand_are_redrawn() -> None:
     """Variant 22 (downhill_brake) of seed 0 is drawn with a wheel off the ground at
     rest (measured: 0 N at t = 0); the conditioned draw stands, and is reproducible."""
-    from tipguard.campaign import (
-        STANDING_MIN_LOAD_N,
-        build_variant_plant,
-        intensify,
-        rest_min_load,
-        standing_variant,
-    )
-    from tipguard.scenario import load_scenario
 
     cfg = CampaignConfig()
     name, drawn = cfg.variant(22)
@@ -300,16 +297,6 @@ def test_variants_lifted_by_their_disturbance_alone_are_redrawn() -> None:
     """Variant 33 (tool_snag, 10.7° extra slope, 2.1 kN pull) of seed 0 stands at rest,
     but the pull alone lifts a wheel of the idle machine (measured: at 2.67 s, every
     command zero): with ``idle`` it is redrawn, and the kept draw survives idle."""
-    from tipguard.campaign import (
-        STANDING_MIN_LOAD_N,
-        build_variant_plant,
-        idle_lifts,
-        idle_scenario,
-        intensify,
-        rest_min_load,
-        standing_variant,
-    )
-    from tipguard.scenario import load_scenario
 
     cfg = CampaignConfig()
     name, drawn = cfg.variant(33)
@@ -333,14 +320,6 @@ def test_variants_lifted_by_their_disturbance_alone_are_redrawn() -> None:
 def test_a_draw_that_barely_stands_is_redrawn() -> None:
     """Variant 148 (downhill_brake, 9.9° extra slope) of seed 0 settles with every wheel
     above 1 N but lifts one within 0.15 s of standing idle (measured): redrawn."""
-    from tipguard.campaign import (
-        STANDING_MIN_LOAD_N,
-        build_variant_plant,
-        idle_lifts,
-        intensify,
-        rest_min_load,
-    )
-    from tipguard.scenario import load_scenario
 
     cfg = CampaignConfig()
     name, drawn = cfg.variant(148)
