@@ -93,6 +93,47 @@ def test_load_linearisation_matches_finite_differences(models):
     assert np.max(np.abs(fd - lmat)) < 1e-3 * max(1.0, np.max(np.abs(fd)))
 
 
+def test_dynamic_factor_amplifies_the_direct_acceleration_terms(models):
+    """eq. M1: with κ the affine loads gain κ (N_k(u_k) − N_k(u_cur)) at every node k,
+    where N_k(a) is the numpy load formula + the arm's RNEA at node k's state (the
+    rollout of u) with the accelerations a — an independent evaluation; κ = 0 and
+    u = u_cur everywhere leave the model as it is."""
+    models[1].set_payload(350.0)
+    rot = rotation_from_angles(0.05, -0.04, 0.3)
+    cyc = cycle_at(CRITICAL_Q, Command([0.5, 0, 0], [0.2, 0, 0, 0.1]),
+                   Command([0.3, 0.1, 0.2], [0.1, 0.05, -0.1, 0.1]), rotation=rot)
+    rng = np.random.default_rng(2)
+    plain = make_mpc(models, arm_linearisation_nodes=10)
+    amplified = make_mpc(models, arm_linearisation_nodes=10, dynamic_factor=0.6)
+    u = rng.normal(size=(plain.n, plain.nu)) * 0.3
+    u_cur = rng.normal(size=plain.nu) * 0.3
+    ev, _, lins = plain.predict_loads(cyc, u)
+    lmat, c = plain._load_model(ev, lins, u, cyc, u_cur)
+    lamp, camp = amplified._load_model(ev, lins, u, cyc, u_cur)
+    gain = (camp + lamp @ u.ravel() - (c + lmat @ u.ravel())).reshape(plain.n, 4)
+    roll = plain.rollout(cyc.previous.twist, np.asarray(cyc.obs.arm_q), cyc.previous.arm_qd,
+                         float(cyc.orientation[2]), u)
+    arm, machine = plain.context.arm, plain.context.machine
+
+    def node_loads(k: int, a: np.ndarray) -> np.ndarray:
+        xi = roll["xi"][k]
+        orient = np.array([cyc.orientation[0], cyc.orientation[1], roll["psi"][k]])
+        w = arm.wrench_on_chassis(roll["q"][k], roll["qd"][k], a[3:],
+                                  rotation_from_angles(*orient), [0.0, 0.0, xi[2]],
+                                  [xi[0], xi[1], 0.0], [a[0], a[1], 0.0], [0.0, 0.0, a[2]])
+        return wheel_loads(machine, ChassisState.from_vectors(orient, xi, a[:3]), w).total
+
+    expected = np.array([0.6 * (node_loads(k, u[k]) - node_loads(k, u_cur))
+                         for k in range(plain.n)])
+    assert np.max(np.abs(expected)) > 100.0  # the test has something to see
+    np.testing.assert_allclose(gain, expected, atol=1e-6 * np.max(np.abs(expected)) + 1e-6)
+    same = np.tile(u_cur, (plain.n, 1))  # executing u_cur throughout: nothing changes
+    lamp2, camp2 = amplified._load_model(ev, lins, u, cyc, u_cur)
+    lmat2, c2 = plain._load_model(ev, lins, u, cyc, u_cur)
+    np.testing.assert_allclose(camp2 + lamp2 @ same.ravel(), c2 + lmat2 @ same.ravel(),
+                               atol=1e-6)
+
+
 def test_casadi_and_numpy_load_backends_agree(models):
     machine = models[0]
     cas, num = LoadModel(machine, backend="casadi"), LoadModel(machine, backend="numpy")

@@ -64,6 +64,21 @@ v_0 + Δt_c u_0 when it departs the other way. (Session 1 sent v^nom(Δt_c) +
 Δt_c (u_0 − u_0^nom): since the plan's first interval is node_dt = 10 Δt_c long, a
 nominal that ramps in small steps each cycle — a ramped brake — went through almost
 unchanged whatever the plan said.)
+Dynamic factor (``dynamic_factor`` κ). The chassis rides on its suspension, and a step in
+the load transfer — a brake onset, the end of a yaw acceleration — makes its roll/pitch
+mode overshoot the rigid model's new load (the step response of a lightly damped mode
+peaks at 1 + e^{−πζ/√(1−ζ²)}: 1.5–1.7 for ζ = 0.1–0.2; measured ≈ 1.6 at a brake onset
+after a turn in the campaign's diagonal_reach_turn variants, the rear-left wheel
+dropping 2.3 kN where the rigid model said 1.4 kN). The load change a change of
+acceleration causes is therefore counted 1 + κ times, relative to the acceleration the
+last plan is executing u_cur (the previous solution's first interval)::
+
+    TOF_k(u) = c_k + L_k u + κ A_k (u_k − u_cur),   A_k = [∂TOF_k/∂ξ̇, ∂TOF_k/∂q̈]     (M1)
+
+(the direct terms only; the slower load changes through the integrated velocities and
+joint positions are not amplified). It is the dynamic factor φ of the crane standards
+(EN 13001-2) in the same role, and affine in u, so the QP keeps its sparsity.
+
 A QP that is not solved (infeasible, solver error, CPU time over ``time_limit_ms``) is a
 fault; an iteration-limit or "inaccurate" iterate is used only if it passes the
 hard-constraint check (``accept_inaccurate``, ``constraint_tol``).
@@ -166,6 +181,11 @@ class TofMpcConfig(ControllerConfig):
             load of it stays ≥ ``fallback_load_fraction`` × TOF_min,i, else the stop
             latches at once. Reported as level "limit" with ``info["fallback"]``.
         fallback_load_fraction: see ``fallback_cycles`` [-], 0..1.
+        dynamic_factor: κ [-], 0..2: the load change a *change* of acceleration causes
+            (the direct ∂TOF/∂ξ̇ and ∂TOF/∂q̈ terms at each node, relative to the
+            acceleration the last plan is executing) counts (1 + κ) times (eq. M1 of
+            the module docstring): the chassis on its suspension overshoots a step in
+            the load transfer. 0: the rigid model as it is.
     """
 
     horizon_nodes: int = 10
@@ -195,6 +215,7 @@ class TofMpcConfig(ControllerConfig):
     constraint_tol: float = 0.05
     fallback_cycles: int = 3
     fallback_load_fraction: float = 0.5
+    dynamic_factor: float = 0.0
 
     name: ClassVar[str] = "tof_mpc"
 
@@ -233,6 +254,7 @@ class TofMpcConfig(ControllerConfig):
         check_range("eps_rel", self.eps_rel, 0.0, 1.0)
         check_range("constraint_tol", self.constraint_tol, 0.0, 100.0, lo_open=True)
         check_range("fallback_load_fraction", self.fallback_load_fraction, 0.0, 1.0)
+        check_range("dynamic_factor", self.dynamic_factor, 0.0, 2.0)
         for key in ("selective", "first_interval_control", "polish", "accept_inaccurate",
                     "relax_to_reference"):
             if not isinstance(getattr(self, key), bool):
@@ -589,7 +611,8 @@ class TofMpc(Controller):
         result: QpResult | None = None
         for _ in range(cfg.sqp_iterations):
             ev, _roll, lins = self.predict_loads(cycle, u_ref, xi0, qd0)
-            l_mat, c_vec = self._load_model(ev, lins, u_ref, cycle)
+            u_cur = u_nom[0] if self._u_prev is None else self._u_prev[0]
+            l_mat, c_vec = self._load_model(ev, lins, u_ref, cycle, u_cur)
             a_u, q_u, lower_u, upper_u = self._assemble(l_mat, c_vec, xi0, qd0, q0,
                                                         nominal, u_nom, ev.tof)
             v0 = np.concatenate([xi0, qd0])
@@ -707,8 +730,11 @@ class TofMpc(Controller):
         return twist, arm
 
     def _load_model(self, ev: LoadEvaluation, lins: list[Any], u_ref: np.ndarray,
-                    cycle: Cycle) -> tuple[np.ndarray, np.ndarray]:
-        """Affine loads TOF (4N) = c + L u (u flattened (N·nu)) about the reference [N]."""
+                    cycle: Cycle, u_cur: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """Affine loads TOF (4N) = c + L u (u flattened (N·nu)) about the reference [N],
+        with the dynamic factor κ of eq. M1 on the direct acceleration terms about
+        ``u_cur`` (the acceleration being executed, (nu,))."""
         n, nu, nq = self.n, self.nu, self.nq
         d_w = ev.d_wrench  # (n, 4, 6)
         w_q = np.stack([lin.d_q for lin in lins])
@@ -733,6 +759,14 @@ class TofMpc(Controller):
         lmat[idx, :, idx, 3:] += h_qdd
         lmat = lmat.reshape(4 * n, n * nu)
         c = ev.tof.reshape(-1) - _mv(lmat, u_ref.reshape(-1))
+        kappa = self.cfg.dynamic_factor
+        if kappa > 0.0 and u_cur is not None:
+            # eq. M1: + κ A_k (u_k − u_cur) at every node k (A_k = [h_xid, h_qdd])
+            direct = np.concatenate([h_xid, h_qdd], axis=2)  # (n, 4, nu)
+            amp = np.zeros((n, 4, n, nu))
+            amp[idx, :, idx, :] = kappa * direct
+            lmat = lmat + amp.reshape(4 * n, n * nu)
+            c = c - kappa * np.einsum("kic,c->ki", direct, u_cur).reshape(-1)
         del nq
         return lmat, c
 
