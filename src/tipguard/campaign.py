@@ -5,7 +5,10 @@ distribution ``tipguard.perturbation.PerturbationRanges`` (docs/CAMPAIGN.md); th
 scenarios are taken in turn (s_v = scenarios[v mod S]) and p_v = draw([seed, v]), so a
 campaign is reproducible from (scenarios, N, seed, severity) alone. The severity s
 multiplies the scripted payload masses and tool forces (``intensify``) so that >= 90 % of
-the variants are hazardous (``DEFAULT_SEVERITY``). Every variant runs closed loop
+the variants are hazardous (``DEFAULT_SEVERITY``). The distribution is conditioned on
+draws a command-shaping supervisor can save (``standing_variant``): one whose machine
+cannot stand at rest, or that lifts a wheel left idle (every command zero, the scripted
+grip or pull still applied: ``idle_lifts``), is redrawn. Every variant runs closed loop
 (``tipguard.runner.run_scenario`` on a ``PerturbedPlant``) once without supervision
 (``passthrough``: is the variant hazardous?) and once per controller. The truth side of
 the mismatch is hidden from the supervisor: it keeps the scenario's declared machine,
