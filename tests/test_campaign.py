@@ -328,6 +328,30 @@ def test_a_draw_that_barely_stands_is_redrawn() -> None:
     assert idle_lifts(scenario, drawn)
 
 
+def test_conditioning_once_per_variant_gives_the_per_job_draws() -> None:
+    """``conditioned_variants`` (one pass per variant, parallel) gives the draws each job
+    would condition for itself (variant 22 static, 33 idle, 34 kept), and its jobs carry
+    them with no redraw key."""
+    from tipguard.campaign import conditioned_variants
+
+    cfg = CampaignConfig(variants=13, first_variant=22)
+    done = conditioned_variants(cfg, workers=2)
+    assert set(done) == set(cfg.indices)
+    for v in (22, 33, 34):
+        name, drawn = cfg.variant(v)
+        scenario = intensify(load_scenario(name), cfg.severity)
+        p, n, plant, why = standing_variant(scenario, drawn, (cfg.seed, v), cfg.ranges,
+                                            idle=True)
+        plant.close()
+        assert done[v] == (p, n, why)
+    assert done[22][2][0] == "static" and done[33][2][0] == "idle" and done[34][1] == 0
+    jobs = campaign_jobs(cfg, conditioned=done)
+    assert all(j.redraw_key is None for j in jobs)
+    assert [(j.perturbation, j.redraws, j.redraw_reasons) for j in jobs if j.index == 33] \
+        == [done[33]] * len(cfg.run_labels())
+    assert conditioned_variants(CampaignConfig(variants=1, redraw_static=False)) == {}
+
+
 def test_jobs_carry_the_redraw_key_unless_static_draws_are_kept() -> None:
     jobs = campaign_jobs(CampaignConfig(variants=2, first_variant=3))
     assert [j.redraw_key for j in jobs] == [(0, 3), (0, 3), (0, 4), (0, 4)]

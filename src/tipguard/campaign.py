@@ -426,9 +426,32 @@ class CampaignJob:
     redraw_key: tuple[int, ...] | None = None
     ranges: PerturbationRanges | None = None
     redraw_idle: bool = False
+    redraws: int = 0
+    redraw_reasons: tuple[str, ...] = ()
 
     def __call__(self) -> dict[str, Any]:
         return run_variant(self)
+
+
+@dataclass(frozen=True)
+class ConditionJob:
+    """The conditioning of one variant (``standing_variant``), run once for all of its
+    jobs (``conditioned_variants``); returns (perturbation, redraws, reasons)."""
+
+    index: int
+    scenario: Any  # a Scenario
+    perturbation: Perturbation
+    key: tuple[int, ...]
+    ranges: PerturbationRanges
+    idle: bool
+    severity: float
+
+    def __call__(self) -> tuple[Perturbation, int, tuple[str, ...]]:
+        scenario = intensify(self.scenario, self.severity)
+        p, redraws, plant, reasons = standing_variant(scenario, self.perturbation, self.key,
+                                                      self.ranges, idle=self.idle)
+        plant.close()
+        return p, redraws, reasons
 
 
 def run_variant(job: CampaignJob) -> dict[str, Any]:
@@ -444,7 +467,8 @@ def run_variant(job: CampaignJob) -> dict[str, Any]:
         if job.preset_text:  # the snapshot taken when the campaign was planned
             controller = Path(tmp) / f"{Path(job.controller).stem}.toml"
             controller.write_text(job.preset_text, encoding="utf-8")
-        perturbation, redraws, built, reasons = job.perturbation, 0, None, ()
+        perturbation, redraws, built, reasons = (job.perturbation, job.redraws, None,
+                                                 job.redraw_reasons)
         if job.redraw_key is not None:
             perturbation, redraws, built, reasons = standing_variant(
                 scenario, job.perturbation, job.redraw_key,
@@ -523,29 +547,61 @@ def preset_digests(snapshot: Mapping[str, str]) -> dict[str, str]:
     return {k: hashlib.sha256(v.encode()).hexdigest()[:12] for k, v in snapshot.items()}
 
 
-def campaign_jobs(config: CampaignConfig, snapshot: Mapping[str, str] | None = None
-                  ) -> list[CampaignJob]:
+def campaign_jobs(config: CampaignConfig, snapshot: Mapping[str, str] | None = None,
+                  conditioned: Mapping[int, tuple[Perturbation, int, tuple[str, ...]]]
+                  | None = None) -> list[CampaignJob]:
     """All jobs of a campaign: variant-major, labels in ``config.run_labels()`` order;
-    ``snapshot`` (``preset_snapshot``) pins the preset texts."""
+    ``snapshot`` (``preset_snapshot``) pins the preset texts; ``conditioned``
+    (``conditioned_variants``) gives the already conditioned draws — a variant missing
+    from it is conditioned in each of its jobs (``redraw_key``)."""
     from tipguard.scenario import load_scenario
 
     snapshot = snapshot or {}
+    conditioned = conditioned or {}
     scenarios = {s: load_scenario(s) for s in config.scenarios}
     jobs = []
     for v in config.indices:
         name, p = config.variant(v)
         scenario = scenarios[name]
         duration = QUICK_DURATIONS.get(scenario.name) if config.quick else None
+        key = (config.seed, v) if config.redraw_static else None
+        redraws, reasons = 0, ()
+        if key is not None and v in conditioned:
+            p, redraws, reasons = conditioned[v]
+            key = None
         for label in config.run_labels():
             est = label.endswith(ESTIMATOR_SUFFIX)
             controller = label[: -len(ESTIMATOR_SUFFIX)] if est else label
             jobs.append(CampaignJob(v, scenario, p, controller, est,
                                     config.sized_margins and est, duration, label,
-                                    config.severity, snapshot.get(controller, ""),
-                                    (config.seed, v) if config.redraw_static else None,
+                                    config.severity, snapshot.get(controller, ""), key,
                                     config.ranges,
-                                    config.redraw_static and config.redraw_idle))
+                                    config.redraw_static and config.redraw_idle,
+                                    redraws, tuple(reasons)))
     return jobs
+
+
+def conditioned_variants(config: CampaignConfig, *, engine: str = "local",
+                         address: str | None = None, workers: int = 2
+                         ) -> dict[int, tuple[Perturbation, int, tuple[str, ...]]]:
+    """The conditioned draw of every variant (``standing_variant``), computed once per
+    variant through ``tipguard.engine.run_many`` (each job would otherwise repeat the
+    idle run). Empty without ``redraw_static``; a variant whose conditioning failed is
+    left out (its jobs then condition it themselves and report the error)."""
+    from tipguard.engine import run_many
+    from tipguard.scenario import load_scenario
+
+    if not config.redraw_static:
+        return {}
+    scenarios = {s: load_scenario(s) for s in config.scenarios}
+    jobs = []
+    for v in config.indices:
+        name, p = config.variant(v)
+        jobs.append(ConditionJob(v, scenarios[name], p, (config.seed, v), config.ranges,
+                                 config.redraw_idle, config.severity))
+    out = run_many(jobs, engine=engine, address=address, workers=workers)
+    return {job.index: (r[0], int(r[1]), tuple(r[2])) for job, r in zip(jobs, out, strict=True)
+            if isinstance(r, tuple | list) and len(r) == 3}
 
 
 # --------------------------------------------------------------------------- statistics
@@ -664,8 +720,10 @@ def run_campaign(config: CampaignConfig, *, engine: str = "local", address: str 
     from tipguard.engine import run_many
 
     snapshot = preset_snapshot(config.controllers)
-    jobs = campaign_jobs(config, snapshot)
     t0 = time.perf_counter()
+    conditioned = conditioned_variants(config, engine=engine, address=address,
+                                       workers=workers)
+    jobs = campaign_jobs(config, snapshot, conditioned)
     out = run_many(jobs, engine=engine, address=address, workers=workers, progress=progress)
     records: list[dict[str, Any]] = []
     for job, rec in zip(jobs, out, strict=True):
