@@ -500,19 +500,10 @@ class Supervisor:
             self.latch.trip(f"load prediction failed: {type(exc).__name__}: {exc}")
             return self._stop(obs, nominal, solve_ms, out.info)
         self._previous = cmd
-        margins = np.asarray(predicted[0], dtype=float) - self.tof_min
-        if self._offset is not None:
-            margins = margins + self._offset
-        if out.limited:
-            level: Level = "limit"
-        elif float(margins.min()) < self.config.warn_margin:
-            level = "warn"
-        else:
-            level = "ok"
         info = ({k: v for k, v in out.info.items() if k != "predicted"}
                 if "predicted" in out.info else dict(out.info))
-        return self._decision(cmd, predicted, level, nominal, solve_ms, None,
-                              out.plan_min_loads, info)
+        return self._decision(cmd, predicted, "limit" if out.limited else None, nominal,
+                              solve_ms, None, out.plan_min_loads, info)
 
     # ---------------------------------------------------------------- helpers
     def _estimate_and_size(self, obs: Observation) -> Observation:
@@ -617,9 +608,11 @@ class Supervisor:
         return self._decision(step.command, predicted, "fault", nominal, solve_ms,
                               self.latch.reason, None, info)
 
-    def _decision(self, cmd: Command, predicted: LoadEvaluation | None, level: Level,
+    def _decision(self, cmd: Command, predicted: LoadEvaluation | None, level: Level | None,
                   nominal: Command | None, solve_ms: float, fault: str | None,
                   plan: FloatArray | None, info: dict[str, Any]) -> Decision:
+        """The Decision; ``level`` None: from the (corrected) margins, "warn" below
+        ``warn_margin``, else "ok"."""
         if predicted is None:
             tof = np.full(4, np.nan)
             terms = np.full((4, 11), np.nan)
@@ -633,6 +626,8 @@ class Supervisor:
             tof = tof + self._offset
             info["load_correction"] = self._offset.tolist()
         margins = tof - self.tof_min
+        if level is None:
+            level = "warn" if float(margins.min()) < self.config.warn_margin else "ok"
         m_list = margins.tolist()
         if _all_finite(margins):
             k = m_list.index(min(m_list))  # first minimum, as np.argmin
