@@ -757,18 +757,17 @@ class TofMpc(Controller):
         idx = np.arange(n)
         lmat[idx, :, idx, :3] += h_xid
         lmat[idx, :, idx, 3:] += h_qdd
-        lmat = lmat.reshape(4 * n, n * nu)
-        c = ev.tof.reshape(-1) - _mv(lmat, u_ref.reshape(-1))
+        flat = lmat.reshape(4 * n, n * nu)  # a view of lmat
+        c = ev.tof.reshape(-1) - _mv(flat, u_ref.reshape(-1))
         kappa = self.cfg.dynamic_factor
         if kappa > 0.0 and u_cur is not None:
             # eq. M1: + κ A_k (u_k − u_cur) at every node k (A_k = [h_xid, h_qdd])
-            direct = np.concatenate([h_xid, h_qdd], axis=2)  # (n, 4, nu)
-            amp = np.zeros((n, 4, n, nu))
-            amp[idx, :, idx, :] = kappa * direct
-            lmat = lmat + amp.reshape(4 * n, n * nu)
-            c = c - kappa * np.einsum("kic,c->ki", direct, u_cur).reshape(-1)
+            lmat[idx, :, idx, :3] += kappa * h_xid
+            lmat[idx, :, idx, 3:] += kappa * h_qdd
+            c = c - kappa * (np.einsum("kic,c->ki", h_xid, u_cur[:3])
+                             + np.einsum("kic,c->ki", h_qdd, u_cur[3:])).reshape(-1)
         del nq
-        return lmat, c
+        return flat, c
 
     def _assemble(self, l_mat: np.ndarray, c_vec: np.ndarray, xi0: np.ndarray,
                   qd0: np.ndarray, q0: np.ndarray, nominal: Command, u_nom: np.ndarray,
