@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from tipguard.errors import ValidationError, check_real
+from tipguard.errors import ValidationError, check_real, check_vector
 
 _VALUE_FIELDS = ("rotation", "angular_velocity", "linear_velocity", "accel_body",
                  "angular_acceleration", "arm_q", "arm_qd", "arm_qdd", "arm_effort",
@@ -77,10 +77,10 @@ class TrackingLimits:
                                    ("steady_tolerance", 0.0, 10.0, "m/s, rad/s")):
             check_real(f"TrackingLimits.{name}", getattr(self, name), lo, hi,
                        f"{lo:g} to {hi:g} {unit}")
-        tw = np.asarray(self.twist, dtype=float).reshape(-1)
-        if tw.shape != (3,) or not np.all(np.isfinite(tw)) or np.any(tw <= 0.0):
-            raise ValidationError("TrackingLimits.twist", self.twist, "3 positive limits")
-        object.__setattr__(self, "twist", tuple(float(x) for x in tw))
+        # lo = the smallest positive float: "> 0" exactly
+        object.__setattr__(self, "twist", check_vector(
+            "TrackingLimits.twist", self.twist, 3, math.ulp(0.0), math.inf,
+            "3 positive limits"))
         if not isinstance(self.enabled, bool):
             raise ValidationError("TrackingLimits.enabled", self.enabled, "true or false")
 
