@@ -197,7 +197,7 @@ class LoadFeedback:
         return np.asarray(tof, dtype=float)
 
     def update(self, obs: Any, orientation: list[float]) -> LoadResidual | None:
-        """One sample: (L1)-(L3). None (and no change) without strut sensors."""
+        """One sample: (L1)-(L5). None (and no change) without strut sensors."""
         measured = self.measured_loads(obs)
         if measured is None:
             return None
