@@ -17,16 +17,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from tipguard.errors import ValidationError
 from tipguard.machine import Machine
-
-if TYPE_CHECKING:
-    from tipguard.machine import Machine
 
 FloatArray = NDArray[np.float64]
 
