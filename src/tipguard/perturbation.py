@@ -519,8 +519,7 @@ class PerturbedPlant:
         self.actuation = ActuationFilter(perturbation.delay_periods,
                                          perturbation.lag_time_constant, self.control_dt,
                                          Command.stop(plant.n_arm))
-        self._rng = np.random.default_rng(perturbation.seed)
-        self._strut_rng = np.random.default_rng([perturbation.seed, 1])
+        self._seed_noise(None)
         self._cache: tuple[float, Observation] | None = None
         self._frozen: Observation | None = None
         self._stale: Observation | None = None
@@ -533,9 +532,7 @@ class PerturbedPlant:
     # ------------------------------------------------------------------ loop
     def reset(self, seed: int | None = None) -> Observation:
         self.plant.reset(seed)
-        self._rng = np.random.default_rng(self.perturbation.seed if seed is None else seed)
-        self._strut_rng = np.random.default_rng(
-            [self.perturbation.seed if seed is None else seed, 1])
+        self._seed_noise(seed)
         self.actuation.reset()
         self._cache = self._frozen = self._stale = None
         cfg = self.plant.config
@@ -546,6 +543,14 @@ class PerturbedPlant:
         self._wheel_done = False
         self._apply_wheel_faults()
         return self.observation()
+
+    def _seed_noise(self, seed: int | None) -> None:
+        """The attitude and strut-force noise streams from ``seed`` (default the
+        perturbation's own; the strut stream is separate, so the attitude noise does not
+        depend on whether the struts are read)."""
+        seed = self.perturbation.seed if seed is None else seed
+        self._rng = np.random.default_rng(seed)
+        self._strut_rng = np.random.default_rng([seed, 1])
 
     def step(self, command: Command) -> Observation:
         self.applied = self.actuation(command)
