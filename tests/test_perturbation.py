@@ -238,6 +238,11 @@ def test_perturbed_plant_truth_and_sensing() -> None:
     assert plant.observation().payload_mass == pytest.approx(100.0)
     assert float(plant.plant.model.body_mass[plant.plant.model.body("payload").id]) == \
         pytest.approx(120.0)
+    assert plant.observation().payload_planned == 0.0
+    plant.set_planned_payload(600.0)  # announced with the declaration's error: 600 / 1.2
+    assert plant.observation().payload_planned == pytest.approx(500.0)
+    assert float(plant.plant.model.body_mass[plant.plant.model.body("payload").id]) == \
+        pytest.approx(120.0)  # nothing is gripped by an announcement
     plant.close()
 
 

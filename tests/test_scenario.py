@@ -120,6 +120,10 @@ def test_bad_values_name_file_field_value(table: str, key: str, value: str, fiel
         (lambda d: d.__setitem__("events", [{"t": 2.0, "kind": "friction", "mu": 0.5},
                                             {"t": 1.0, "kind": "friction", "mu": 0.4}]),
          "events[1].t"),
+        (lambda d: d.__setitem__("events", [{"t": 1.0, "kind": "payload", "mass": 500.0,
+                                             "announced": 1.5}]), "events[0].announced"),
+        (lambda d: d.__setitem__("events", [{"t": 1.0, "kind": "friction", "mu": 0.5,
+                                             "announced": 0.5}]), "events[0].announced"),
         (lambda d: d.__setitem__("extras", {}), "extras"),
         (lambda d: d.__setitem__("terrain", 3), "terrain"),
     ],
@@ -225,6 +229,21 @@ def test_payload_ramp() -> None:
     assert s.payload_at(1.5) == pytest.approx(300.0)
     assert s.payload_at(2.5) == 500.0
     assert s.payload_at(3.0) == 0.0
+
+
+def test_planned_payload_window() -> None:
+    """A payload announced 2 s ahead is planned from t − 2 s until its ramp ends; the
+    declaration (``declared_mass``) is what is announced; unannounced events are not."""
+    d = doc()
+    d["events"] = [{"t": 3.0, "kind": "payload", "mass": 500.0, "ramp": 0.5,
+                    "announced": 2.0, "declared_mass": 450.0},
+                   {"t": 4.0, "kind": "payload", "mass": 800.0}]
+    s = parse_scenario(d)
+    assert s.planned_payload_at(0.9) == 0.0
+    assert s.planned_payload_at(1.0) == 450.0
+    assert s.planned_payload_at(3.2) == 450.0
+    assert s.planned_payload_at(3.5) == 0.0
+    assert s.planned_payload_at(4.0) == 0.0
 
 
 def test_arm_angles_in_degrees_become_radians() -> None:

@@ -208,3 +208,86 @@ def test_estimation_hook_sizes_the_margins(models):
     assert np.allclose(sup.controller.tof_opt - sup.controller.tof_min,
                        sup.tof_opt0 - sup.tof_min0)
     assert np.allclose(d.margins, d.predicted_loads - sup.tof_min)
+
+
+def test_planned_lift_limits_the_reach_before_the_grip(models):
+    """Observation.payload_planned: with 350 kg announced, tof_mpc extends the empty arm
+    (slewed to the front-left) only as far as the loads stay above the planned lift's
+    margin (0.75 TOF_min by default) *with* the 350 kg on the tool, where without the
+    announcement it extends freely; the Decision's predicted loads stay those of the
+    empty arm (the numpy formula + RNEA, payload 0)."""
+    machine, arm = models
+    margins = {"tof_min": (1000.0,) * 4, "tof_opt": (2000.0,) * 4, "time_limit_ms": 1e3}
+    nominal = Command([0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.2])  # extend: lowers RR
+    q_start = np.array([0.785, 0.26, -0.44, 0.0])
+
+    def extend(planned: float) -> tuple[float, Decision]:
+        sup = Supervisor(machine, arm, TofMpcConfig(**margins))
+        t, q = 0.0, q_start.copy()
+        for _ in range(300):
+            prev = sup._previous if sup._previous is not None else Command.stop(4)
+            d = sup.step(make_observation(t, twist=prev.twist, arm_q=q, arm_qd=prev.arm_qd,
+                                          payload_planned=planned), nominal)
+            assert d.fault is None, d.fault
+            q = q + 0.01 * d.command.arm_qd
+            t += 0.01
+        return float(q[3]), d
+
+    free, _ = extend(0.0)
+    held, last = extend(350.0)
+    assert free > 0.55, free  # the empty arm extends (0.2 m/s for 3 s, after the ramp)
+    assert held < free - 0.2, (held, free)
+    # the loads the held pose would have with 350 kg on the tool: RR near TOF_min
+    q_held = q_start.copy()
+    q_held[3] = held
+    arm.set_payload(350.0)
+    w = arm.wrench_on_chassis(q_held, np.zeros(4), np.zeros(4), np.eye(3), [0, 0, 0],
+                              [0, 0, 0], [0, 0, 0], [0, 0, 0])
+    with_load = wheel_loads(machine, ChassisState.from_rotation(np.eye(3), np.zeros(3),
+                                                                np.zeros(3)), w).total
+    arm.set_payload(0.0)
+    assert with_load.min() > 0.75 * 1000.0 - 100.0, with_load
+    assert with_load.min() < 1000.0, with_load  # the relaxed margin, not TOF_min
+    w0 = arm.wrench_on_chassis(q_held, last.command.arm_qd, np.zeros(4), np.eye(3),
+                               [0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0])
+    empty = wheel_loads(machine, ChassisState.from_rotation(np.eye(3), np.zeros(3),
+                                                            np.zeros(3)), w0).total
+    assert last.predicted_loads.min() > with_load.min() + 1000.0  # the empty arm's
+    assert np.allclose(last.predicted_loads, empty, atol=300.0)
+
+
+@pytest.mark.parametrize("planned", [float("nan"), float("inf"), -1.0, 1e9])
+def test_bad_planned_payload_is_a_fault(models, planned):
+    machine, arm = models
+    sup = Supervisor(machine, arm, TofMpcConfig(time_limit_ms=1e3))
+    d = sup.step(make_observation(0.0, arm_q=SAFE_Q, payload_planned=planned), Command.stop(4))
+    assert d.fault is not None
+    assert "payload_planned" in d.fault or "not finite" in d.fault, d.fault
+    assert d.level == "fault"
+
+
+def test_planned_lift_moves_the_arm_along_the_nominal_path(models):
+    """During a planned lift every joint the nominal moves gets the same share λ of its
+    nominal rate — the least-squares fit of the controller's arm command along the
+    nominal's direction — within q̈_max of the previous command, a joint the nominal does
+    not move stops at its q̈_max, and a command equal to the nominal is left alone."""
+    machine, arm = models
+    sup = Supervisor(machine, arm, TofMpcConfig(time_limit_ms=1e3))
+    step = np.asarray(arm.qdd_max) * sup.control_dt
+    nominal = Command(np.zeros(3), np.array([0.2, -0.1, 0.2, 0.0]))
+    controller = Command(np.zeros(3), np.array([0.1, -0.05, 0.02, 0.5 * step[3]]))
+    # λ by brute force: the share whose multiple of the nominal is nearest the command
+    grid = np.linspace(0.0, 1.0, 100001)
+    resid = [np.sum((g * nominal.arm_qd[:3] - controller.arm_qd[:3]) ** 2) for g in grid]
+    lam = grid[int(np.argmin(resid))]
+    sup._previous = Command(np.zeros(3), np.append(lam * nominal.arm_qd[:3] + 0.001,
+                                                   0.5 * step[3]))
+    out = sup._along_the_path(controller, nominal).arm_qd
+    np.testing.assert_allclose(out[:3] / nominal.arm_qd[:3], lam, atol=1e-5)
+    assert out[3] == 0.0  # the joint the nominal does not move: stopped (within q̈_max)
+    # far from the previous command: each joint moves at most q̈_max Δt towards it
+    sup._previous = Command(np.zeros(3), np.zeros(4))
+    np.testing.assert_allclose(np.abs(sup._along_the_path(controller, nominal).arm_qd[:3]),
+                               np.minimum(step[:3], lam * np.abs(nominal.arm_qd[:3])))
+    same = Command(np.zeros(3), nominal.arm_qd.copy())
+    assert sup._along_the_path(same, nominal) is same

@@ -342,3 +342,105 @@ def test_command_keeps_the_plans_share_of_the_nominal_step():
     rev = TofMpc._command_velocity(v0, np.array([1.51, 0.0, 0.2]), np.array([-0.5, 0, 0]),
                                    np.array([0.1, 0.0, 0.0]), dt)
     np.testing.assert_allclose(rev, v0 + dt * np.array([-0.5, 0.0, 0.0]))
+
+
+def test_stopping_reserve_rows_are_the_loads_of_a_stop_from_each_node(models):
+    """eq. M2: c_s + L_s u equals, at every node k, the numpy load formula + the arm's RNEA
+    at node k's state (the rollout of u) with the accelerations −v_k / T_s — an
+    independent evaluation — and L_s matches finite differences of that evaluation."""
+    models[1].set_payload(350.0)
+    rot = rotation_from_angles(0.05, -0.04, 0.3)
+    cyc = cycle_at(CRITICAL_Q, Command([0.5, 0, 0], [0.2, 0, 0, 0.1]),
+                   Command([0.6, 0.1, 0.2], [0.1, 0.05, -0.1, 0.1]), rotation=rot)
+    mpc = make_mpc(models, arm_linearisation_nodes=10, stop_time=1.5)
+    rng = np.random.default_rng(3)
+    u = rng.normal(size=(mpc.n, mpc.nu)) * 0.3
+    v0 = np.concatenate([cyc.previous.twist, cyc.previous.arm_qd])
+    arm, machine = mpc.context.arm, mpc.context.machine
+
+    def stop_loads(plan: np.ndarray) -> np.ndarray:
+        roll = mpc.rollout(cyc.previous.twist, np.asarray(cyc.obs.arm_q),
+                           cyc.previous.arm_qd, float(cyc.orientation[2]), plan)
+        out = []
+        for k in range(mpc.n):
+            xi = roll["xi"][k]
+            a = -np.concatenate([xi, roll["qd"][k]]) / 1.5
+            orient = np.array([cyc.orientation[0], cyc.orientation[1], roll["psi"][k]])
+            w = arm.wrench_on_chassis(roll["q"][k], roll["qd"][k], a[3:],
+                                      rotation_from_angles(*orient), [0.0, 0.0, xi[2]],
+                                      [xi[0], xi[1], 0.0], [a[0], a[1], 0.0],
+                                      [0.0, 0.0, a[2]])
+            out.append(wheel_loads(machine, ChassisState.from_vectors(orient, xi, a[:3]),
+                                   w).total)
+        return np.array(out).ravel()
+
+    ev, _, lins = mpc.predict_loads(cyc, u)
+    mpc._load_model(ev, lins, u, cyc)
+    l_stop, c_stop = mpc._stop_model(v0)
+    expected = stop_loads(u)
+    plan = (c_stop + l_stop @ u.ravel())
+    # the stop lowers some load by more than the test's tolerance: it has something to see
+    assert np.max(np.abs(expected - ev.tof.ravel())) > 200.0
+    np.testing.assert_allclose(plan, expected, atol=1e-6 * np.max(np.abs(expected)))
+    # Jacobian: the state terms are linearised at the plan's own accelerations, so take
+    # a plan that is itself a stop (u_{k-1} = -v_k / T_s, i.e. -v_{k-1} / (T_s + dt)):
+    # there the linearisation point is the stop's, and L_s must match finite differences
+    stop_plan = np.zeros_like(u)
+    v = v0.copy()
+    for j in range(mpc.n):
+        stop_plan[j] = -v / (1.5 + mpc.dts[j])
+        v = v + mpc.dts[j] * stop_plan[j]
+    ev, _, lins = mpc.predict_loads(cyc, stop_plan)
+    mpc._load_model(ev, lins, stop_plan, cyc)
+    l_stop, c_stop = mpc._stop_model(v0)
+    np.testing.assert_allclose(c_stop + l_stop @ stop_plan.ravel(), ev.tof.ravel(),
+                               atol=1e-6 * np.max(np.abs(expected)))
+    h = 1e-5
+    fd = np.zeros_like(l_stop)
+    for i in range(u.size):
+        up, um = stop_plan.ravel().copy(), stop_plan.ravel().copy()
+        up[i] += h
+        um[i] -= h
+        fd[:, i] = (stop_loads(up.reshape(u.shape)) - stop_loads(um.reshape(u.shape))) / (2 * h)
+    assert np.max(np.abs(fd - l_stop)) < 1e-3 * max(1.0, np.max(np.abs(fd)))
+
+
+def test_stopping_reserve_slows_the_gain_of_speed_a_stop_could_not_shed(models):
+    """Nose down a 12° slope, arm forward and out with 600 kg: the rear wheels carry
+    ≈ 965 N at rest, above the reserve's floor (750 N, f_s = 0.5) and below TOF_min.
+    Driving forward raises them while it accelerates (so the TOF_min rows let it go),
+    but a stop from v unloads them by ≈ 476 N s/m · v / T_s, below the floor beyond
+    ≈ 0.45 m/s. Without the reserve the plan reaches the nominal 0.8 m/s at a_max
+    (0.8 s); with it (T_s = 1 s) the speed beyond what it could shed is gained slowly
+    (the bound follows the plan once short of the floor: "no worse than now"): still
+    below 0.7 m/s after 1.5 s. Already at 0.8 m/s the reserve does not brake, and
+    reversing (its stop loads the rear) is not limited by it. The loop runs on the model
+    (the command becomes the next reference)."""
+    arm = models[1]
+    arm.set_payload(600.0)
+    q = np.array([0.0, 0.26, -0.44, 0.6])
+    rot = rotation_from_angles(0.0, 0.21, 0.0)
+    margins = {"tof_min": (1500.0,) * 4, "tof_opt": (3000.0,) * 4}
+    rest = Command([0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0])
+    ev, _, _ = make_mpc(models, **margins).predict_loads(
+        cycle_at(q, rest, rest, payload=600.0, rotation=rot), np.zeros((10, 7)))
+    assert 750.0 < ev.tof[0, 2:].min() and ev.tof[0, 2:].max() < 1200.0  # as described
+
+    def speed_after(v_x: float, stop_time: float, v_start: float = 0.0) -> float:
+        mpc = make_mpc(models, **margins, stop_time=stop_time)
+        previous = Command([v_start, 0.0, 0.0], [0.0] * 4)
+        for _ in range(150):
+            cyc = cycle_at(q, Command([v_x, 0.0, 0.0], [0.0] * 4), previous, payload=600.0,
+                           rotation=rot, twist=tuple(previous.twist))
+            out = mpc.compute(cyc)
+            assert out.fault is None, out.fault
+            previous = out.command
+        return float(previous.twist[0])
+
+    free, slowed = speed_after(0.8, 0.0), speed_after(0.8, 1.0)
+    assert free > 0.79, free  # without the reserve: the nominal, after the a_max ramp
+    assert 0.3 < slowed < 0.7, slowed  # with it: the gain beyond ≈ 0.45 m/s is slow
+    assert speed_after(0.8, 1.0, v_start=0.8) > 0.79  # at speed: no brake from the reserve
+    # reversing: its stop loads the rear, so the reserve changes nothing (the TOF_min rows
+    # hold it: accelerating backwards unloads the rear)
+    assert speed_after(-0.8, 1.0) == pytest.approx(speed_after(-0.8, 0.0), abs=1e-3)

@@ -63,6 +63,11 @@ class Observation:
             from suspension-cylinder pressures or load pins), if the machine has the
             sensors; else empty. ``tipguard.load_feedback`` turns them into measured wheel
             loads.
+        payload_planned: The payload the operator has announced it is about to pick up
+            (declared) [kg]; 0 = none. Until it is gripped the supervisor plans the arm's
+            motion as if the tool already carried max(payload_mass, payload_planned), so
+            the reach it allows still stands once the load is on the tool (a planned
+            lift, as a crane's load-moment limiter is set before the lift).
     """
 
     time: float
@@ -77,6 +82,7 @@ class Observation:
     payload_mass: float
     arm_effort: FloatArray = field(default_factory=lambda: np.zeros(0))
     strut_force: FloatArray = field(default_factory=lambda: np.zeros(0))
+    payload_planned: float = 0.0
 
     @property
     def twist(self) -> FloatArray:
@@ -98,6 +104,6 @@ class Observation:
             self.rotation, self.angular_velocity, self.linear_velocity, self.accel_body,
             self.angular_acceleration, self.arm_q, self.arm_qd, self.arm_qdd,
             np.atleast_1d(self.payload_mass), np.atleast_1d(self.time), self.arm_effort,
-            self.strut_force,
+            self.strut_force, np.atleast_1d(self.payload_planned),
         )
         return all(bool(np.all(np.isfinite(np.asarray(p, dtype=float)))) for p in parts)

@@ -577,6 +577,13 @@ class PerturbedPlant:
         self.plant.set_payload(actual, com, declared)
         self._cache = None
 
+    def set_planned_payload(self, mass: float) -> None:
+        """Announce a scripted payload about to be picked up: the operator declares it
+        with the same error as when it is gripped, m_decl = m / (1 + e_m)."""
+        self.plant.set_planned_payload(actual_payload(mass, (0.0, 0.0, 0.0),
+                                                      self.perturbation)[1])
+        self._cache = None
+
     # ------------------------------------------------------------------ internals
     def _sense(self, obs: Observation) -> Observation:
         p = self.perturbation

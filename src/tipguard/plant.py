@@ -368,6 +368,7 @@ class Plant:
         self._rng = np.random.default_rng(cfg.seed)
         self._refs = _Refs()
         self._payload_declared = 0.0
+        self._payload_planned = 0.0
         self._renderers: dict[tuple[int, int], Any] = {}
         self._closed = False
         self._warning_counts = self.data.warning.number  # a live view of mjData.warning
@@ -500,6 +501,7 @@ class Plant:
         else:
             m.geom_friction[self._world_geoms, 0] = self._world_friction0
         self.set_payload(cfg.payload_mass, cfg.payload_com)
+        self._payload_planned = 0.0
         rot = self._ground_rot @ _rot_z(cfg.heading)
         d.qpos[0:3] = self._ground_rot @ np.array([0.0, 0.0, 0.45 + 1e-4])
         d.qpos[3:7] = _quat(rot)
@@ -782,6 +784,7 @@ class Plant:
             arm_qd=d.qvel[self._arm_vadr].copy(),
             arm_qdd=arm_qdd,
             payload_mass=float(self._payload_declared),
+            payload_planned=float(self._payload_planned),
             arm_effort=d.qfrc_actuator[self._arm_vadr].copy(),
             strut_force=strut,
         )
@@ -875,6 +878,13 @@ class Plant:
         self._payload_declared = _real(
             "declared_mass", declared_mass, 0.0, MAX_PAYLOAD, f"0 to {MAX_PAYLOAD} kg"
         )
+
+    def set_planned_payload(self, declared_mass: float) -> None:
+        """Announce the payload about to be picked up (``Observation.payload_planned``)
+        [kg], 0 to ``MAX_PAYLOAD``; 0 = none. Nothing changes in the simulation."""
+        self._check_open()
+        self._payload_planned = _real("payload_planned", declared_mass, 0.0, MAX_PAYLOAD,
+                                      f"0 to {MAX_PAYLOAD} kg")
 
     def set_tool_force(self, force_world: ArrayLike) -> None:
         """Apply a constant force at the tool tip, in {G} [N], until changed."""

@@ -2,8 +2,9 @@
 
 At every control step k (t_k = k·dt, dt = ``scenario.control_dt`` [s]) the runner
 
-1. applies the scenario's events due at t_k (payload, friction) and the tool force
-   ``scenario.tool_force_at(t_k)`` [N, world frame];
+1. applies the scenario's events due at t_k (payload, friction), the tool force
+   ``scenario.tool_force_at(t_k)`` [N, world frame] and the announced payload
+   ``scenario.planned_payload_at(t_k)`` [kg] (``Observation.payload_planned``);
 2. reads the nominal command u_nom(t_k) from the timeline (``Scenario.command_at``);
 3. asks the supervisor for the supervised command (wall time of ``Supervisor.step`` is the
    step time [ms]);
@@ -544,6 +545,7 @@ def _loop(
     previous = Command(np.asarray(obs.twist, dtype=float), np.zeros(n_arm))
     payload = scenario.machine.payload_mass
     last_force = np.zeros(3)
+    last_planned = 0.0
     below_run = np.zeros(4, dtype=int)
     two_lifted_since: float | None = None
     meta: dict[str, Any] = {"tipped_time": None, "tip_reason": "", "plant_error": "",
@@ -569,6 +571,10 @@ def _loop(
                 plant.set_payload(mass, np.asarray(current.com_offset, dtype=float),
                                   None if declared is None else max(0.0, declared))
                 payload = mass
+            planned = scenario.planned_payload_at(t)
+            if planned != last_planned:  # a planned lift announced (or gripped)
+                plant.set_planned_payload(planned)
+                last_planned = planned
             force = scenario.tool_force_at(t)
             if not np.array_equal(force, last_force):
                 plant.set_tool_force(force)

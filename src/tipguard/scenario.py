@@ -120,7 +120,9 @@ class Event:
 
     ``kind`` is ``"payload"`` (``mass`` [kg] reached linearly over ``ramp`` [s] from the
     previous payload, ``com_offset`` [m], ``declared_mass`` = what the operator declares
-    to the supervisor [kg], None = ``mass``), ``"tool_force"``
+    to the supervisor [kg], None = ``mass``, ``announced`` = how long before ``t`` the
+    operator announces it, a planned lift [s], 0 = not announced: see
+    ``Scenario.planned_payload_at``), ``"tool_force"``
     (``force`` = world-frame force on the tool [N], reached linearly over ``ramp`` [s] from
     the previous tool force) or ``"friction"`` (``mu`` [-]).
     """
@@ -133,6 +135,7 @@ class Event:
     force: tuple[float, float, float] = (0.0, 0.0, 0.0)
     ramp: float = 0.0
     mu: float = 0.0
+    announced: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -216,6 +219,19 @@ class Scenario:
             else:
                 mass = ev.mass
         return float(mass)
+
+    def planned_payload_at(self, t: float) -> float:
+        """The payload announced at time ``t`` [s] and not yet on the tool: the declared
+        mass [kg] (``declared_mass``, else ``mass``) of a payload event with
+        ``t_ev − announced ≤ t < t_ev + ramp``; the largest of several, 0 when none
+        (``Observation.payload_planned``)."""
+        planned = 0.0
+        for ev in self.events:
+            if (ev.kind == "payload" and ev.announced > 0.0
+                    and ev.t - ev.announced <= t + 1e-12 < ev.t + ev.ramp + 1e-12):
+                declared = ev.mass if ev.declared_mass is None else ev.declared_mass
+                planned = max(planned, float(declared))
+        return planned
 
     def tool_force_at(self, t: float) -> np.ndarray:
         """World-frame force on the tool [N] at time ``t`` [s] (events with ramps)."""
@@ -559,6 +575,7 @@ def parse_scenario(doc: Mapping[str, Any], path: Any = "<scenario>") -> Scenario
                 declared_mass=(r.number("declared_mass", lo=0.0, hi=MAX_PAYLOAD_KG, unit="kg")
                                if r.has("declared_mass") else None),
                 ramp=r.number("ramp", 0.0, lo=0.0, hi=duration, unit="s"),
+                announced=r.number("announced", 0.0, lo=0.0, hi=t, unit="s"),
             )
         elif kind == "tool_force":
             ev = Event(

@@ -19,6 +19,7 @@ the arm joint order [rad/s, m/s]; loads [N]. This module never imports MuJoCo.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -38,6 +39,7 @@ from tipguard.control.base import (
     LoadEvaluation,
     LoadModel,
     angles_from_rotation,
+    check_range,
 )
 from tipguard.control.safety import FaultLatch, stop_step
 from tipguard.errors import ValidationError
@@ -118,6 +120,9 @@ class PlausibilityLimits:
         m = float(obs.payload_mass)
         if not 0.0 <= m <= self.payload_mass:
             return f"implausible observation: payload_mass = {m:g} kg"
+        planned = float(obs.payload_planned)
+        if not 0.0 <= planned <= self.payload_mass:
+            return f"implausible observation: payload_planned = {planned:g} kg"
         strut = np.asarray(obs.strut_force, dtype=float)
         if strut.size and float(np.max(np.abs(strut))) > self.strut_force:
             return (f"implausible observation: |strut_force| = "
@@ -186,13 +191,20 @@ class Supervisor:
         tracking: ``tipguard.tracking.TrackingLimits`` for the stuck-observation and
             command-tracking checks, ``False`` to disable them, or ``None`` (default:
             the preset key ``tracking_monitor`` decides, default limits).
+        planned_lift_margin: during a planned lift (``Observation.payload_planned`` above
+            the payload on the tool) the controller plans with the announced payload on
+            the tool and keeps TOF_i ≥ TOF_min,i − (1 − this) TOF_min,i^preset (TOF_opt
+            moved alike) [-], 0..1: the grip it prepares is a future state, not the
+            motion of now. Default 0.75 (measured: 1 kN at 1500 N keeps the nominal
+            overreach_pickup at 81 % completion; the full margin held its approach at
+            50 %, and a reach held at its start posture grips the log there).
     """
 
     def __init__(self, machine: Any, arm: Any, controller_or_preset: Any = "tof_mpc", *,
                  control_dt: float = 0.01, estimator: Any = None, uncertainty: Any = None,
                  correct_attitude: bool = False, load_feedback: Any = None,
                  plausibility: PlausibilityLimits | None = None,
-                 tracking: Any = None) -> None:
+                 tracking: Any = None, planned_lift_margin: float = 0.75) -> None:
         if isinstance(controller_or_preset, Controller):
             self.controller = controller_or_preset
             self.context = controller_or_preset.context
@@ -209,6 +221,8 @@ class Supervisor:
         self.tof_min = np.asarray(self.config.tof_min, dtype=float)
         self.tof_min0 = self.tof_min.copy()
         self.tof_opt0 = np.asarray(self.config.tof_opt, dtype=float)
+        check_range("planned_lift_margin", planned_lift_margin, 0.0, 1.0)
+        self.planned_lift_margin = float(planned_lift_margin)
         self._own_estimator = estimator is None and bool(
             getattr(self.config, "payload_estimator", False))
         self.estimator = _preset_estimator(self.arm) if self._own_estimator else estimator
@@ -322,18 +336,20 @@ class Supervisor:
             if type(a) is not np.ndarray or a.dtype != np.float64 or a.shape != shape:
                 return False
         effort, m, t = obs.arm_effort, obs.payload_mass, obs.time
-        strut = obs.strut_force
+        strut, planned = obs.strut_force, obs.payload_planned
         if (type(effort) is not np.ndarray or effort.dtype != np.float64
                 or type(strut) is not np.ndarray or strut.dtype != np.float64
                 or strut.shape not in ((0,), (4,))
                 or type(m) not in (float, int, np.float64)
+                or type(planned) not in (float, int, np.float64)
                 or type(t) not in (float, int, np.float64)):
             return False
         flat = arrays[0].ravel().tolist()
         for a in arrays[1:]:
             flat += a.tolist()
         strut_l = strut.tolist()
-        if not math.isfinite(sum(flat) + float(effort.sum()) + sum(strut_l) + m + t):
+        if not math.isfinite(sum(flat) + float(effort.sum()) + sum(strut_l) + m + planned
+                             + t):
             return False  # non-finite (or a sum that overflows): the full path decides
         lim = self.plausibility
         (r11, r12, r13, r21, r22, r23, r31, r32, r33) = flat[:9]
@@ -359,7 +375,7 @@ class Supervisor:
             if (not q_lo[j] <= q[j] <= q_hi[j] or abs(qd[j]) > qd_lim[j]
                     or abs(qdd[j]) > vec_limits[4]):
                 return False
-        if not 0.0 <= m <= lim.payload_mass:
+        if not (0.0 <= m <= lim.payload_mass and 0.0 <= planned <= lim.payload_mass):
             return False
         if strut_l and max(abs(x) for x in strut_l) > lim.strut_force:
             return False
@@ -408,7 +424,9 @@ class Supervisor:
                                                            obs.angular_acceleration))
                          and all(np.size(v) == nq for v in (obs.arm_q, obs.arm_qd,
                                                             obs.arm_qdd))
-                         and np.size(obs.strut_force) in (0, 4))
+                         and np.size(obs.strut_force) in (0, 4)
+                         and np.size(obs.payload_mass) == 1
+                         and np.size(obs.payload_planned) == 1)
             finite = obs.is_finite()
         except (TypeError, ValueError):
             return "observation malformed"
@@ -475,12 +493,26 @@ class Supervisor:
                 self.latch.trip(f"load feedback failed: {type(exc).__name__}: {exc}")
                 return self._stop(None, nominal)
         cycle = Cycle(obs, nominal, self._previous, orientation)
+        # a planned lift: the controller plans with the announced payload on the tool
+        # (Observation.payload_planned); the load feedback above and the Decision's
+        # predicted loads below keep the payload that is on it
+        planned = float(obs.payload_planned)
+        if planned > self._payload:
+            self.arm.set_payload(planned)
+            margins = (self.controller.tof_min, self.controller.tof_opt)
+            relief = (1.0 - self.planned_lift_margin) * self.tof_min0
+            self.controller.tof_min = margins[0] - relief
+            self.controller.tof_opt = margins[1] - relief
         t0 = time.perf_counter()
         try:
             out = self.controller.compute(cycle)
         except Exception as exc:  # a controller crash must end in the controlled stop
             out = ControlOutput(Command.stop(self.context.nq),
                                 fault=f"controller error: {type(exc).__name__}: {exc}")
+        finally:
+            if planned > self._payload:
+                self.arm.set_payload(self._payload)
+                self.controller.tof_min, self.controller.tof_opt = margins
         solve_ms = (time.perf_counter() - t0) * 1e3
         cmd = out.command
         if out.fault is None and not (_all_finite(cmd.twist) and _all_finite(cmd.arm_qd)
@@ -489,6 +521,9 @@ class Supervisor:
         if out.fault is not None:
             self.latch.trip(out.fault)
             return self._stop(obs, nominal, solve_ms, out.info)
+        if planned > self._payload:
+            out = dataclasses.replace(out, command=self._along_the_path(cmd, nominal))
+            cmd = out.command
         try:
             predicted = out.info.get("predicted")
             if isinstance(predicted, LoadEvaluation):
@@ -506,6 +541,35 @@ class Supervisor:
                               solve_ms, None, out.plan_min_loads, info)
 
     # ---------------------------------------------------------------- helpers
+    def _along_the_path(self, cmd: Command, nominal: Command) -> Command:
+        """During a planned lift, the arm moves along the operator's path: every joint the
+        nominal moves gets the same share λ of its nominal rate, the share of the
+        controller's arm command along the nominal's direction (its least-squares fit),
+
+            λ = clip(⟨q̇_cmd, q̇_nom⟩ / ⟨q̇_nom, q̇_nom⟩, 0, 1)   (joints with q̇_nom,j ≠ 0),
+            q̇_j = clip(λ q̇_nom,j, q̇_prev,j − q̈_max,j Δt, q̇_prev,j + q̈_max,j Δt),
+
+        so the approach to the lift is slowed or held as a whole, not reshaped joint by
+        joint: a reach whose tilt is held while the boom still lowers ends with the tool
+        in the ground (campaign overreach_pickup variants), and one held at its start
+        posture by the most limited joint (λ = the smallest share) grips the log there,
+        worse than at the end of the nominal approach. Joints the nominal does not move
+        stop, at their q̈_max. A command that is the nominal's is left as it is
+        (passthrough).
+        """
+        nom = np.asarray(nominal.arm_qd, dtype=float)
+        qd = np.asarray(cmd.arm_qd, dtype=float)
+        if np.array_equal(qd, nom):
+            return cmd
+        moving = np.abs(nom) > 1e-9
+        lam = 0.0
+        if np.any(moving):
+            n_m = nom[moving]
+            lam = float(np.clip(np.dot(qd[moving], n_m) / np.dot(n_m, n_m), 0.0, 1.0))
+        prev = self._previous.arm_qd if self._previous is not None else qd
+        step = np.asarray(self.arm.qdd_max, dtype=float) * self.control_dt
+        return Command(cmd.twist, np.clip(lam * nom, prev - step, prev + step))
+
     def _estimate_and_size(self, obs: Observation) -> Observation:
         """The ESTIMATION hook (docs/NOTES.md): payload estimate, sized margins."""
         estimate = None

@@ -153,7 +153,7 @@ class PointMassArm:
 def make_observation(time: float = 0.0, *, rotation: Any = None, twist: Any = (0.0, 0.0, 0.0),
                      twist_dot: Any = (0.0, 0.0, 0.0), arm_q: Any = (0.0, 0.0, 0.0, 0.0),
                      arm_qd: Any = (0.0, 0.0, 0.0, 0.0), arm_qdd: Any = (0.0, 0.0, 0.0, 0.0),
-                     payload_mass: float = 0.0) -> Any:
+                     payload_mass: float = 0.0, payload_planned: float = 0.0) -> Any:
     """An ``Observation`` of planar chassis motion: ω = (0, 0, ψ̇), v = (v_x, v_y, 0)."""
     from tipguard.observation import Observation
 
@@ -164,4 +164,4 @@ def make_observation(time: float = 0.0, *, rotation: Any = None, twist: Any = (0
                        np.array([xi[0], xi[1], 0.0]), np.array([xid[0], xid[1], 0.0]),
                        np.array([0.0, 0.0, xid[2]]), np.asarray(arm_q, dtype=float),
                        np.asarray(arm_qd, dtype=float), np.asarray(arm_qdd, dtype=float),
-                       float(payload_mass))
+                       float(payload_mass), payload_planned=float(payload_planned))

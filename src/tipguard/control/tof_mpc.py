@@ -79,6 +79,36 @@ last plan is executing u_cur (the previous solution's first interval)::
 joint positions are not amplified). It is the dynamic factor φ of the crane standards
 (EN 13001-2) in the same role, and affine in u, so the QP keeps its sparsity.
 
+Stopping reserve (``stop_time`` T_s > 0). Tracking the loads of the plan is not enough for
+a machine that barely stands: driving downhill raises its uphill wheels' loads while it
+accelerates, and every brake that must follow unloads them again (campaign
+downhill_brake and diagonal_reach_turn variants on 14° slopes lifted a wheel at the
+operator's brake after the plan had let them gain speed). Every node k therefore also
+carries the loads the machine would have if it began to stop there, every velocity
+decaying as u = −v_k / T_s (the direct acceleration terms of node k swapped; the state
+terms kept), on the same linearisation::
+
+    TOF_k^stop(u) = TOF_k(u) − A_k u_{k−1} − A_k⁺ v_k(u) / T_s
+                  ≥ min(TOF_min − (1 − f_s) TOF_min^preset, TOF_k^stop(u_ref))
+    v_k(u) = v_0 + Σ_{j<k} Δt_j u_j                                                   (M2)
+
+soft, with slacks s_s penalised like the TOF_min slacks (ρ_k, μ).
+
+- *One-sided* (A_k⁺): in wheel i's row only the components c whose stop unloads it count
+  (A_k,ic d_c > 0, d_c the sign of the nominal's component, else of v_0's), so the QP
+  cannot raise a reserve by a motion whose stop would load the wheel (a lateral creep
+  whose stop leans the machine onto the light wheel: campaign kerb_strike variants).
+- *No worse than now*: where the reference plan (u_ref, the last plan shifted) is already
+  below the floor, the bound is its own value. Braking harder always raises TOF^stop, so
+  an absolute floor had the QP brake a wheel already short of its reserve — cruising
+  turns and kerb climbs became brake lift-offs. With the bound the reserve only slows the
+  gain of speed it could not shed (a load-dependent limit on the acceleration, not a
+  hard speed cap: the bound follows the plan cycle by cycle).
+- *Off while the nominal brakes* a chassis velocity component (|ξ^nom_c| < |ξ_0,c|): the
+  brake itself is what the TOF_min rows limit.
+
+−v/T_s reaches the controlled stop's ``stop_decel`` at |v| = T_s stop_decel.
+
 A QP that is not solved (infeasible, solver error, CPU time over ``time_limit_ms``) is a
 fault; an iteration-limit or "inaccurate" iterate is used only if it passes the
 hard-constraint check (``accept_inaccurate``, ``constraint_tol``).
@@ -186,6 +216,16 @@ class TofMpcConfig(ControllerConfig):
             acceleration the last plan is executing) counts (1 + κ) times (eq. M1 of
             the module docstring): the chassis on its suspension overshoots a step in
             the load transfer. 0: the rigid model as it is.
+        stop_time: T_s [s], 0 or 0.2..20: the stopping reserve (eq. M2 of the module
+            docstring). Every node k also carries the loads the machine would have if it
+            began to stop there, decelerating every velocity as u = −v_k / T_s, and those
+            must stay above the floor (below, no worse than the reference plan), soft,
+            with the TOF_min rows' penalty. Speed whose stop would unload a wheel below
+            the floor is gained only slowly (the reserve is a load-dependent limit on
+            the gain, not a hard speed cap). 0: off (no extra rows).
+        stop_floor_fraction: f_s [-], 0..1: the stopping reserve's floor is TOF_min,i −
+            (1 − f_s) TOF_min,i^preset (so it moves with the load-feedback correction and
+            the sized margins like TOF_min does).
     """
 
     horizon_nodes: int = 10
@@ -216,6 +256,8 @@ class TofMpcConfig(ControllerConfig):
     fallback_cycles: int = 3
     fallback_load_fraction: float = 0.5
     dynamic_factor: float = 0.0
+    stop_time: float = 0.0
+    stop_floor_fraction: float = 0.5
 
     name: ClassVar[str] = "tof_mpc"
 
@@ -255,6 +297,11 @@ class TofMpcConfig(ControllerConfig):
         check_range("constraint_tol", self.constraint_tol, 0.0, 100.0, lo_open=True)
         check_range("fallback_load_fraction", self.fallback_load_fraction, 0.0, 1.0)
         check_range("dynamic_factor", self.dynamic_factor, 0.0, 2.0)
+        st = self.stop_time
+        if isinstance(st, bool) or not isinstance(st, (int, float)) or not (
+                st == 0.0 or 0.2 <= st <= 20.0):
+            raise ValidationError("stop_time", st, "0 (off) or 0.2..20 s")
+        check_range("stop_floor_fraction", self.stop_floor_fraction, 0.0, 1.0)
         for key in ("selective", "first_interval_control", "polish", "accept_inaccurate",
                     "relax_to_reference"):
             if not isinstance(getattr(self, key), bool):
@@ -427,15 +474,20 @@ class TofMpc(Controller):
         self.i_s = n * nu
         self.i_t = self.i_s + 4 * n
         self.i_sq = self.i_t + 4 * n
-        self.n_var = self.i_sq + nq
+        #: stopping reserve (eq. M2): 4 rows and 4 slacks per node, none when off
+        ns = 4 * n if cfg.stop_time > 0.0 else 0
+        self.n_stop = ns
+        self.i_ss = self.i_sq + nq
+        self.n_var = self.i_ss + ns
         # rows: loads (4n): TOF + s + t >= target, xi box (3n), qd box (nq n),
         # q lower (nq n), q upper (nq n), u box (nu n), s >= 0 and
-        # 0 <= t <= target - TOF_min (8n), s_q >= 0 (nq)
+        # 0 <= t <= target - TOF_min (8n), s_q >= 0 (nq); stopping reserve
+        # TOF^stop + s_s >= floor (4n) and s_s >= 0 (4n)
         rows = {}
         r = 0
         for key, size in (("load", 4 * n), ("xi", 3 * n), ("qd", nq * n),
                           ("qlo", nq * n), ("qhi", nq * n), ("u", nu * n), ("st", 8 * n),
-                          ("sq", nq)):
+                          ("sq", nq), ("stop", ns), ("ss", ns)):
             rows[key] = slice(r, r + size)
             r += size
         self.rows = rows
@@ -464,6 +516,8 @@ class TofMpc(Controller):
                 p[self.i_s + 4 * k + i, self.i_s + 4 * k + i] += cfg.slack_quadratic
         for c in range(nq):
             p[self.i_sq + c, self.i_sq + c] += cfg.slack_quadratic
+        for c in range(ns):
+            p[self.i_ss + c, self.i_ss + c] += cfg.slack_quadratic
         self.m_track = m_track
         self.w_node = w_node
         # constant parts of A
@@ -476,6 +530,9 @@ class TofMpc(Controller):
                 mask[rows["load"].start + 4 * k + i, cols] = True
                 a[rows["load"].start + 4 * k + i, self.i_s + 4 * k + i] = 1.0
                 a[rows["load"].start + 4 * k + i, self.i_t + 4 * k + i] = 1.0
+                if ns:
+                    mask[rows["stop"].start + 4 * k + i, cols] = True
+                    a[rows["stop"].start + 4 * k + i, self.i_ss + 4 * k + i] = 1.0
         for k in range(n):
             for c in range(3):
                 a[rows["xi"].start + 3 * k + c, np.arange(n) * nu + c] = self.sv[k]
@@ -487,7 +544,8 @@ class TofMpc(Controller):
                 a[rows["qhi"].start + nq * k + c, self.i_sq + c] = -1.0
         a[rows["u"], : n * nu] = np.eye(n * nu)
         a[rows["st"], self.i_s: self.i_s + 8 * n] = np.eye(8 * n)
-        a[rows["sq"], self.i_sq:] = np.eye(nq)
+        a[rows["sq"], self.i_sq: self.i_sq + nq] = np.eye(nq)
+        a[rows["ss"], self.i_ss:] = np.eye(ns)
         mask |= a != 0.0
         del lower_tri
         self.a_const = a
@@ -514,7 +572,8 @@ class TofMpc(Controller):
         # would tie with holding; re-planning would then never recover.
         decay = 2.0 - np.arange(n) / max(n - 1, 1)
         q_lin[self.i_s: self.i_s + 4 * n] = cfg.rho_slack * np.repeat(decay, 4)
-        q_lin[self.i_sq:] = cfg.rho_joint
+        q_lin[self.i_sq: self.i_sq + nq] = cfg.rho_joint
+        q_lin[self.i_ss:] = cfg.rho_slack * np.repeat(decay, 4) if ns else 0.0
         self.q_const = q_lin
 
     def reset(self) -> None:
@@ -613,9 +672,18 @@ class TofMpc(Controller):
             ev, _roll, lins = self.predict_loads(cycle, u_ref, xi0, qd0)
             u_cur = u_nom[0] if self._u_prev is None else self._u_prev[0]
             l_mat, c_vec = self._load_model(ev, lins, u_ref, cycle, u_cur)
-            a_u, q_u, lower_u, upper_u = self._assemble(l_mat, c_vec, xi0, qd0, q0,
-                                                        nominal, u_nom, ev.tof)
             v0 = np.concatenate([xi0, qd0])
+            stop = None
+            # eq. M2 while the operator is not braking (a brake is the regular rows' job:
+            # the reserve would ask it to be harder), one-sided in the direction asked for
+            braking = bool(np.any(np.abs(nominal.twist) < np.abs(xi0) - 1e-3))
+            if self.n_stop and not braking:
+                target = np.concatenate([nominal.twist, nominal.arm_qd])
+                direction = np.sign(np.where(np.abs(target) > 1e-6, target, v0))
+                l_s, c_s = self._stop_model(v0, direction)
+                stop = (l_s, c_s, c_s + _mv(l_s, u_ref.reshape(-1)))
+            a_u, q_u, lower_u, upper_u = self._assemble(l_mat, c_vec, xi0, qd0, q0,
+                                                        nominal, u_nom, ev.tof, stop)
             z_off = np.zeros(self.n_var)
             z_off[: nu] = -v0 / self.dts[0]
             a_dense = a_u.copy()
@@ -759,6 +827,8 @@ class TofMpc(Controller):
         lmat[idx, :, idx, 3:] += h_qdd
         flat = lmat.reshape(4 * n, n * nu)  # a view of lmat
         c = ev.tof.reshape(-1) - _mv(flat, u_ref.reshape(-1))
+        if self.n_stop:  # the rigid model and its direct terms, for eq. M2 (before κ)
+            self._rigid = (flat.copy(), c.copy(), np.concatenate([h_xid, h_qdd], axis=2))
         kappa = self.cfg.dynamic_factor
         if kappa > 0.0 and u_cur is not None:
             # eq. M1: + κ A_k (u_k − u_cur) at every node k (A_k = [h_xid, h_qdd])
@@ -769,9 +839,30 @@ class TofMpc(Controller):
         del nq
         return flat, c
 
+    def _stop_model(self, v0: np.ndarray, direction: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """Affine stopping-reserve loads TOF^stop (4N) = c_s + L_s u of eq. M2 [N]: the
+        loads at node k's state with the accelerations −v_k / T_s instead of u_{k−1},
+        from the rigid model (no κ) of the last ``_load_model`` call; v0 = (ξ_0, q̇_0).
+        With ``direction`` (the sign of each velocity component, (nu,)), only the
+        components whose stop unloads wheel i count in its row (H_k,ic d_c > 0), so no
+        motion can raise a reserve by the stop it would need."""
+        n, nu = self.n, self.nu
+        l_mat, c_vec, h = self._rigid  # h (n, 4, nu): ∂TOF_k/∂u_{k−1}
+        inv_t = 1.0 / self.cfg.stop_time
+        l_stop = l_mat.reshape(n, 4, n, nu).copy()
+        idx = np.arange(n)
+        l_stop[idx, :, idx, :] -= h  # the plan's own accelerations do not count
+        h_stop = h if direction is None else h * (h * direction[None, None, :] > 0.0)
+        # v_k = v0 + Σ_j Δt_j u_j (j < k): −(1/T_s) H_k Δt_j at every earlier block
+        l_stop -= inv_t * h_stop[:, :, None, :] * self.sv[:, None, :, None]
+        c_stop = c_vec - inv_t * np.einsum("kic,c->ki", h_stop, v0).reshape(-1)
+        return l_stop.reshape(4 * n, n * nu), c_stop
+
     def _assemble(self, l_mat: np.ndarray, c_vec: np.ndarray, xi0: np.ndarray,
                   qd0: np.ndarray, q0: np.ndarray, nominal: Command, u_nom: np.ndarray,
-                  ref_loads: np.ndarray | None = None
+                  ref_loads: np.ndarray | None = None,
+                  stop: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         cfg = self.cfg
         n, nu = self.n, self.nu
@@ -781,6 +872,14 @@ class TofMpc(Controller):
         a[rows["load"], : n * nu] = lk
         lower = np.full(self.n_rows, -INF)
         upper = np.full(self.n_rows, INF)
+        if stop is not None:  # eq. M2: TOF^stop + s_s >= TOF_min − (1 − f_s) TOF_min^preset
+            a[rows["stop"], : n * nu] = stop[0] * KN
+            floor = (np.asarray(self.tof_min, dtype=float)
+                     - (1.0 - cfg.stop_floor_fraction) * np.asarray(cfg.tof_min))
+            # no worse than the reference plan where it is already below the floor
+            bound = np.minimum(np.tile(floor, n), stop[2])
+            lower[rows["stop"]] = (bound - stop[1]) * KN
+            lower[rows["ss"]] = 0.0
         ck = c_vec * KN
         tof_min = np.tile(self.tof_min, n) * KN
         if cfg.relax_to_reference and ref_loads is not None:
