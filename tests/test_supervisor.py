@@ -215,14 +215,15 @@ def test_planned_lift_limits_the_reach_before_the_grip(models):
     (slewed to the front-left) only as far as the loads stay above the planned lift's
     margin (0.75 TOF_min by default) *with* the 350 kg on the tool, where without the
     announcement it extends freely; the Decision's predicted loads stay those of the
-    empty arm (the numpy formula + RNEA, payload 0)."""
+    empty arm (the numpy formula + RNEA, payload 0). With ``planned_lift = false`` the
+    announcement is ignored."""
     machine, arm = models
     margins = {"tof_min": (1000.0,) * 4, "tof_opt": (2000.0,) * 4, "time_limit_ms": 1e3}
     nominal = Command([0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.2])  # extend: lowers RR
     q_start = np.array([0.785, 0.26, -0.44, 0.0])
 
-    def extend(planned: float) -> tuple[float, Decision]:
-        sup = Supervisor(machine, arm, TofMpcConfig(**margins))
+    def extend(planned: float, act: bool = True) -> tuple[float, Decision]:
+        sup = Supervisor(machine, arm, TofMpcConfig(**margins, planned_lift=act))
         t, q = 0.0, q_start.copy()
         for _ in range(300):
             prev = sup._previous if sup._previous is not None else Command.stop(4)
@@ -237,6 +238,7 @@ def test_planned_lift_limits_the_reach_before_the_grip(models):
     held, last = extend(350.0)
     assert free > 0.55, free  # the empty arm extends (0.2 m/s for 3 s, after the ramp)
     assert held < free - 0.2, (held, free)
+    assert extend(350.0, act=False)[0] == pytest.approx(free)  # preset planned_lift = false
     # the loads the held pose would have with 350 kg on the tool: RR near TOF_min
     q_held = q_start.copy()
     q_held[3] = held

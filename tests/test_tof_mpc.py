@@ -71,6 +71,18 @@ def recompute_plan_loads(mpc: TofMpc, cycle: Cycle, u: np.ndarray) -> np.ndarray
     return np.array(out)
 
 
+def central_jacobian(f, x: np.ndarray, h: float = 1e-5) -> np.ndarray:
+    """Central finite differences of f (an array of x's shape -> a vector) w.r.t. x."""
+    flat = x.ravel()
+    cols = []
+    for i in range(flat.size):
+        up, um = flat.copy(), flat.copy()
+        up[i] += h
+        um[i] -= h
+        cols.append((f(up.reshape(x.shape)) - f(um.reshape(x.shape))) / (2 * h))
+    return np.stack(cols, axis=1)
+
+
 def test_load_linearisation_matches_finite_differences(models):
     mpc = make_mpc(models, arm_linearisation_nodes=10)
     models[1].set_payload(350.0)
@@ -82,14 +94,7 @@ def test_load_linearisation_matches_finite_differences(models):
     ev, _, lins = mpc.predict_loads(cyc, u)
     lmat, c = mpc._load_model(ev, lins, u, cyc)
     assert np.allclose(c + lmat @ u.ravel(), ev.tof.ravel(), atol=1e-6)
-    h = 1e-5
-    fd = np.zeros_like(lmat)
-    for i in range(u.size):
-        up, um = u.ravel().copy(), u.ravel().copy()
-        up[i] += h
-        um[i] -= h
-        fd[:, i] = (mpc.predict_loads(cyc, up.reshape(u.shape))[0].tof.ravel()
-                    - mpc.predict_loads(cyc, um.reshape(u.shape))[0].tof.ravel()) / (2 * h)
+    fd = central_jacobian(lambda x: mpc.predict_loads(cyc, x)[0].tof.ravel(), u)
     assert np.max(np.abs(fd - lmat)) < 1e-3 * max(1.0, np.max(np.abs(fd)))
 
 
@@ -395,13 +400,7 @@ def test_stopping_reserve_rows_are_the_loads_of_a_stop_from_each_node(models):
     l_stop, c_stop = mpc._stop_model(v0)
     np.testing.assert_allclose(c_stop + l_stop @ stop_plan.ravel(), ev.tof.ravel(),
                                atol=1e-6 * np.max(np.abs(expected)))
-    h = 1e-5
-    fd = np.zeros_like(l_stop)
-    for i in range(u.size):
-        up, um = stop_plan.ravel().copy(), stop_plan.ravel().copy()
-        up[i] += h
-        um[i] -= h
-        fd[:, i] = (stop_loads(up.reshape(u.shape)) - stop_loads(um.reshape(u.shape))) / (2 * h)
+    fd = central_jacobian(stop_loads, stop_plan)
     assert np.max(np.abs(fd - l_stop)) < 1e-3 * max(1.0, np.max(np.abs(fd)))
 
 

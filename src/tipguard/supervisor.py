@@ -191,13 +191,14 @@ class Supervisor:
         tracking: ``tipguard.tracking.TrackingLimits`` for the stuck-observation and
             command-tracking checks, ``False`` to disable them, or ``None`` (default:
             the preset key ``tracking_monitor`` decides, default limits).
-        planned_lift_margin: during a planned lift (``Observation.payload_planned`` above
-            the payload on the tool) the controller plans with the announced payload on
-            the tool and keeps TOF_i ≥ TOF_min,i − (1 − this) TOF_min,i^preset (TOF_opt
-            moved alike) [-], 0..1: the grip it prepares is a future state, not the
-            motion of now. Default 0.75 (measured: 1 kN at 1500 N keeps the nominal
-            overreach_pickup at 81 % completion; the full margin held its approach at
-            50 %, and a reach held at its start posture grips the log there).
+        planned_lift_margin: during a planned lift (``Observation.payload_planned``
+            above the payload on the tool, with the preset key ``planned_lift``) the
+            controller plans with the announced payload on the tool and keeps TOF_i ≥
+            TOF_min,i − (1 − this) TOF_min,i^preset (TOF_opt moved alike) [-], 0..1: the
+            grip it prepares is a future state, not the motion of now. Default 0.75
+            (measured: the nominal overreach_pickup completes 81 %; with the full
+            margin its approach was held to 50 %, and a reach held at its start
+            posture grips the log there).
     """
 
     def __init__(self, machine: Any, arm: Any, controller_or_preset: Any = "tof_mpc", *,
@@ -496,7 +497,7 @@ class Supervisor:
         # a planned lift: the controller plans with the announced payload on the tool
         # (Observation.payload_planned); the load feedback above and the Decision's
         # predicted loads below keep the payload that is on it
-        planned = float(obs.payload_planned)
+        planned = float(obs.payload_planned) if self.config.planned_lift else 0.0
         if planned > self._payload:
             self.arm.set_payload(planned)
             margins = (self.controller.tof_min, self.controller.tof_opt)

@@ -426,6 +426,13 @@ class ControllerConfig:
         load_feedback_lead: T_L of eq. L4 [s], 0 to 2: a falling residual is
             extrapolated this far ahead (compensates the filter lag and anticipates a
             load loss the model cannot explain, e.g. a wheel climbing a kerb).
+        planned_lift: the supervisor acts on a planned lift (``Observation.
+            payload_planned``): until the announced payload is on the tool, the
+            controller plans with it there (at the supervisor's ``planned_lift_margin``)
+            and the arm's approach is slowed along the operator's path. Off: announced
+            payloads are ignored (the baselines; tof_gradient, whose σ gradient then
+            holds a downhill drive it would have to brake, lifts and tips in
+            overreach_pickup with it).
     """
 
     tof_min: tuple[float, ...] = (1500.0, 1500.0, 1500.0, 1500.0)
@@ -442,6 +449,7 @@ class ControllerConfig:
     load_feedback_lead: float = 0.0
     load_feedback_hold: float = 0.0
     tracking_monitor: bool = True
+    planned_lift: bool = False
 
     name: ClassVar[str] = "base"
 
@@ -461,7 +469,7 @@ class ControllerConfig:
         if not isinstance(self.stale_periods, int) or isinstance(self.stale_periods, bool):
             raise ValidationError("stale_periods", self.stale_periods, "an integer 1..1000")
         check_range("stale_periods", self.stale_periods, 1, 1000)
-        for key in ("payload_estimator", "load_feedback", "tracking_monitor"):
+        for key in ("payload_estimator", "load_feedback", "tracking_monitor", "planned_lift"):
             if not isinstance(getattr(self, key), bool):
                 raise ValidationError(key, getattr(self, key), "true or false")
         check_range("load_feedback_tau", self.load_feedback_tau, 0.01, 10.0, unit="s")
