@@ -330,3 +330,34 @@ def test_tip_detection_by_tilt(tmp_path: Path, passthrough_preset) -> None:
     assert s["duration_s"] < 6.0
     assert math.isclose(r.log["time"][-1], s["tip_time_s"])
     assert r.log["tilt_deg"][-1] > 2.0
+
+
+def test_announced_payload_reaches_the_supervisor(tmp_path: Path, passthrough_preset) -> None:
+    """A payload event announced 0.5 s ahead: the observations carry its declared mass
+    as payload_planned from t − 0.5 s until its ramp ends, 0 before and after; the
+    plant's payload changes only at the event."""
+    from tipguard.supervisor import Supervisor
+
+    body = STATIC.replace("duration = 0.3", "duration = 1.2") + """
+[[events]]
+t = 0.8
+kind = "payload"
+mass = 300.0
+ramp = 0.1
+announced = 0.5
+"""
+    sc = load_scenario(write_scenario(tmp_path, "planned", body))
+    sup = Supervisor.from_preset(passthrough_preset)
+    seen: list[tuple[float, float, float]] = []
+    step = sup.step
+
+    def recording(obs, nominal):
+        seen.append((float(obs.time), float(obs.payload_planned), float(obs.payload_mass)))
+        return step(obs, nominal)
+
+    sup.step = recording  # type: ignore[method-assign]
+    run_scenario(sc, passthrough_preset, progress=False, supervisor=sup)
+    t, planned, mass = (np.array(x) for x in zip(*seen, strict=True))
+    assert np.all(planned[t < 0.29] == 0.0) and np.all(planned[(t > 0.31) & (t < 0.89)] == 300.0)
+    assert np.all(planned[t > 0.91] == 0.0)
+    assert np.all(mass[t < 0.79] == 200.0) and mass[-1] == 300.0
