@@ -53,22 +53,30 @@ def cycle_at(q, nominal: Command, previous: Command, *, payload=350.0, rotation=
     return Cycle(obs, nominal, previous, angles_from_rotation(obs.rotation))
 
 
+def plan_rollout(mpc: TofMpc, cycle: Cycle, u: np.ndarray) -> dict[str, np.ndarray]:
+    """The node states of the plan u from the cycle's reference state."""
+    return mpc.rollout(cycle.previous.twist, np.asarray(cycle.obs.arm_q), cycle.previous.arm_qd,
+                       float(cycle.orientation[2]), u)
+
+
+def node_loads(mpc: TofMpc, cycle: Cycle, roll: dict[str, np.ndarray], k: int,
+               a: np.ndarray) -> np.ndarray:
+    """Loads at node k's state (``roll``) with the accelerations a = (ξ̇, q̈), from the
+    numpy formula + the arm's RNEA: an evaluation independent of the QP's model (4,)."""
+    xi = roll["xi"][k]
+    orient = np.array([cycle.orientation[0], cycle.orientation[1], roll["psi"][k]])
+    w = mpc.context.arm.wrench_on_chassis(roll["q"][k], roll["qd"][k], a[3:],
+                                          rotation_from_angles(*orient), [0.0, 0.0, xi[2]],
+                                          [xi[0], xi[1], 0.0], [a[0], a[1], 0.0],
+                                          [0.0, 0.0, a[2]])
+    state = ChassisState.from_vectors(orient, xi, a[:3])
+    return wheel_loads(mpc.context.machine, state, w).total
+
+
 def recompute_plan_loads(mpc: TofMpc, cycle: Cycle, u: np.ndarray) -> np.ndarray:
     """Loads of the plan u from the numpy formula + the arm's RNEA at each node (N, 4)."""
-    roll = mpc.rollout(cycle.previous.twist, np.asarray(cycle.obs.arm_q), cycle.previous.arm_qd,
-                       float(cycle.orientation[2]), u)
-    arm = mpc.context.arm
-    out = []
-    for k in range(mpc.n):
-        xi, xid = roll["xi"][k], u[k, :3]
-        orient = np.array([cycle.orientation[0], cycle.orientation[1], roll["psi"][k]])
-        rot = rotation_from_angles(*orient)
-        w = arm.wrench_on_chassis(roll["q"][k], roll["qd"][k], u[k, 3:], rot,
-                                  [0.0, 0.0, xi[2]], [xi[0], xi[1], 0.0],
-                                  [xid[0], xid[1], 0.0], [0.0, 0.0, xid[2]])
-        state = ChassisState.from_vectors(orient, xi, xid)
-        out.append(wheel_loads(mpc.context.machine, state, w).total)
-    return np.array(out)
+    roll = plan_rollout(mpc, cycle, u)
+    return np.array([node_loads(mpc, cycle, roll, k, u[k]) for k in range(mpc.n)])
 
 
 def central_jacobian(f, x: np.ndarray, h: float = 1e-5) -> np.ndarray:
@@ -116,19 +124,10 @@ def test_dynamic_factor_amplifies_the_direct_acceleration_terms(models):
     lmat, c = plain._load_model(ev, lins, u, cyc, u_cur)
     lamp, camp = amplified._load_model(ev, lins, u, cyc, u_cur)
     gain = (camp + lamp @ u.ravel() - (c + lmat @ u.ravel())).reshape(plain.n, 4)
-    roll = plain.rollout(cyc.previous.twist, np.asarray(cyc.obs.arm_q), cyc.previous.arm_qd,
-                         float(cyc.orientation[2]), u)
-    arm, machine = plain.context.arm, plain.context.machine
+    roll = plan_rollout(plain, cyc, u)
 
-    def node_loads(k: int, a: np.ndarray) -> np.ndarray:
-        xi = roll["xi"][k]
-        orient = np.array([cyc.orientation[0], cyc.orientation[1], roll["psi"][k]])
-        w = arm.wrench_on_chassis(roll["q"][k], roll["qd"][k], a[3:],
-                                  rotation_from_angles(*orient), [0.0, 0.0, xi[2]],
-                                  [xi[0], xi[1], 0.0], [a[0], a[1], 0.0], [0.0, 0.0, a[2]])
-        return wheel_loads(machine, ChassisState.from_vectors(orient, xi, a[:3]), w).total
-
-    expected = np.array([0.6 * (node_loads(k, u[k]) - node_loads(k, u_cur))
+    expected = np.array([0.6 * (node_loads(plain, cyc, roll, k, u[k])
+                                - node_loads(plain, cyc, roll, k, u_cur))
                          for k in range(plain.n)])
     assert np.max(np.abs(expected)) > 100.0  # the test has something to see
     np.testing.assert_allclose(gain, expected, atol=1e-6 * np.max(np.abs(expected)) + 1e-6)
@@ -361,23 +360,12 @@ def test_stopping_reserve_rows_are_the_loads_of_a_stop_from_each_node(models):
     rng = np.random.default_rng(3)
     u = rng.normal(size=(mpc.n, mpc.nu)) * 0.3
     v0 = np.concatenate([cyc.previous.twist, cyc.previous.arm_qd])
-    arm, machine = mpc.context.arm, mpc.context.machine
 
     def stop_loads(plan: np.ndarray) -> np.ndarray:
-        roll = mpc.rollout(cyc.previous.twist, np.asarray(cyc.obs.arm_q),
-                           cyc.previous.arm_qd, float(cyc.orientation[2]), plan)
-        out = []
-        for k in range(mpc.n):
-            xi = roll["xi"][k]
-            a = -np.concatenate([xi, roll["qd"][k]]) / 1.5
-            orient = np.array([cyc.orientation[0], cyc.orientation[1], roll["psi"][k]])
-            w = arm.wrench_on_chassis(roll["q"][k], roll["qd"][k], a[3:],
-                                      rotation_from_angles(*orient), [0.0, 0.0, xi[2]],
-                                      [xi[0], xi[1], 0.0], [a[0], a[1], 0.0],
-                                      [0.0, 0.0, a[2]])
-            out.append(wheel_loads(machine, ChassisState.from_vectors(orient, xi, a[:3]),
-                                   w).total)
-        return np.array(out).ravel()
+        roll = plan_rollout(mpc, cyc, plan)
+        return np.concatenate([
+            node_loads(mpc, cyc, roll, k, -np.concatenate([roll["xi"][k], roll["qd"][k]]) / 1.5)
+            for k in range(mpc.n)])
 
     ev, _, lins = mpc.predict_loads(cyc, u)
     mpc._load_model(ev, lins, u, cyc)
