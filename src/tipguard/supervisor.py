@@ -19,7 +19,6 @@ the arm joint order [rad/s, m/s]; loads [N]. This module never imports MuJoCo.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -498,7 +497,8 @@ class Supervisor:
         # (Observation.payload_planned); the load feedback above and the Decision's
         # predicted loads below keep the payload that is on it
         planned = float(obs.payload_planned) if self.config.planned_lift else 0.0
-        if planned > self._payload:
+        lifting = planned > self._payload
+        if lifting:
             self.arm.set_payload(planned)
             margins = (self.controller.tof_min, self.controller.tof_opt)
             relief = (1.0 - self.planned_lift_margin) * self.tof_min0
@@ -511,7 +511,7 @@ class Supervisor:
             out = ControlOutput(Command.stop(self.context.nq),
                                 fault=f"controller error: {type(exc).__name__}: {exc}")
         finally:
-            if planned > self._payload:
+            if lifting:
                 self.arm.set_payload(self._payload)
                 self.controller.tof_min, self.controller.tof_opt = margins
         solve_ms = (time.perf_counter() - t0) * 1e3
@@ -522,12 +522,11 @@ class Supervisor:
         if out.fault is not None:
             self.latch.trip(out.fault)
             return self._stop(obs, nominal, solve_ms, out.info)
-        if planned > self._payload:
-            out = dataclasses.replace(out, command=self._along_the_path(cmd, nominal))
-            cmd = out.command
+        if lifting:
+            cmd = self._along_the_path(cmd, nominal)
         try:
             predicted = out.info.get("predicted")
-            if isinstance(predicted, LoadEvaluation):
+            if isinstance(predicted, LoadEvaluation) and cmd is out.command:
                 predicted = (predicted.tof, predicted.terms)
             else:
                 predicted = self._predict_tof_terms(obs, cmd, self._previous,
@@ -567,7 +566,8 @@ class Supervisor:
         if np.any(moving):
             n_m = nom[moving]
             lam = float(np.clip(np.dot(qd[moving], n_m) / np.dot(n_m, n_m), 0.0, 1.0))
-        prev = self._previous.arm_qd if self._previous is not None else qd
+        assert self._previous is not None  # set before the controller runs
+        prev = self._previous.arm_qd
         step = np.asarray(self.arm.qdd_max, dtype=float) * self.control_dt
         return Command(cmd.twist, np.clip(lam * nom, prev - step, prev + step))
 
