@@ -827,9 +827,11 @@ class TofMpc(Controller):
         lmat[idx, :, idx, 3:] += h_qdd
         flat = lmat.reshape(4 * n, n * nu)  # a view of lmat
         c = ev.tof.reshape(-1) - _mv(flat, u_ref.reshape(-1))
-        if self.n_stop:  # the rigid model and its direct terms, for eq. M2 (before κ)
-            self._rigid = (flat.copy(), c.copy(), np.concatenate([h_xid, h_qdd], axis=2))
         kappa = self.cfg.dynamic_factor
+        if self.n_stop:  # the rigid model and its direct terms, for eq. M2 (before κ,
+            # which amends lmat in place: a copy only then)
+            self._rigid = (flat.copy() if kappa > 0.0 else flat, c,
+                           np.concatenate([h_xid, h_qdd], axis=2))
         if kappa > 0.0 and u_cur is not None:
             # eq. M1: + κ A_k (u_k − u_cur) at every node k (A_k = [h_xid, h_qdd])
             lmat[idx, :, idx, :3] += kappa * h_xid
