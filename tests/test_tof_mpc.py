@@ -431,3 +431,74 @@ def test_stopping_reserve_slows_the_gain_of_speed_a_stop_could_not_shed(models):
     # reversing: its stop loads the rear, so the reserve changes nothing (the TOF_min rows
     # hold it: accelerating backwards unloads the rear)
     assert speed_after(-0.8, 1.0) == pytest.approx(speed_after(-0.8, 0.0), abs=1e-3)
+
+
+#: nose down a 12° slope, arm forward and out with 600 kg: the rear wheels ≈ 965 N at
+#: rest, below TOF_min = 1500 N (the stopping-reserve test's machine)
+DOWNHILL_Q = np.array([0.0, 0.26, -0.44, 0.6])
+DOWNHILL_ROT = (0.0, 0.21, 0.0)
+
+
+def _drive_trace(models, nominal_vx, steps: int, v_start: float, **overrides) -> np.ndarray:
+    """v_x commanded cycle by cycle on the downhill machine; the loop runs on the model
+    (the command becomes the next reference). ``nominal_vx(k)`` is the nominal at step k."""
+    models[1].set_payload(600.0)
+    rot = rotation_from_angles(*DOWNHILL_ROT)
+    mpc = make_mpc(models, tof_min=(1500.0,) * 4, tof_opt=(3000.0,) * 4, **overrides)
+    previous = Command([v_start, 0.0, 0.0], [0.0] * 4)
+    out_v = []
+    for k in range(steps):
+        cyc = cycle_at(DOWNHILL_Q, Command([nominal_vx(k), 0.0, 0.0], [0.0] * 4), previous,
+                       payload=600.0, rotation=rot, twist=tuple(previous.twist))
+        out = mpc.compute(cyc)
+        assert out.fault is None, out.fault
+        previous = out.command
+        out_v.append(float(previous.twist[0]))
+    return np.array(out_v)
+
+
+def test_stop_priority_slows_a_motion_the_operator_stops(models):
+    """eq. M3. Driving downhill at 0.8 m/s with the rear wheels already below TOF_min,
+    every brake unloads them further, so without ``hold_decel`` the plan holds the speed
+    after the operator's stop (the exact penalty outweighs the tracking). With
+    a_h = 0.25 m/s² the speed falls at least at a_h and never faster than a_max. A
+    ramped stop (the nominal 0.0075 m/s lower each cycle, 0.75 m/s²) is not followed at
+    the ramp's rate: the plan's own (≈ a_h), where the session-4 command formula took
+    the nominal's step every cycle. Speed the operator keeps is not touched."""
+    stop = _drive_trace(models, lambda k: 0.0, 150, 0.8)
+    assert stop[-1] > 0.7, stop[-1]  # held: the reason for eq. M3
+    a_h = 0.25
+    held = _drive_trace(models, lambda k: 0.0, 150, 0.8, hold_decel=(a_h, 0.15, 0.2))
+    decel = -np.diff(np.concatenate([[0.8], held])) / 0.01
+    assert decel.min() > a_h - 1e-3 and decel.max() < 1.0 + 1e-6
+    assert held[-1] < 0.8 - a_h * 1.5 + 1e-3
+    ramp = _drive_trace(models, lambda k: max(0.0, 0.8 - 0.0075 * (k + 1)), 100, 0.8,
+                        hold_decel=(a_h, 0.15, 0.2))
+    decel = -np.diff(np.concatenate([[0.8], ramp])) / 0.01
+    assert decel.min() > a_h - 1e-3
+    assert ramp[-1] > 0.8 - 0.5 * 1.0, ramp[-1]  # well behind the ramp (at 0 by k = 106)
+    cruise = _drive_trace(models, lambda k: 0.8, 50, 0.8, hold_decel=(a_h, 0.15, 0.2))
+    np.testing.assert_allclose(cruise, 0.8, atol=1e-3)
+
+
+def test_start_inhibit_keeps_a_machine_at_rest_that_could_not_stop_gently(models):
+    """eq. M4. The downhill machine's rear wheels carry ≈ 965 N at rest, and a stop at
+    a_h = 0.25 m/s² unloads them by ≈ 119 N (≈ 476 N per m/s²): ≈ 846 N. With the floor
+    at f_c = 0.6 (900 N) the plan does not set off downhill (forward: its stop unloads
+    the rear); with f_c = 0.5 (750 N) it does, exactly as without the inhibit. Reversing
+    (its stop loads the rear) is not inhibited, and a machine already moving is neither
+    braked nor capped by it."""
+    base = {"hold_decel": (0.25, 0.15, 0.2), "stop_time": 2.0}
+    held = _drive_trace(models, lambda k: 0.8, 100, 0.0, start_floor_fraction=0.6, **base)
+    np.testing.assert_allclose(held, 0.0, atol=1e-9)
+    free = _drive_trace(models, lambda k: 0.8, 100, 0.0, **base)
+    assert free[-1] > 0.3
+    np.testing.assert_allclose(
+        _drive_trace(models, lambda k: 0.8, 100, 0.0, start_floor_fraction=0.5, **base),
+        free, atol=1e-9)
+    back = _drive_trace(models, lambda k: -0.8, 100, 0.0, start_floor_fraction=0.6, **base)
+    np.testing.assert_allclose(back, _drive_trace(models, lambda k: -0.8, 100, 0.0, **base),
+                               atol=1e-9)
+    moving = _drive_trace(models, lambda k: 0.8, 50, 0.8, start_floor_fraction=0.6, **base)
+    np.testing.assert_allclose(moving, _drive_trace(models, lambda k: 0.8, 50, 0.8, **base),
+                               atol=1e-9)

@@ -109,6 +109,41 @@ soft, with slacks s_s penalised like the TOF_min slacks (ρ_k, μ).
 
 −v/T_s reaches the controlled stop's ``stop_decel`` at |v| = T_s stop_decel.
 
+Stop priority (``hold_decel`` a_h > 0). The selective hull lets the plan hold a motion the
+nominal slows, and where every brake unloads a wheel that is already below TOF_min the
+exact penalty makes holding the optimum: campaign turn_at_speed and diagonal_reach_turn
+variants cruised on at 1.5 m/s to the end of the run after the operator's stop. Where the
+nominal slows chassis component c (0 < ξ_0,c with ξ^nom_c < ξ_0,c, or mirrored), its
+velocity at node k is boxed to
+
+    |ξ_k,c| ≤ max(min(|ξ^nom_c|⁺, r_1), r_k),   r_k = max(0, |ξ_0,c| − a_h,c t_k)       (M3)
+
+(|ξ^nom_c|⁺ its part on ξ_0's side of 0), a hard row: the first interval always slows at
+least at a_h — the part the command executes, so a ramped stop, whose nominal is just
+below ξ_0 every cycle, is not followed at the nominal's own rate — and the later nodes
+need not drop below the nominal. The operator's stop is thus always executed, at least
+at a_h (the load rows take the slack), and faster where the loads allow it.
+
+Start inhibit (``start_floor_fraction`` f_c > 0). With eq. M3 a stop can always be made
+at a_h, so a motion is worth starting only if that stop will keep the wheels loaded. For
+a chassis component at rest (|ξ_0,c| < 1 mm/s or mrad/s), the loads of starting it and
+then stopping it at a_h, one-sided like eq. M2,
+
+    TOF_1^start = TOF_1(u_ref) − H_1 u_ref,0 + Σ_c min(0, −H_1,ic s_c a_h,c)          (M4)
+
+(node 1 of the reference plan, s_c the sign of the nominal's ξ_c), are compared with the
+floor max(TOF_min,i − (1 − f_c) TOF_min,i^preset, f_c TOF_min,i^preset) — it rises with
+the load feedback's margin, but a measured load above the model's never lowers it — and
+a wheel once short is released only START_HYSTERESIS_N = 200 N above it. While a wheel is
+short, every resting chassis component the nominal would start stays at 0 (its velocity
+box) — all of them, not only those whose stop unloads the wheel: a turn on the spot,
+whose rigid-model loads hardly move, scrubs the tyres of a machine resting at 260 N off
+its light wheel (campaign turn_at_speed variant 265). A motion already under way is left
+to the other rows: an inhibit toggled at speed lets the drive creep in pulses that rock
+the chassis (campaign downhill_brake variants 106 and 288 lifted the rear that way). A
+machine resting with a wheel below the floor does not set off (variant 43: 100–700 N on
+the rear-right wheel at rest, lifted at the operator's stop from 1.5 m/s).
+
 A QP that is not solved (infeasible, solver error, CPU time over ``time_limit_ms``) is a
 fault; an iteration-limit or "inaccurate" iterate is used only if it passes the
 hard-constraint check (``accept_inaccurate``, ``constraint_tol``).
@@ -137,6 +172,10 @@ from tipguard.observation import Command
 
 KN = 1e-3  # loads in the QP in kN
 INF = 1e30  # OSQP infinity
+
+
+#: eq. M4: a wheel short of the start floor is released only this far above it [N]
+START_HYSTERESIS_N = 200.0
 
 
 def _mv(a: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -226,6 +265,19 @@ class TofMpcConfig(ControllerConfig):
         stop_floor_fraction: f_s [-], 0..1: the stopping reserve's floor is TOF_min,i −
             (1 − f_s) TOF_min,i^preset (so it moves with the load-feedback correction and
             the sized margins like TOF_min does).
+        hold_decel: a_h per chassis component (v_x, v_y, ψ̇) [m/s², m/s², rad/s²],
+            each 0..a_max: where the nominal slows a chassis motion (|ξ^nom| below |ξ_0|
+            or of the other sign), the plan's velocity at node k is confined to
+            |ξ_k| ≤ max(min(|ξ^nom|⁺, r_1), r_k), r_k = |ξ_0| − a_h t_k (eq. M3 of the
+            module docstring): a motion the operator stops is slowed at least at a_h, so the
+            machine always comes to rest, even when every braking unloads a wheel that
+            is already below TOF_min (the load rows then take the slack). 0: the plan
+            may hold the motion (session-4 behaviour).
+        start_floor_fraction: f_c [-], 0..1 (eq. M4 of the module docstring): a chassis
+            component at rest is not set moving while starting it and stopping it at
+            ``hold_decel`` would take a wheel below max(TOF_min,i − (1 − f_c)
+            TOF_min,i^preset, f_c TOF_min,i^preset). Needs ``hold_decel`` > 0 in the
+            components it inhibits. 0: off.
     """
 
     horizon_nodes: int = 10
@@ -258,6 +310,8 @@ class TofMpcConfig(ControllerConfig):
     dynamic_factor: float = 0.0
     stop_time: float = 0.0
     stop_floor_fraction: float = 0.5
+    hold_decel: tuple[float, ...] = (0.0, 0.0, 0.0)
+    start_floor_fraction: float = 0.0
 
     name: ClassVar[str] = "tof_mpc"
 
@@ -302,6 +356,14 @@ class TofMpcConfig(ControllerConfig):
                 st == 0.0 or 0.2 <= st <= 20.0):
             raise ValidationError("stop_time", st, "0 (off) or 0.2..20 s")
         check_range("stop_floor_fraction", self.stop_floor_fraction, 0.0, 1.0)
+        object.__setattr__(self, "hold_decel", _as_tuple("hold_decel", self.hold_decel, 3))
+        for c, (a_h, a_m) in enumerate(zip(self.hold_decel, self.a_max, strict=True)):
+            check_range(f"hold_decel[{c}]", a_h, 0.0, a_m,
+                        unit="rad/s² (a_max)" if c == 2 else "m/s² (a_max)")
+        check_range("start_floor_fraction", self.start_floor_fraction, 0.0, 1.0)
+        if self.start_floor_fraction > 0.0 and not any(self.hold_decel):
+            raise ValidationError("start_floor_fraction", self.start_floor_fraction,
+                                  "0 unless hold_decel > 0 (the stop it assumes)")
         for key in ("selective", "first_interval_control", "polish", "accept_inaccurate",
                     "relax_to_reference"):
             if not isinstance(getattr(self, key), bool):
@@ -456,6 +518,7 @@ class TofMpc(Controller):
         self.q_max = np.asarray(context.arm.q_max, dtype=float)
         self.qd_max = np.asarray(context.arm.qd_max, dtype=float)
         self.qdd_max = np.asarray(context.arm.qdd_max, dtype=float)
+        self._hold_decel = np.asarray(config.hold_decel, dtype=float)
         lin_nodes = min(config.arm_linearisation_nodes, n)
         self.lin_nodes = np.unique(np.round(np.linspace(0, n - 1, lin_nodes)).astype(int))
         self.lin_of_node = np.searchsorted(self.lin_nodes, np.arange(n), side="right") - 1
@@ -578,6 +641,7 @@ class TofMpc(Controller):
 
     def reset(self) -> None:
         self._u_prev: np.ndarray | None = None
+        self._start_short = np.zeros(4, dtype=bool)  # eq. M4 state
         self._x_prev: np.ndarray | None = None
         self._y_prev: np.ndarray | None = None
         self._failures = 0
@@ -682,8 +746,11 @@ class TofMpc(Controller):
                 direction = np.sign(np.where(np.abs(target) > 1e-6, target, v0))
                 l_s, c_s = self._stop_model(v0, direction)
                 stop = (l_s, c_s, c_s + _mv(l_s, u_ref.reshape(-1)))
+            freeze = (self._start_inhibit(ev.tof[0], u_ref[0], xi0, nominal)
+                      if cfg.start_floor_fraction > 0.0 else None)
             a_u, q_u, lower_u, upper_u = self._assemble(l_mat, c_vec, xi0, qd0, q0,
-                                                        nominal, u_nom, ev.tof, stop)
+                                                        nominal, u_nom, ev.tof, stop,
+                                                        freeze)
             z_off = np.zeros(self.n_var)
             z_off[: nu] = -v0 / self.dts[0]
             a_dense = a_u.copy()
@@ -738,6 +805,12 @@ class TofMpc(Controller):
         v0 = np.concatenate([xi0, qd0])
         v_first = np.concatenate([first_twist, first_arm])
         v_cmd = self._command_velocity(v0, v_first, u[0], u_nom[0], dt_cmd)
+        # a plan held down by eq. M3 slows at its own rate: its node-1 velocity is past
+        # the nominal only because of the ramp r_1, and the nominal's step (a ramped
+        # stop's next value, a fraction of the rate the nominal keeps up) is not followed
+        at_cap = np.isfinite(self._hold_cap1) & (
+            np.abs(np.abs(v_blocks[0, :3]) - self._hold_cap1) < 1e-3)
+        v_cmd[:3] = np.where(at_cap, v0[:3] + dt_cmd * u[0, :3], v_cmd[:3])
         v_cmd = np.clip(v_cmd, v0 - step, v0 + step)
         v_cmd = np.clip(v_cmd, self._box_lo, self._box_hi)
         command = self.clip_command(v_cmd[:3], v_cmd[3:])
@@ -828,7 +901,8 @@ class TofMpc(Controller):
         flat = lmat.reshape(4 * n, n * nu)  # a view of lmat
         c = ev.tof.reshape(-1) - _mv(flat, u_ref.reshape(-1))
         kappa = self.cfg.dynamic_factor
-        if self.n_stop:  # the rigid model and its direct terms, for eq. M2 (before κ,
+        if self.n_stop or self.cfg.start_floor_fraction > 0.0:
+            # the rigid model and its direct terms, for eqs. M2 and M4 (before κ,
             # which amends lmat in place: a copy only then)
             self._rigid = (flat.copy() if kappa > 0.0 else flat, c,
                            np.concatenate([h_xid, h_qdd], axis=2))
@@ -861,10 +935,41 @@ class TofMpc(Controller):
         c_stop = c_vec - inv_t * np.einsum("kic,c->ki", h_stop, v0).reshape(-1)
         return l_stop.reshape(4 * n, n * nu), c_stop
 
+    def _start_inhibit(self, loads_1: np.ndarray, u_ref_0: np.ndarray, xi0: np.ndarray,
+                       nominal: Command) -> np.ndarray:
+        """Chassis components held at rest by eq. M4, (3,) bool.
+
+        The loads of a start and a stop at a_h: the reference plan's node-1 loads
+        ``loads_1`` [N] with its first accelerations u_ref,0 replaced by −s_c a_h,c (s_c
+        the sign of the nominal's ξ_c, else of ξ_0,c), one-sided (only the terms that
+        unload a wheel count), from the rigid model of the last ``_load_model``. While a
+        wheel is short of the floor, every resting component the nominal would start is
+        held."""
+        cfg = self.cfg
+        h = self._rigid[2][0, :, :3]  # (4, 3): ∂TOF_1/∂ξ̇
+        sign = np.sign(np.where(np.abs(nominal.twist) > 1e-6, nominal.twist, xi0))
+        stop_terms = -h * (sign * self._hold_decel)[None, :]
+        loads = (np.asarray(loads_1, dtype=float) - h @ np.asarray(u_ref_0[:3], dtype=float)
+                 + np.minimum(stop_terms, 0.0).sum(axis=1))
+        preset = np.asarray(cfg.tof_min, dtype=float)
+        # the floor rises with the margin (load feedback, sized margins) but never falls
+        # below f_c TOF_min^preset: a measured load above the model's (the chassis
+        # rebounding) does not release the inhibit
+        floor = np.maximum(np.asarray(self.tof_min, dtype=float)
+                           - (1.0 - cfg.start_floor_fraction) * preset,
+                           cfg.start_floor_fraction * preset)
+        # hysteresis: a wheel once short stays short until it clears the floor by
+        # START_HYSTERESIS_N (the floor moves with the load feedback's margin)
+        short = loads < floor + START_HYSTERESIS_N * self._start_short
+        self._start_short = short
+        resting = np.abs(xi0) < 1e-3
+        return np.full(3, bool(short.any())) & (sign != 0.0) & resting
+
     def _assemble(self, l_mat: np.ndarray, c_vec: np.ndarray, xi0: np.ndarray,
                   qd0: np.ndarray, q0: np.ndarray, nominal: Command, u_nom: np.ndarray,
                   ref_loads: np.ndarray | None = None,
-                  stop: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+                  stop: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                  freeze: np.ndarray | None = None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         cfg = self.cfg
         n, nu = self.n, self.nu
@@ -905,14 +1010,40 @@ class TofMpc(Controller):
         else:
             xi_lo, xi_hi = -self.v_max, self.v_max
             qd_lo, qd_hi = -self.qd_max, self.qd_max
+        if freeze is not None and freeze.any():
+            # eq. M4: the held components stay at rest (|ξ_0| < 1e-3)
+            xi_hi = np.where(freeze, np.minimum(xi_hi, np.maximum(xi0, 0.0)), xi_hi)
+            xi_lo = np.where(freeze, np.maximum(xi_lo, np.minimum(xi0, 0.0)), xi_lo)
         xi_lo = np.maximum(xi_lo, -self.v_max)
         xi_hi = np.minimum(xi_hi, self.v_max)
         qd_lo = np.maximum(qd_lo, -self.qd_max)
         qd_hi = np.minimum(qd_hi, self.qd_max)
+        xi_lo_k = np.tile(xi_lo, (n, 1))
+        xi_hi_k = np.tile(xi_hi, (n, 1))
+        self._hold_cap1 = np.full(3, np.nan)  # |ξ_1| bound of eq. M3 where it applies
+        if cfg.selective and self._hold_decel.any():
+            # eq. M3: a chassis motion the nominal slows decays at least at a_h
+            # (in the magnitude on ξ_0's side: the first node always at least a_h t_1
+            # slower, later nodes not below the nominal unless the ramp is)
+            side = np.sign(xi0)
+            mag0 = np.abs(xi0)
+            nom = side * np.asarray(nominal.twist, dtype=float)  # ξ^nom on ξ_0's side
+            slows = (mag0 > 0.0) & (nom < mag0 - 1e-3)
+            ramp = np.maximum(mag0[None, :] - self.times[1:, None] * self._hold_decel, 0.0)
+            floor = np.minimum(np.maximum(nom, 0.0), ramp[0])
+            cap = np.maximum(floor[None, :], ramp)  # |ξ_k| ≤ cap_k (eq. M3)
+            for c in np.flatnonzero(slows & (self._hold_decel > 0.0)):
+                if side[c] > 0.0:
+                    xi_hi_k[:, c] = np.minimum(xi_hi_k[:, c], cap[:, c])
+                else:
+                    xi_lo_k[:, c] = np.maximum(xi_lo_k[:, c], -cap[:, c])
+                self._hold_cap1[c] = cap[0, c]
+        # the command (one control period ahead) is clipped to the hull; the plan's
+        # first interval carries the decay of eq. M3
         self._box_lo = np.concatenate([xi_lo, qd_lo])
         self._box_hi = np.concatenate([xi_hi, qd_hi])
-        lower[rows["xi"]] = np.tile(xi_lo - xi0, n)
-        upper[rows["xi"]] = np.tile(xi_hi - xi0, n)
+        lower[rows["xi"]] = (xi_lo_k - xi0[None, :]).reshape(-1)
+        upper[rows["xi"]] = (xi_hi_k - xi0[None, :]).reshape(-1)
         lower[rows["qd"]] = np.tile(qd_lo - qd0, n)
         upper[rows["qd"]] = np.tile(qd_hi - qd0, n)
         q_free = q0[None, :] + self.times[1:, None] * qd0[None, :]  # (n, nq)
