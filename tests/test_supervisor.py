@@ -293,3 +293,52 @@ def test_planned_lift_moves_the_arm_along_the_nominal_path(models):
                                np.minimum(step[:3], lam * np.abs(nominal.arm_qd[:3])))
     same = Command(np.zeros(3), nominal.arm_qd.copy())
     assert sup._along_the_path(same, nominal) is same
+
+
+def test_planned_lift_stops_the_chassis_at_the_operators_rate(models):
+    """The controller plans with the announced payload on the tool: nose down a 12°
+    slope with 600 kg announced at the arm's forward reach, every brake unloads the rear
+    below the planned lift's margin, so the plan brakes only at ``hold_decel`` (here
+    0.1 m/s²). The empty machine can take the operator's stop: the supervisor slows at
+    the nominal's rate (a_max = 1 m/s², 0.8 m/s → 0 in 0.8 s), each step's loads with
+    the payload on the tool (none) ≥ TOF_min. Where those loads would not keep TOF_min
+    (the same stop with the 600 kg on the tool), the controller's command stands."""
+    from tipguard.control.base import rotation_from_angles
+
+    machine, arm = models
+    rot = rotation_from_angles(0.0, 0.21, 0.0)
+    q = np.array([0.0, 0.26, -0.44, 0.6])
+    cfg = TofMpcConfig(tof_min=(1500.0,) * 4, tof_opt=(3000.0,) * 4, time_limit_ms=1e3,
+                       cold_time_limit_ms=1e3, hold_decel=(0.1, 0.1, 0.1),
+                       load_feedback=False, tracking_monitor=False)
+
+    def speeds(planned: float, payload: float) -> np.ndarray:
+        sup = Supervisor(machine, arm, cfg)
+        sup._previous = Command([0.8, 0.0, 0.0], [0.0] * 4)
+        out = []
+        for k in range(100):
+            prev = sup._previous
+            d = sup.step(make_observation(0.01 * k, rotation=rot, twist=prev.twist, arm_q=q,
+                                          payload_mass=payload, payload_planned=planned),
+                         Command.stop(4))
+            assert d.fault is None, d.fault
+            out.append(float(d.command.twist[0]))
+        return np.array(out)
+
+    free = speeds(0.0, 0.0)  # nothing planned: the empty machine's own plan
+    lift = speeds(600.0, 0.0)
+    held = speeds(0.0, 600.0)  # the log already on the tool: the controller's plan
+    assert lift[79] < 0.02 and lift[-1] < 0.005, (lift[79], lift[-1])
+    assert np.all(np.diff(np.concatenate([[0.8], lift])) >= -0.01 - 1e-9)  # ≤ a_max
+    np.testing.assert_allclose(lift, free, atol=0.02)
+    assert held[-1] > 0.8 - 0.1 * 1.0 - 0.05, held[-1]  # braked only at ≈ hold_decel
+    sup = Supervisor(machine, arm, cfg)
+    sup._previous = Command([0.8, 0.0, 0.0], [0.0] * 4)
+    own = Command([0.799, 0.0, 0.0], [0.0] * 4)
+    obs = make_observation(0.0, rotation=rot, twist=[0.8, 0.0, 0.0], arm_q=q,
+                           payload_mass=600.0, payload_planned=800.0)
+    sup.arm.set_payload(600.0)
+    try:
+        assert sup._stop_before_the_lift(own, Command.stop(4), obs, [0.0, 0.21, 0.0]) is own
+    finally:
+        sup.arm.set_payload(0.0)

@@ -524,6 +524,11 @@ class Supervisor:
             return self._stop(obs, nominal, solve_ms, out.info)
         if lifting:
             cmd = self._along_the_path(cmd, nominal)
+            try:
+                cmd = self._stop_before_the_lift(cmd, nominal, obs, orientation_list)
+            except Exception as exc:  # never raise in the loop
+                self.latch.trip(f"load prediction failed: {type(exc).__name__}: {exc}")
+                return self._stop(obs, nominal, solve_ms, out.info)
         try:
             predicted = out.info.get("predicted")
             if isinstance(predicted, LoadEvaluation) and cmd is out.command:
@@ -570,6 +575,37 @@ class Supervisor:
         prev = self._previous.arm_qd
         step = np.asarray(self.arm.qdd_max, dtype=float) * self.control_dt
         return Command(cmd.twist, np.clip(lam * nom, prev - step, prev + step))
+
+    def _stop_before_the_lift(self, cmd: Command, nominal: Command, obs: Observation,
+                              orientation: list[float]) -> Command:
+        """During a planned lift, a chassis motion the operator slows is slowed at the
+        nominal's rate (one control period of it, within a_max) wherever the loads with
+        the payload that is on the tool NOW stay ≥ TOF_min,i for that command.
+
+        The controller plans with the announced payload already on the tool, so it
+        limits every brake that would unload a wheel with the log held (a forwarder nose
+        downhill: braking unloads the rear); but the log is gripped after the stop, and a
+        machine still rolling when it is gripped takes both at once (campaign
+        overreach_pickup variant 255 lifted its rear wheel gripping at 0.5 m/s). The
+        candidate is taken per component only where it is slower than the controller's
+        command, never across 0, and only as a whole if its predicted loads (one step,
+        ``predict_loads``, the actual payload) keep every TOF_min,i; else the
+        controller's command stands."""
+        assert self._previous is not None  # set before the controller runs
+        prev = np.asarray(self._previous.twist, dtype=float)
+        nom = np.asarray(nominal.twist, dtype=float)
+        own = np.asarray(cmd.twist, dtype=float)
+        step = np.asarray(self.controller.a_max, dtype=float) * self.control_dt
+        braked = prev + np.clip(nom - prev, -step, step)
+        braked = np.where(prev > 0.0, np.clip(braked, 0.0, prev), np.clip(braked, prev, 0.0))
+        slows = (np.abs(nom) < np.abs(prev) - 1e-3) & (np.abs(braked) < np.abs(own) - 1e-9)
+        if not slows.any():
+            return cmd
+        candidate = Command(np.where(slows, braked, own), cmd.arm_qd)
+        tof, _ = self._predict_tof_terms(obs, candidate, self._previous, orientation)
+        if np.all(np.asarray(tof) >= np.asarray(self.controller.tof_min, dtype=float)):
+            return candidate
+        return cmd
 
     def _estimate_and_size(self, obs: Observation) -> Observation:
         """The ESTIMATION hook (docs/NOTES.md): payload estimate, sized margins."""
