@@ -339,6 +339,7 @@ def test_planned_lift_stops_the_chassis_at_the_operators_rate(models):
                            payload_mass=600.0, payload_planned=800.0)
     sup.arm.set_payload(600.0)
     try:
-        assert sup._stop_before_the_lift(own, Command.stop(4), obs, [0.0, 0.21, 0.0]) is own
+        kept, loads = sup._stop_before_the_lift(own, Command.stop(4), obs, [0.0, 0.21, 0.0])
+        assert kept is own and loads is None
     finally:
         sup.arm.set_payload(0.0)

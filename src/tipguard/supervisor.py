@@ -522,10 +522,12 @@ class Supervisor:
         if out.fault is not None:
             self.latch.trip(out.fault)
             return self._stop(obs, nominal, solve_ms, out.info)
+        stop_loads = None  # the candidate's loads of _stop_before_the_lift, if it is sent
         if lifting:
             cmd = self._along_the_path(cmd, nominal)
             try:
-                cmd = self._stop_before_the_lift(cmd, nominal, obs, orientation_list)
+                cmd, stop_loads = self._stop_before_the_lift(cmd, nominal, obs,
+                                                             orientation_list)
             except Exception as exc:  # never raise in the loop
                 self.latch.trip(f"load prediction failed: {type(exc).__name__}: {exc}")
                 return self._stop(obs, nominal, solve_ms, out.info)
@@ -533,6 +535,8 @@ class Supervisor:
             predicted = out.info.get("predicted")
             if isinstance(predicted, LoadEvaluation) and cmd is out.command:
                 predicted = (predicted.tof, predicted.terms)
+            elif stop_loads is not None:
+                predicted = stop_loads
             else:
                 predicted = self._predict_tof_terms(obs, cmd, self._previous,
                                                     orientation_list)
@@ -577,7 +581,8 @@ class Supervisor:
         return Command(cmd.twist, np.clip(lam * nom, prev - step, prev + step))
 
     def _stop_before_the_lift(self, cmd: Command, nominal: Command, obs: Observation,
-                              orientation: list[float]) -> Command:
+                              orientation: list[float]
+                              ) -> tuple[Command, tuple[FloatArray, FloatArray] | None]:
         """During a planned lift, a chassis motion the operator slows is slowed at the
         nominal's rate (one control period of it, within a_max) wherever the loads with
         the payload that is on the tool NOW stay ≥ TOF_min,i for that command.
@@ -590,7 +595,8 @@ class Supervisor:
         candidate is taken per component only where it is slower than the controller's
         command, never across 0, and only as a whole if its predicted loads (one step,
         ``predict_loads``, the actual payload) keep every TOF_min,i; else the
-        controller's command stands."""
+        controller's command stands. Returns the command and, when it is the candidate,
+        its (TOF, ζ) for the Decision (else None)."""
         assert self._previous is not None  # set before the controller runs
         prev = np.asarray(self._previous.twist, dtype=float)
         nom = np.asarray(nominal.twist, dtype=float)
@@ -600,12 +606,12 @@ class Supervisor:
         braked = np.where(prev > 0.0, np.clip(braked, 0.0, prev), np.clip(braked, prev, 0.0))
         slows = (np.abs(nom) < np.abs(prev) - 1e-3) & (np.abs(braked) < np.abs(own) - 1e-9)
         if not slows.any():
-            return cmd
+            return cmd, None
         candidate = Command(np.where(slows, braked, own), cmd.arm_qd)
-        tof, _ = self._predict_tof_terms(obs, candidate, self._previous, orientation)
-        if np.all(np.asarray(tof) >= np.asarray(self.controller.tof_min, dtype=float)):
-            return candidate
-        return cmd
+        loads = self._predict_tof_terms(obs, candidate, self._previous, orientation)
+        if np.all(np.asarray(loads[0]) >= np.asarray(self.controller.tof_min, dtype=float)):
+            return candidate, loads
+        return cmd, None
 
     def _estimate_and_size(self, obs: Observation) -> Observation:
         """The ESTIMATION hook (docs/NOTES.md): payload estimate, sized margins."""

@@ -737,16 +737,18 @@ class TofMpc(Controller):
             u_cur = u_nom[0] if self._u_prev is None else self._u_prev[0]
             l_mat, c_vec = self._load_model(ev, lins, u_ref, cycle, u_cur)
             v0 = np.concatenate([xi0, qd0])
+            # the direction asked for: the sign of the nominal, else of the motion (the
+            # one-sided terms of eqs. M2 and M4)
+            target = np.concatenate([nominal.twist, nominal.arm_qd])
+            direction = np.sign(np.where(np.abs(target) > 1e-6, target, v0))
             stop = None
             # eq. M2 while the operator is not braking (a brake is the regular rows' job:
-            # the reserve would ask it to be harder), one-sided in the direction asked for
+            # the reserve would ask it to be harder)
             braking = bool(np.any(np.abs(nominal.twist) < np.abs(xi0) - 1e-3))
             if self.n_stop and not braking:
-                target = np.concatenate([nominal.twist, nominal.arm_qd])
-                direction = np.sign(np.where(np.abs(target) > 1e-6, target, v0))
                 l_s, c_s = self._stop_model(v0, direction)
                 stop = (l_s, c_s, c_s + _mv(l_s, u_ref.reshape(-1)))
-            freeze = (self._start_inhibit(ev.tof[0], u_ref[0], xi0, nominal)
+            freeze = (self._start_inhibit(ev.tof[0], u_ref[0], xi0, direction[:3])
                       if cfg.start_floor_fraction > 0.0 else None)
             a_u, q_u, lower_u, upper_u = self._assemble(l_mat, c_vec, xi0, qd0, q0,
                                                         nominal, u_nom, ev.tof, stop,
@@ -935,29 +937,32 @@ class TofMpc(Controller):
         c_stop = c_vec - inv_t * np.einsum("kic,c->ki", h_stop, v0).reshape(-1)
         return l_stop.reshape(4 * n, n * nu), c_stop
 
+    def _floor(self, fraction: float) -> np.ndarray:
+        """TOF_min,i − (1 − fraction) TOF_min,i^preset [N] (4,): a floor that moves with
+        the load feedback's correction and the sized margins like TOF_min does."""
+        return (np.asarray(self.tof_min, dtype=float)
+                - (1.0 - fraction) * np.asarray(self.cfg.tof_min, dtype=float))
+
     def _start_inhibit(self, loads_1: np.ndarray, u_ref_0: np.ndarray, xi0: np.ndarray,
-                       nominal: Command) -> np.ndarray:
+                       sign: np.ndarray) -> np.ndarray:
         """Chassis components held at rest by eq. M4, (3,) bool.
 
         The loads of a start and a stop at a_h: the reference plan's node-1 loads
-        ``loads_1`` [N] with its first accelerations u_ref,0 replaced by −s_c a_h,c (s_c
-        the sign of the nominal's ξ_c, else of ξ_0,c), one-sided (only the terms that
+        ``loads_1`` [N] with its first accelerations u_ref,0 replaced by −s_c a_h,c
+        (``sign`` s_c: the sign of the nominal's ξ_c, else of ξ_0,c), one-sided (only the terms that
         unload a wheel count), from the rigid model of the last ``_load_model``. While a
         wheel is short of the floor, every resting component the nominal would start is
         held."""
         cfg = self.cfg
         h = self._rigid[2][0, :, :3]  # (4, 3): ∂TOF_1/∂ξ̇
-        sign = np.sign(np.where(np.abs(nominal.twist) > 1e-6, nominal.twist, xi0))
         stop_terms = -h * (sign * self._hold_decel)[None, :]
         loads = (np.asarray(loads_1, dtype=float) - h @ np.asarray(u_ref_0[:3], dtype=float)
                  + np.minimum(stop_terms, 0.0).sum(axis=1))
-        preset = np.asarray(cfg.tof_min, dtype=float)
         # the floor rises with the margin (load feedback, sized margins) but never falls
         # below f_c TOF_min^preset: a measured load above the model's (the chassis
         # rebounding) does not release the inhibit
-        floor = np.maximum(np.asarray(self.tof_min, dtype=float)
-                           - (1.0 - cfg.start_floor_fraction) * preset,
-                           cfg.start_floor_fraction * preset)
+        f_c = cfg.start_floor_fraction
+        floor = np.maximum(self._floor(f_c), f_c * np.asarray(cfg.tof_min, dtype=float))
         # hysteresis: a wheel once short stays short until it clears the floor by
         # START_HYSTERESIS_N (the floor moves with the load feedback's margin)
         short = loads < floor + START_HYSTERESIS_N * self._start_short
@@ -981,10 +986,8 @@ class TofMpc(Controller):
         upper = np.full(self.n_rows, INF)
         if stop is not None:  # eq. M2: TOF^stop + s_s >= TOF_min − (1 − f_s) TOF_min^preset
             a[rows["stop"], : n * nu] = stop[0] * KN
-            floor = (np.asarray(self.tof_min, dtype=float)
-                     - (1.0 - cfg.stop_floor_fraction) * np.asarray(cfg.tof_min))
             # no worse than the reference plan where it is already below the floor
-            bound = np.minimum(np.tile(floor, n), stop[2])
+            bound = np.minimum(np.tile(self._floor(cfg.stop_floor_fraction), n), stop[2])
             lower[rows["stop"]] = (bound - stop[1]) * KN
             lower[rows["ss"]] = 0.0
         ck = c_vec * KN
