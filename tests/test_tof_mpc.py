@@ -392,49 +392,8 @@ def test_stopping_reserve_rows_are_the_loads_of_a_stop_from_each_node(models):
     assert np.max(np.abs(fd - l_stop)) < 1e-3 * max(1.0, np.max(np.abs(fd)))
 
 
-def test_stopping_reserve_slows_the_gain_of_speed_a_stop_could_not_shed(models):
-    """Nose down a 12° slope, arm forward and out with 600 kg: the rear wheels carry
-    ≈ 965 N at rest, above the reserve's floor (750 N, f_s = 0.5) and below TOF_min.
-    Driving forward raises them while it accelerates (so the TOF_min rows let it go),
-    but a stop from v unloads them by ≈ 476 N s/m · v / T_s, below the floor beyond
-    ≈ 0.45 m/s. Without the reserve the plan reaches the nominal 0.8 m/s at a_max
-    (0.8 s); with it (T_s = 1 s) the speed beyond what it could shed is gained slowly
-    (the bound follows the plan once short of the floor: "no worse than now"): still
-    below 0.7 m/s after 1.5 s. Already at 0.8 m/s the reserve does not brake, and
-    reversing (its stop loads the rear) is not limited by it. The loop runs on the model
-    (the command becomes the next reference)."""
-    arm = models[1]
-    arm.set_payload(600.0)
-    q = np.array([0.0, 0.26, -0.44, 0.6])
-    rot = rotation_from_angles(0.0, 0.21, 0.0)
-    margins = {"tof_min": (1500.0,) * 4, "tof_opt": (3000.0,) * 4}
-    rest = Command([0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0])
-    ev, _, _ = make_mpc(models, **margins).predict_loads(
-        cycle_at(q, rest, rest, payload=600.0, rotation=rot), np.zeros((10, 7)))
-    assert 750.0 < ev.tof[0, 2:].min() and ev.tof[0, 2:].max() < 1200.0  # as described
-
-    def speed_after(v_x: float, stop_time: float, v_start: float = 0.0) -> float:
-        mpc = make_mpc(models, **margins, stop_time=stop_time)
-        previous = Command([v_start, 0.0, 0.0], [0.0] * 4)
-        for _ in range(150):
-            cyc = cycle_at(q, Command([v_x, 0.0, 0.0], [0.0] * 4), previous, payload=600.0,
-                           rotation=rot, twist=tuple(previous.twist))
-            out = mpc.compute(cyc)
-            assert out.fault is None, out.fault
-            previous = out.command
-        return float(previous.twist[0])
-
-    free, slowed = speed_after(0.8, 0.0), speed_after(0.8, 1.0)
-    assert free > 0.79, free  # without the reserve: the nominal, after the a_max ramp
-    assert 0.3 < slowed < 0.7, slowed  # with it: the gain beyond ≈ 0.45 m/s is slow
-    assert speed_after(0.8, 1.0, v_start=0.8) > 0.79  # at speed: no brake from the reserve
-    # reversing: its stop loads the rear, so the reserve changes nothing (the TOF_min rows
-    # hold it: accelerating backwards unloads the rear)
-    assert speed_after(-0.8, 1.0) == pytest.approx(speed_after(-0.8, 0.0), abs=1e-3)
-
-
 #: nose down a 12° slope, arm forward and out with 600 kg: the rear wheels ≈ 965 N at
-#: rest, below TOF_min = 1500 N (the stopping-reserve test's machine)
+#: rest, below TOF_min = 1500 N
 DOWNHILL_Q = np.array([0.0, 0.26, -0.44, 0.6])
 DOWNHILL_ROT = (0.0, 0.21, 0.0)
 
@@ -455,6 +414,37 @@ def _drive_trace(models, nominal_vx, steps: int, v_start: float, **overrides) ->
         previous = out.command
         out_v.append(float(previous.twist[0]))
     return np.array(out_v)
+
+
+def test_stopping_reserve_slows_the_gain_of_speed_a_stop_could_not_shed(models):
+    """Nose down a 12° slope, arm forward and out with 600 kg: the rear wheels carry
+    ≈ 965 N at rest, above the reserve's floor (750 N, f_s = 0.5) and below TOF_min.
+    Driving forward raises them while it accelerates (so the TOF_min rows let it go),
+    but a stop from v unloads them by ≈ 476 N s/m · v / T_s, below the floor beyond
+    ≈ 0.45 m/s. Without the reserve the plan reaches the nominal 0.8 m/s at a_max
+    (0.8 s); with it (T_s = 1 s) the speed beyond what it could shed is gained slowly
+    (the bound follows the plan once short of the floor: "no worse than now"): still
+    below 0.7 m/s after 1.5 s. Already at 0.8 m/s the reserve does not brake, and
+    reversing (its stop loads the rear) is not limited by it. The loop runs on the model
+    (the command becomes the next reference)."""
+    models[1].set_payload(600.0)
+    rest = Command([0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0])
+    ev, _, _ = make_mpc(models, tof_min=(1500.0,) * 4, tof_opt=(3000.0,) * 4).predict_loads(
+        cycle_at(DOWNHILL_Q, rest, rest, payload=600.0,
+                 rotation=rotation_from_angles(*DOWNHILL_ROT)), np.zeros((10, 7)))
+    assert 750.0 < ev.tof[0, 2:].min() and ev.tof[0, 2:].max() < 1200.0  # as described
+
+    def speed_after(v_x: float, stop_time: float, v_start: float = 0.0) -> float:
+        return float(_drive_trace(models, lambda k: v_x, 150, v_start,
+                                  stop_time=stop_time)[-1])
+
+    free, slowed = speed_after(0.8, 0.0), speed_after(0.8, 1.0)
+    assert free > 0.79, free  # without the reserve: the nominal, after the a_max ramp
+    assert 0.3 < slowed < 0.7, slowed  # with it: the gain beyond ≈ 0.45 m/s is slow
+    assert speed_after(0.8, 1.0, v_start=0.8) > 0.79  # at speed: no brake from the reserve
+    # reversing: its stop loads the rear, so the reserve changes nothing (the TOF_min rows
+    # hold it: accelerating backwards unloads the rear)
+    assert speed_after(-0.8, 1.0) == pytest.approx(speed_after(-0.8, 0.0), abs=1e-3)
 
 
 def test_stop_priority_slows_a_motion_the_operator_stops(models):
