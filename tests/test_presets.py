@@ -78,6 +78,8 @@ def test_unknown_key_is_rejected(tmp_path, base):
     ("tof_mpc", "hold_decel", "[2.0, 0.1, 0.1]", "<= 1 m/s² (a_max)"),
     ("tof_mpc", "hold_decel", "[0.1, 0.1]", "3 numbers"),
     ("tof_mpc", "start_floor_fraction", "1.5", "<= 1"),
+    ("tof_mpc", "deep_floor_fraction", "-0.1", ">= 0"),
+    ("tof_mpc", "rho_deep", "10.0", ">= 30 1/kN (rho_slack)"),
     ("tof_gradient", "preview_time", "-1.0", ">= 0"),
     ("itom_gradient", "itom_opt", "10.0", ">= itom_min"),
     ("fa_scaling", "beta_hat_warn", "0.1", "> beta_hat_stop"),

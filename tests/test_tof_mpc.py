@@ -492,3 +492,73 @@ def test_start_inhibit_keeps_a_machine_at_rest_that_could_not_stop_gently(models
     moving = _drive_trace(models, lambda k: 0.8, 50, 0.8, start_floor_fraction=0.6, **base)
     np.testing.assert_allclose(moving, _drive_trace(models, lambda k: 0.8, 50, 0.8, **base),
                                atol=1e-9)
+
+
+def test_deep_tier_keeps_a_dip_from_being_traded_for_a_later_gain(models):
+    """eq. M5. Arm forward and raised with 646 kg on a slope that leaves the rear-left
+    wheel ≈ 810 N (below TOF_min = 1500 N); the nominal slews to the left at 0.4 rad/s.
+    The slewed arm loads that wheel later, but the slew's start unloads it at once (the
+    reaction of the payload's tangential acceleration). Without the tier the plan starts
+    at ≈ q̈_max and the wheel dips to ≈ 300 N (the campaign's diagonal variant 182 lifted
+    that way); with the deep floor at 450 N (f_d = 0.3) or 750 N (f_d = 0.5) the dip
+    stays within the linearisation error of it, and the slew still goes on. Loads from
+    the numpy formula + the arm's RNEA on the commands (the loop runs on the model)."""
+    q0 = np.array([0.0, 1.3, 0.0, 0.3])
+    rot = rotation_from_angles(0.17, 0.22, 0.0)
+    state = ChassisState.from_vectors(np.array(angles_from_rotation(rot)))
+    nominal = Command([0.0, 0.0, 0.0], [0.4, 0.0, 0.0, 0.0])
+    arm = models[1]
+
+    def slew(deep: float) -> tuple[np.ndarray, np.ndarray]:
+        arm.set_payload(646.0)
+        mpc = make_mpc(models, tof_min=(1500.0,) * 4, tof_opt=(3000.0,) * 4,
+                       deep_floor_fraction=deep)
+        q, prev, loads, rates = q0.copy(), Command.stop(4), [], []
+        for _ in range(80):
+            out = mpc.compute(cycle_at(q, nominal, prev, payload=646.0, rotation=rot))
+            assert out.fault is None, out.fault
+            cmd = out.command
+            w = arm.wrench_on_chassis(q, cmd.arm_qd, (cmd.arm_qd - prev.arm_qd) / 0.01, rot,
+                                      np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
+            loads.append(wheel_loads(mpc.context.machine, state, w).total[3])
+            rates.append(float(cmd.arm_qd[0]))
+            q, prev = q + 0.01 * cmd.arm_qd, cmd
+        return np.array(loads), np.array(rates)
+
+    models[1].set_payload(646.0)
+    rest = wheel_loads(models[0], state, arm.wrench_on_chassis(
+        q0, np.zeros(4), np.zeros(4), rot, *([np.zeros(3)] * 4))).total[3]
+    assert 700.0 < rest < 900.0, rest  # as described
+    free, free_rate = slew(0.0)
+    assert free.min() < 350.0, free.min()
+    for deep, floor in ((0.3, 450.0), (0.5, 750.0)):
+        loads, rates = slew(deep)
+        assert loads.min() > floor - 40.0, (deep, loads.min())
+        assert rates[-1] > 0.05, (deep, rates[-1])  # not held
+        assert rates.sum() <= free_rate.sum() + 1e-6  # and not faster than without
+
+
+def test_fallback_stand_in_is_used_while_no_worse_than_now(models):
+    """An unsolved QP: the last plan stands in while its loads stay ≥
+    min(0.5 TOF_min, its node-1 load) per wheel. A wheel resting at 600 N (below 750 N)
+    that the stand-in keeps there is bridged; one it takes from 600 to 500 N, or from
+    900 N across 750 N, latches the stop (fault)."""
+    from types import SimpleNamespace
+
+    models[1].set_payload(0.0)
+    nominal = Command([0.3, 0.0, 0.0], [0.0] * 4)
+
+    def fallback(wheel_rr: np.ndarray):
+        mpc = make_mpc(models, tof_min=(1500.0,) * 4, tof_opt=(3000.0,) * 4)
+        assert mpc.compute(cycle_at(SAFE_Q, nominal, nominal, payload=0.0,
+                                    twist=nominal.twist)).fault is None
+        tof = np.full((mpc.n, 4), 5000.0)
+        tof[:, 2] = wheel_rr
+        return mpc._fallback("injected", SimpleNamespace(tof=tof), mpc._u_prev,
+                             np.asarray(nominal.twist), np.zeros(4), {})
+
+    level = fallback(np.full(10, 600.0))
+    assert level.fault is None and level.limited and level.info["fallback"] == "injected"
+    assert fallback(np.linspace(600.0, 500.0, 10)).fault == "injected"
+    assert fallback(np.linspace(900.0, 700.0, 10)).fault == "injected"
+    assert fallback(np.linspace(900.0, 760.0, 10)).fault is None

@@ -144,6 +144,22 @@ the chassis (campaign downhill_brake variants 106 and 288 lifted the rear that w
 machine resting with a wheel below the floor does not set off (variant 43: 100–700 N on
 the rear-right wheel at rest, lifted at the operator's stop from 1.5 m/s).
 
+Deep tier (``deep_floor_fraction`` f_d > 0). The L1 + ½ μ s² penalty of the TOF_min rows
+is nearly linear in the shortfall, so a plan may buy a later gain with a deep dip now:
+campaign diagonal_reach_turn variants 182 and 273, resting with the rear-left wheel at
+≈ 900 N (TOF_min 1500 N), started the slew at 0.5 rad/s², whose reaction unloaded that
+wheel by ≈ 700 N at once, because the slewed arm would load it ≈ 270 N more a second
+later; the wheel lifted within 0.15 s. The shortfall of every load row is therefore split
+at the deep floor d_i = TOF_min,i − (1 − f_d) TOF_min,i^preset,
+
+    TOF_k + s_k + s'_k + t_k ≥ τ_k,   0 ≤ s_k ≤ (1 − f_d) TOF_min^preset,   s'_k ≥ 0    (M5)
+
+with s'_k penalised ρ'_k 1ᵀs'_k + ½ μ |s'_k|² (ρ'_k = ρ' (2 − (k−1)/(N−1)), ``rho_deep``):
+a convex, piecewise-linear penalty whose slope steps from ρ_k + μ s to ρ'_k where a
+plan would take a wheel below d_i. Near lift-off a dip is then never traded for a later
+gain. Keep ρ' moderate (≈ 5-10 ρ): the multipliers of the active rows grow with it and
+ADMM slows (see ``slack_quadratic``).
+
 A QP that is not solved (infeasible, solver error, CPU time over ``time_limit_ms``) is a
 fault; an iteration-limit or "inaccurate" iterate is used only if it passes the
 hard-constraint check (``accept_inaccurate``, ``constraint_tol``).
@@ -176,6 +192,8 @@ INF = 1e30  # OSQP infinity
 
 #: eq. M4: a wheel short of the start floor is released only this far above it [N]
 START_HYSTERESIS_N = 200.0
+#: the fallback's "no worse than now": a stand-in node may be this much below node 1 [N]
+FALLBACK_TOL_N = 1.0
 
 
 def _mv(a: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -247,8 +265,9 @@ class TofMpcConfig(ControllerConfig):
             the fault stop latches [-], 0..100 (0: latch on the first failure). The
             stand-in is the last solution shifted by one control period, re-evaluated on
             the current state (nonlinear loads); it is used only while every predicted
-            load of it stays ≥ ``fallback_load_fraction`` × TOF_min,i, else the stop
-            latches at once. Reported as level "limit" with ``info["fallback"]``.
+            load of it stays ≥ min(``fallback_load_fraction`` × TOF_min,i, its node-1
+            load of that wheel) (no worse than now), else the stop latches at once.
+            Reported as level "limit" with ``info["fallback"]``.
         fallback_load_fraction: see ``fallback_cycles`` [-], 0..1.
         dynamic_factor: κ [-], 0..2: the load change a *change* of acceleration causes
             (the direct ∂TOF/∂ξ̇ and ∂TOF/∂q̈ terms at each node, relative to the
@@ -278,6 +297,11 @@ class TofMpcConfig(ControllerConfig):
             ``hold_decel`` would take a wheel below max(TOF_min,i − (1 − f_c)
             TOF_min,i^preset, f_c TOF_min,i^preset). Needs ``hold_decel`` > 0 in the
             components it inhibits. 0: off.
+        deep_floor_fraction: f_d [-], 0..1 (eq. M5 of the module docstring): below the
+            deep floor TOF_min,i − (1 − f_d) TOF_min,i^preset a load row's shortfall is
+            penalised at ``rho_deep`` instead of ``rho_slack``. 0: off (no extra
+            variables).
+        rho_deep: ρ', the L1 penalty below the deep floor [1/kN], ≥ ``rho_slack``.
     """
 
     horizon_nodes: int = 10
@@ -312,6 +336,8 @@ class TofMpcConfig(ControllerConfig):
     stop_floor_fraction: float = 0.5
     hold_decel: tuple[float, ...] = (0.0, 0.0, 0.0)
     start_floor_fraction: float = 0.0
+    deep_floor_fraction: float = 0.0
+    rho_deep: float = 300.0
 
     name: ClassVar[str] = "tof_mpc"
 
@@ -364,6 +390,9 @@ class TofMpcConfig(ControllerConfig):
         if self.start_floor_fraction > 0.0 and not any(self.hold_decel):
             raise ValidationError("start_floor_fraction", self.start_floor_fraction,
                                   "0 unless hold_decel > 0 (the stop it assumes)")
+        check_range("deep_floor_fraction", self.deep_floor_fraction, 0.0, 1.0)
+        check_range("rho_deep", self.rho_deep, self.rho_slack, None,
+                    unit="1/kN (rho_slack)")
         for key in ("selective", "first_interval_control", "polish", "accept_inaccurate",
                     "relax_to_reference"):
             if not isinstance(getattr(self, key), bool):
@@ -541,16 +570,24 @@ class TofMpc(Controller):
         ns = 4 * n if cfg.stop_time > 0.0 else 0
         self.n_stop = ns
         self.i_ss = self.i_sq + nq
-        self.n_var = self.i_ss + ns
+        #: deep tier (eq. M5): 4 slacks per node below the deep floor, none when off
+        nd = 4 * n if cfg.deep_floor_fraction > 0.0 else 0
+        self.n_deep = nd
+        self.i_sd = self.i_ss + ns
+        self.n_var = self.i_sd + nd
+        # s' = c z with c = ρ / ρ': z costs ρ_k like s does, so ‖q‖∞ (and with it OSQP's
+        # relative tolerance eps_rel ‖q‖∞ on the dual residual) is unchanged; a plain s'
+        # at ρ' loosened it so far that the warm-started "hold" passed as optimal
+        self.deep_scale = cfg.rho_slack / cfg.rho_deep
         # rows: loads (4n): TOF + s + t >= target, xi box (3n), qd box (nq n),
         # q lower (nq n), q upper (nq n), u box (nu n), s >= 0 and
         # 0 <= t <= target - TOF_min (8n), s_q >= 0 (nq); stopping reserve
-        # TOF^stop + s_s >= floor (4n) and s_s >= 0 (4n)
+        # TOF^stop + s_s >= floor (4n) and s_s >= 0 (4n); deep tier s' >= 0 (4n)
         rows = {}
         r = 0
         for key, size in (("load", 4 * n), ("xi", 3 * n), ("qd", nq * n),
                           ("qlo", nq * n), ("qhi", nq * n), ("u", nu * n), ("st", 8 * n),
-                          ("sq", nq), ("stop", ns), ("ss", ns)):
+                          ("sq", nq), ("stop", ns), ("ss", ns), ("sd", nd)):
             rows[key] = slice(r, r + size)
             r += size
         self.rows = rows
@@ -581,6 +618,8 @@ class TofMpc(Controller):
             p[self.i_sq + c, self.i_sq + c] += cfg.slack_quadratic
         for c in range(ns):
             p[self.i_ss + c, self.i_ss + c] += cfg.slack_quadratic
+        for c in range(nd):
+            p[self.i_sd + c, self.i_sd + c] += cfg.slack_quadratic * self.deep_scale ** 2
         self.m_track = m_track
         self.w_node = w_node
         # constant parts of A
@@ -593,6 +632,8 @@ class TofMpc(Controller):
                 mask[rows["load"].start + 4 * k + i, cols] = True
                 a[rows["load"].start + 4 * k + i, self.i_s + 4 * k + i] = 1.0
                 a[rows["load"].start + 4 * k + i, self.i_t + 4 * k + i] = 1.0
+                if nd:
+                    a[rows["load"].start + 4 * k + i, self.i_sd + 4 * k + i] = self.deep_scale
                 if ns:
                     mask[rows["stop"].start + 4 * k + i, cols] = True
                     a[rows["stop"].start + 4 * k + i, self.i_ss + 4 * k + i] = 1.0
@@ -608,7 +649,8 @@ class TofMpc(Controller):
         a[rows["u"], : n * nu] = np.eye(n * nu)
         a[rows["st"], self.i_s: self.i_s + 8 * n] = np.eye(8 * n)
         a[rows["sq"], self.i_sq: self.i_sq + nq] = np.eye(nq)
-        a[rows["ss"], self.i_ss:] = np.eye(ns)
+        a[rows["ss"], self.i_ss: self.i_sd] = np.eye(ns)
+        a[rows["sd"], self.i_sd:] = np.eye(nd)
         mask |= a != 0.0
         del lower_tri
         self.a_const = a
@@ -636,7 +678,9 @@ class TofMpc(Controller):
         decay = 2.0 - np.arange(n) / max(n - 1, 1)
         q_lin[self.i_s: self.i_s + 4 * n] = cfg.rho_slack * np.repeat(decay, 4)
         q_lin[self.i_sq: self.i_sq + nq] = cfg.rho_joint
-        q_lin[self.i_ss:] = cfg.rho_slack * np.repeat(decay, 4) if ns else 0.0
+        q_lin[self.i_ss: self.i_sd] = cfg.rho_slack * np.repeat(decay, 4) if ns else 0.0
+        # ρ'_k s' = ρ' c z = ρ_k z
+        q_lin[self.i_sd:] = cfg.rho_slack * np.repeat(decay, 4) if nd else 0.0
         self.q_const = q_lin
 
     def reset(self) -> None:
@@ -818,6 +862,8 @@ class TofMpc(Controller):
         command = self.clip_command(v_cmd[:3], v_cmd[3:])
         loads_plan = (c_vec + _mv(l_mat, u.reshape(-1))).reshape(n, 4)  # [N]
         slack = x[self.i_s: self.i_s + 4 * n]
+        if self.n_deep:
+            slack = slack + self.deep_scale * x[self.i_sd: self.i_sd + 4 * n]  # s + s'
         shortfall = x[self.i_t: self.i_t + 4 * n]
         nominal_loads = (c_vec + _mv(l_mat, u_nom.reshape(-1))).reshape(n, 4)
         dev = np.abs(np.concatenate([command.twist - self._nominal_first(xi0, nominal)[0],
@@ -844,14 +890,21 @@ class TofMpc(Controller):
                   qd0: np.ndarray, info: dict[str, Any]) -> ControlOutput:
         """An unsolved QP: the last plan shifted by one period (``u_ref``, whose loads
         ``ev`` were just evaluated on the current state) stands in for up to
-        ``fallback_cycles`` cycles while its loads stay ≥ ``fallback_load_fraction`` ×
-        TOF_min; otherwise the fault (the supervisor latches the controlled stop)."""
+        ``fallback_cycles`` cycles while its loads stay ≥ min(``fallback_load_fraction``
+        × TOF_min, its own first-node load) per wheel — a wheel already below that floor
+        is no worse at any later node (a machine resting low, or planning with an
+        announced log, keeps its task through a single time-out); otherwise the fault
+        (the supervisor latches the controlled stop)."""
         cfg = self.cfg
         self._failures += 1
         tof = np.asarray(ev.tof, dtype=float)
         floor = cfg.fallback_load_fraction * np.asarray(self.tof_min, dtype=float)
-        usable = (self._u_prev is not None and self._failures <= cfg.fallback_cycles
-                  and bool(np.all(np.isfinite(tof))) and bool(np.all(tof >= floor[None, :])))
+        usable = self._u_prev is not None and self._failures <= cfg.fallback_cycles
+        if usable and bool(np.all(np.isfinite(tof))):
+            bound = np.minimum(floor, tof[0] - FALLBACK_TOL_N)  # no worse than now
+            usable = bool(np.all(tof >= bound[None, :]))
+        else:
+            usable = False
         if not usable:
             self.reset()
             return ControlOutput(Command.stop(self.nq), fault=reason, info=info)
@@ -1058,6 +1111,11 @@ class TofMpc(Controller):
         lower[rows["u"]] = -a_lim
         upper[rows["u"]] = a_lim
         lower[rows["st"]] = 0.0
+        if self.n_deep:  # eq. M5: s ≤ (1 − f_d) TOF_min^preset, the rest is s'
+            upper[rows["st"].start: rows["st"].start + 4 * n] = np.tile(
+                (1.0 - cfg.deep_floor_fraction) * np.asarray(cfg.tof_min, dtype=float),
+                n) * KN
+            lower[rows["sd"]] = 0.0
         upper[rows["st"].start + 4 * n: rows["st"].stop] = tof_opt - bound
         lower[rows["sq"]] = 0.0
         # linear cost: tracking of the rate-limited nominal v_k^nom (nodes 1..N) and
