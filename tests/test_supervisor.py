@@ -222,8 +222,9 @@ def test_planned_lift_limits_the_reach_before_the_grip(models):
     nominal = Command([0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.2])  # extend: lowers RR
     q_start = np.array([0.785, 0.26, -0.44, 0.0])
 
-    def extend(planned: float, act: bool = True) -> tuple[float, Decision]:
-        sup = Supervisor(machine, arm, TofMpcConfig(**margins, planned_lift=act))
+    def extend(planned: float, act: bool = True, error: float = 0.0) -> tuple[float, Decision]:
+        sup = Supervisor(machine, arm, TofMpcConfig(**margins, planned_lift=act,
+                                                    planned_lift_mass_error=error))
         t, q = 0.0, q_start.copy()
         for _ in range(300):
             prev = sup._previous if sup._previous is not None else Command.stop(4)
@@ -239,6 +240,9 @@ def test_planned_lift_limits_the_reach_before_the_grip(models):
     assert free > 0.55, free  # the empty arm extends (0.2 m/s for 3 s, after the ramp)
     assert held < free - 0.2, (held, free)
     assert extend(350.0, act=False)[0] == pytest.approx(free)  # preset planned_lift = false
+    # planned_lift_mass_error: 350 kg ± 20 % plans as 420 kg announced, a shorter reach
+    upper = extend(350.0, error=0.2)[0]
+    assert upper == pytest.approx(extend(420.0)[0], abs=1e-9) and upper < held - 0.02
     # the loads the held pose would have with 350 kg on the tool: RR near TOF_min
     q_held = q_start.copy()
     q_held[3] = held

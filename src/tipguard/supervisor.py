@@ -496,7 +496,8 @@ class Supervisor:
         # a planned lift: the controller plans with the announced payload on the tool
         # (Observation.payload_planned); the load feedback above and the Decision's
         # predicted loads below keep the payload that is on it
-        planned = float(obs.payload_planned) if self.config.planned_lift else 0.0
+        planned = (float(obs.payload_planned) * (1.0 + self.config.planned_lift_mass_error)
+                   if self.config.planned_lift else 0.0)
         lifting = planned > self._payload
         if lifting:
             self.arm.set_payload(planned)

@@ -433,6 +433,10 @@ class ControllerConfig:
             payloads are ignored (the baselines; tof_gradient, whose σ gradient then
             holds a downhill drive it would have to brake, lifts and tips in
             overreach_pickup with it).
+        planned_lift_mass_error: e_p [-], 0 to 1: during a planned lift the controller
+            plans with (1 + e_p) × the announced payload, the upper bound of a mass that
+            is itself an estimate (a log's mass judged from its size; the campaign
+            draws ±30 %). 0: the announced mass as it is.
     """
 
     tof_min: tuple[float, ...] = (1500.0, 1500.0, 1500.0, 1500.0)
@@ -450,6 +454,7 @@ class ControllerConfig:
     load_feedback_hold: float = 0.0
     tracking_monitor: bool = True
     planned_lift: bool = False
+    planned_lift_mass_error: float = 0.0
 
     name: ClassVar[str] = "base"
 
@@ -473,6 +478,7 @@ class ControllerConfig:
             if not isinstance(getattr(self, key), bool):
                 raise ValidationError(key, getattr(self, key), "true or false")
         check_range("load_feedback_tau", self.load_feedback_tau, 0.01, 10.0, unit="s")
+        check_range("planned_lift_mass_error", self.planned_lift_mass_error, 0.0, 1.0)
         check_range("load_feedback_gain", self.load_feedback_gain, 0.0, 1.0)
         check_range("load_feedback_lead", self.load_feedback_lead, 0.0, 2.0, unit="s")
         check_range("load_feedback_hold", self.load_feedback_hold, 0.0, 5.0, unit="s")
