@@ -158,7 +158,11 @@ with s'_k penalised ρ'_k 1ᵀs'_k + ½ μ |s'_k|² (ρ'_k = ρ' (2 − (k−1)/
 a convex, piecewise-linear penalty whose slope steps from ρ_k + μ s to ρ'_k where a
 plan would take a wheel below d_i. Near lift-off a dip is then never traded for a later
 gain. Keep ρ' moderate (≈ 5-10 ρ): the multipliers of the active rows grow with it and
-ADMM slows (see ``slack_quadratic``).
+ADMM slows (see ``slack_quadratic``). In the QP s' = (ρ/ρ') z, so z costs ρ_k like s:
+OSQP's dual tolerance eps_rel ‖q‖∞ is unchanged (with s' itself at ρ' the looser
+tolerance let a warm-started "hold" pass as optimal, and nominal side_slope_slew
+completed 15 % instead of 80 %). Measured on the campaign's diagonal variant 182: the
+wheel keeps 277 N instead of lifting.
 
 A QP that is not solved (infeasible, solver error, CPU time over ``time_limit_ms``) is a
 fault; an iteration-limit or "inaccurate" iterate is used only if it passes the
