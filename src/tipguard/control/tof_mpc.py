@@ -858,9 +858,16 @@ class TofMpc(Controller):
         # a plan held down by eq. M3 slows at its own rate: its node-1 velocity is past
         # the nominal only because of the ramp r_1, and the nominal's step (a ramped
         # stop's next value, a fraction of the rate the nominal keeps up) is not followed
+        # — "at the cap" includes a node-1 velocity past it (ADMM's tolerance: a plan
+        # 4 mm/s over the cap fell back to the share formula, which followed the ramp
+        # at up to a_max, and diagonal variants 105 and 280 lifted their rear wheel);
+        # the command then slows at the plan's rate, and at least at a_h
         at_cap = np.isfinite(self._hold_cap1) & (
-            np.abs(np.abs(v_blocks[0, :3]) - self._hold_cap1) < 1e-3)
-        v_cmd[:3] = np.where(at_cap, v0[:3] + dt_cmd * u[0, :3], v_cmd[:3])
+            np.abs(v_blocks[0, :3]) > self._hold_cap1 - 1e-3)
+        own = v0[:3] + dt_cmd * u[0, :3]
+        slower = np.sign(v0[:3]) * np.maximum(np.abs(v0[:3]) - dt_cmd * self._hold_decel, 0.0)
+        own = np.where(v0[:3] > 0.0, np.minimum(own, slower), np.maximum(own, slower))
+        v_cmd[:3] = np.where(at_cap, own, v_cmd[:3])
         v_cmd = np.clip(v_cmd, v0 - step, v0 + step)
         v_cmd = np.clip(v_cmd, self._box_lo, self._box_hi)
         command = self.clip_command(v_cmd[:3], v_cmd[3:])
