@@ -562,3 +562,18 @@ def test_fallback_stand_in_is_used_while_no_worse_than_now(models):
     assert fallback(np.linspace(600.0, 500.0, 10)).fault == "injected"
     assert fallback(np.linspace(900.0, 700.0, 10)).fault == "injected"
     assert fallback(np.linspace(900.0, 760.0, 10)).fault is None
+
+
+def test_stop_priority_holds_a_ramped_stop_also_from_an_inexact_plan(models):
+    """eq. M3's command on an inexact solve (10 ADMM iterations, no polish): the plan's
+    node-1 velocity lands a few mm/s past the cap r_1, and the command must still slow
+    at the plan's own rate, at least a_h, not follow the nominal's ramped stop
+    (0.75 m/s²; the command formula of 959fcca did, at 0.56 m/s² mean: diagonal
+    variants 105 and 280 lifted their rear wheel that way)."""
+    a_h = 0.25
+    ramp = _drive_trace(models, lambda k: max(0.0, 0.8 - 0.0075 * (k + 1)), 100, 0.8,
+                        hold_decel=(a_h, 0.15, 0.2), max_iter=10, polish=False)
+    decel = -np.diff(np.concatenate([[0.8], ramp])) / 0.01
+    assert decel.min() > a_h - 1e-3, decel.min()
+    assert decel.mean() < a_h + 0.05, decel.mean()
+    assert ramp[-1] > 0.5, ramp[-1]  # the ramp reaches 0.05 m/s by then
