@@ -200,21 +200,26 @@ def test_safe_situation_passes_nominal_unchanged(models):
     assert np.allclose(out.command.arm_qd, nominal.arm_qd, atol=2e-3)
 
 
-def kinematic_loop(mpc: TofMpc, q0, nominal: Command, steps: int, payload=350.0):
-    """Close the loop on an ideal plant (q integrates the command); numpy loads per step."""
+def kinematic_loop(mpc: TofMpc, q0, nominal: Command, steps: int, payload=350.0,
+                   rotation=None):
+    """Close the loop on an ideal plant (q integrates the command); numpy loads per step
+    (chassis at rest, level or at ``rotation``)."""
     q = np.array(q0, dtype=float)
     prev = Command.stop(4)
     commands, loads = [], []
     arm = mpc.context.arm
+    rot = np.eye(3) if rotation is None else rotation
+    state = (ChassisState.from_vectors() if rotation is None
+             else ChassisState.from_vectors(np.array(angles_from_rotation(rotation))))
     for _ in range(steps):
-        cyc = cycle_at(q, nominal, prev, payload=payload)
+        cyc = cycle_at(q, nominal, prev, payload=payload, rotation=rotation)
         out = mpc.compute(cyc)
         assert out.fault is None, out.fault
         cmd = out.command
         qdd = (cmd.arm_qd - prev.arm_qd) / 0.01
-        w = arm.wrench_on_chassis(q, cmd.arm_qd, qdd, np.eye(3), np.zeros(3), np.zeros(3),
+        w = arm.wrench_on_chassis(q, cmd.arm_qd, qdd, rot, np.zeros(3), np.zeros(3),
                                   np.zeros(3), np.zeros(3))
-        loads.append(wheel_loads(mpc.context.machine, ChassisState.from_vectors(), w).total)
+        loads.append(wheel_loads(mpc.context.machine, state, w).total)
         commands.append(cmd.arm_qd.copy())
         q = q + 0.01 * cmd.arm_qd
         prev = cmd
@@ -513,17 +518,8 @@ def test_deep_tier_keeps_a_dip_from_being_traded_for_a_later_gain(models):
         arm.set_payload(646.0)
         mpc = make_mpc(models, tof_min=(1500.0,) * 4, tof_opt=(3000.0,) * 4,
                        deep_floor_fraction=deep)
-        q, prev, loads, rates = q0.copy(), Command.stop(4), [], []
-        for _ in range(80):
-            out = mpc.compute(cycle_at(q, nominal, prev, payload=646.0, rotation=rot))
-            assert out.fault is None, out.fault
-            cmd = out.command
-            w = arm.wrench_on_chassis(q, cmd.arm_qd, (cmd.arm_qd - prev.arm_qd) / 0.01, rot,
-                                      np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
-            loads.append(wheel_loads(mpc.context.machine, state, w).total[3])
-            rates.append(float(cmd.arm_qd[0]))
-            q, prev = q + 0.01 * cmd.arm_qd, cmd
-        return np.array(loads), np.array(rates)
+        cmds, loads, _ = kinematic_loop(mpc, q0, nominal, 80, payload=646.0, rotation=rot)
+        return loads[:, 3], cmds[:, 0]
 
     models[1].set_payload(646.0)
     rest = wheel_loads(models[0], state, arm.wrench_on_chassis(
