@@ -583,6 +583,9 @@ class TofMpc(Controller):
         # relative tolerance eps_rel ‖q‖∞ on the dual residual) is unchanged; a plain s'
         # at ρ' loosened it so far that the warm-started "hold" passed as optimal
         self.deep_scale = cfg.rho_slack / cfg.rho_deep
+        #: eq. M5: s ≤ (1 − f_d) TOF_min^preset, per load row [kN] (the rest is s')
+        self._deep_width = np.tile((1.0 - cfg.deep_floor_fraction)
+                                   * np.asarray(cfg.tof_min, dtype=float), n) * KN
         # rows: loads (4n): TOF + s + t >= target, xi box (3n), qd box (nq n),
         # q lower (nq n), q upper (nq n), u box (nu n), s >= 0 and
         # 0 <= t <= target - TOF_min (8n), s_q >= 0 (nq); stopping reserve
@@ -910,12 +913,9 @@ class TofMpc(Controller):
         self._failures += 1
         tof = np.asarray(ev.tof, dtype=float)
         floor = cfg.fallback_load_fraction * np.asarray(self.tof_min, dtype=float)
-        usable = self._u_prev is not None and self._failures <= cfg.fallback_cycles
-        if usable and bool(np.all(np.isfinite(tof))):
-            bound = np.minimum(floor, tof[0] - FALLBACK_TOL_N)  # no worse than now
-            usable = bool(np.all(tof >= bound[None, :]))
-        else:
-            usable = False
+        bound = np.minimum(floor, tof[0] - FALLBACK_TOL_N)  # no worse than now
+        usable = (self._u_prev is not None and self._failures <= cfg.fallback_cycles
+                  and bool(np.all(np.isfinite(tof))) and bool(np.all(tof >= bound[None, :])))
         if not usable:
             self.reset()
             return ControlOutput(Command.stop(self.nq), fault=reason, info=info)
@@ -1122,10 +1122,8 @@ class TofMpc(Controller):
         lower[rows["u"]] = -a_lim
         upper[rows["u"]] = a_lim
         lower[rows["st"]] = 0.0
-        if self.n_deep:  # eq. M5: s ≤ (1 − f_d) TOF_min^preset, the rest is s'
-            upper[rows["st"].start: rows["st"].start + 4 * n] = np.tile(
-                (1.0 - cfg.deep_floor_fraction) * np.asarray(cfg.tof_min, dtype=float),
-                n) * KN
+        if self.n_deep:  # eq. M5
+            upper[rows["st"].start: rows["st"].start + 4 * n] = self._deep_width
             lower[rows["sd"]] = 0.0
         upper[rows["st"].start + 4 * n: rows["st"].stop] = tof_opt - bound
         lower[rows["sq"]] = 0.0
