@@ -222,14 +222,16 @@ def test_planned_lift_limits_the_reach_before_the_grip(models):
     nominal = Command([0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.2])  # extend: lowers RR
     q_start = np.array([0.785, 0.26, -0.44, 0.0])
 
-    def extend(planned: float, act: bool = True, error: float = 0.0) -> tuple[float, Decision]:
+    def extend(planned: float, act: bool = True, error: float = 0.0,
+               payload: float = 0.0) -> tuple[float, Decision]:
         sup = Supervisor(machine, arm, TofMpcConfig(**margins, planned_lift=act,
                                                     planned_lift_mass_error=error))
         t, q = 0.0, q_start.copy()
         for _ in range(300):
             prev = sup._previous if sup._previous is not None else Command.stop(4)
             d = sup.step(make_observation(t, twist=prev.twist, arm_q=q, arm_qd=prev.arm_qd,
-                                          payload_planned=planned), nominal)
+                                          payload_mass=payload, payload_planned=planned),
+                         nominal)
             assert d.fault is None, d.fault
             q = q + 0.01 * d.command.arm_qd
             t += 0.01
@@ -243,6 +245,9 @@ def test_planned_lift_limits_the_reach_before_the_grip(models):
     # planned_lift_mass_error: 350 kg ± 20 % plans as 420 kg announced, a shorter reach
     upper = extend(350.0, error=0.2)[0]
     assert upper == pytest.approx(extend(420.0)[0], abs=1e-9) and upper < held - 0.02
+    # once the announced 350 kg is on the tool the lift is over, error or not
+    on_tool = extend(350.0, payload=350.0)[0]
+    assert extend(350.0, error=0.2, payload=350.0)[0] == pytest.approx(on_tool, abs=1e-9)
     # the loads the held pose would have with 350 kg on the tool: RR near TOF_min
     q_held = q_start.copy()
     q_held[3] = held

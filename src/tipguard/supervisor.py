@@ -495,12 +495,13 @@ class Supervisor:
         cycle = Cycle(obs, nominal, self._previous, orientation)
         # a planned lift: the controller plans with the announced payload on the tool
         # (Observation.payload_planned); the load feedback above and the Decision's
-        # predicted loads below keep the payload that is on it
-        planned = (float(obs.payload_planned) * (1.0 + self.config.planned_lift_mass_error)
-                   if self.config.planned_lift else 0.0)
+        # predicted loads below keep the payload that is on it. The lift lasts while the
+        # announced mass exceeds that payload; it is planned with the announced mass's
+        # upper bound (1 + e_p) m (a log announced and on the tool is no longer lifted)
+        planned = float(obs.payload_planned) if self.config.planned_lift else 0.0
         lifting = planned > self._payload
         if lifting:
-            self.arm.set_payload(planned)
+            self.arm.set_payload(planned * (1.0 + self.config.planned_lift_mass_error))
             margins = (self.controller.tof_min, self.controller.tof_opt)
             relief = (1.0 - self.planned_lift_margin) * self.tof_min0
             self.controller.tof_min = margins[0] - relief
