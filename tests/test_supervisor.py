@@ -267,6 +267,72 @@ def test_planned_lift_limits_the_reach_before_the_grip(models):
     assert np.allclose(last.predicted_loads, empty, atol=300.0)
 
 
+def test_planned_lift_mass_is_the_upper_bound_of_the_declared_uncertainty(models):
+    """Supervisor.planned_lift_mass: (1 + max(e_p, e_m)) m + e_m,abs, with the payload
+    bounds of the sized margins — the Supervisor's own ``uncertainty`` or a
+    RobustSupervisor's — and e_p alone without them."""
+    from tipguard.estimation import RobustSupervisor
+    from tipguard.uncertainty import UncertaintyBounds
+
+    machine, arm = models
+    plain = Supervisor(machine, arm, TofMpcConfig(time_limit_ms=1e3,
+                                                  planned_lift_mass_error=0.1))
+    assert plain.planned_lift_mass(500.0) == pytest.approx(550.0)
+    bounds = UncertaintyBounds(payload_mass_rel=0.3, payload_mass_abs=20.0)
+    sized = Supervisor(machine, arm, TofMpcConfig(time_limit_ms=1e3,
+                                                  planned_lift_mass_error=0.1),
+                       uncertainty=bounds)
+    assert sized.planned_lift_mass(500.0) == pytest.approx(1.3 * 500.0 + 20.0)
+    looser = Supervisor(machine, arm, TofMpcConfig(time_limit_ms=1e3,
+                                                   planned_lift_mass_error=0.5),
+                        uncertainty=bounds)
+    assert looser.planned_lift_mass(500.0) == pytest.approx(1.5 * 500.0 + 20.0)
+    wrapped = RobustSupervisor(Supervisor(machine, arm, TofMpcConfig(time_limit_ms=1e3)),
+                               uncertainty=bounds)
+    assert wrapped.planned_lift_mass(500.0) == pytest.approx(670.0)
+    bare = RobustSupervisor(Supervisor(machine, arm, TofMpcConfig(time_limit_ms=1e3)))
+    assert bare.planned_lift_mass(500.0) == pytest.approx(500.0)
+
+
+def test_planned_lift_judges_a_start_from_rest_with_the_payload_on_the_tool(models):
+    """Eq. M4 during a planned lift: nose down a 12° slope with the arm at its forward
+    reach, 700 kg on the tool leaves the rear wheels ≈ 500 N (numpy formula + RNEA), and
+    a start followed by a stop at ``hold_decel`` would take them below the start floor
+    (0.3 TOF_min = 450 N): the machine stays at rest. With the 700 kg only announced,
+    the empty machine — rear wheels ≈ 3.7 kN — drives off as without the announcement
+    (before, the start was judged with the announced log on the tool and the chassis
+    was held: campaign overreach_pickup with ``planned_lift_mass_error``)."""
+    from tipguard.control.base import rotation_from_angles
+
+    machine, arm = models
+    rot = rotation_from_angles(0.0, 0.21, 0.0)
+    q = np.array([0.0, 0.26, -0.44, 0.6])
+    cfg = TofMpcConfig(tof_min=(1500.0,) * 4, tof_opt=(3000.0,) * 4, time_limit_ms=1e3,
+                       cold_time_limit_ms=1e3, load_feedback=False, tracking_monitor=False,
+                       planned_lift=True, start_floor_fraction=0.3,
+                       hold_decel=(0.25, 0.25, 0.25))
+
+    def speed_after_1s(planned: float, payload: float) -> tuple[float, np.ndarray]:
+        sup = Supervisor(machine, arm, cfg)
+        for k in range(100):
+            prev = sup._previous if sup._previous is not None else Command.stop(4)
+            d = sup.step(make_observation(0.01 * k, rotation=rot, twist=prev.twist, arm_q=q,
+                                          payload_mass=payload, payload_planned=planned),
+                         Command([0.5, 0.0, 0.0], [0.0] * 4))
+            assert d.fault is None, d.fault
+        assert np.all(sup.controller.start_load_offset == 0.0)  # only during the compute
+        return float(d.command.twist[0]), d.predicted_loads
+
+    held, loads = speed_after_1s(0.0, 700.0)
+    assert held == 0.0
+    assert 300.0 < loads[2:].min() < 700.0, loads
+    free, _ = speed_after_1s(0.0, 0.0)
+    lift, loads = speed_after_1s(700.0, 0.0)
+    assert free == pytest.approx(0.5, abs=1e-3)
+    assert lift == pytest.approx(free, abs=1e-3)
+    assert loads[2:].min() > 3000.0, loads
+
+
 @pytest.mark.parametrize("planned", [float("nan"), float("inf"), -1.0, 1e9])
 def test_bad_planned_payload_is_a_fault(models, planned):
     machine, arm = models

@@ -742,7 +742,9 @@ class RobustSupervisor:
        bounds, obs)`` (:mod:`tipguard.uncertainty`), the payload bounds first tightened by
        a converged estimate (``UncertaintyBounds.with_estimate``), and written to the
        supervisor's and its controller's ``tof_min`` for this cycle (the controller's
-       ``tof_opt`` is shifted by the same Δ_i, so TOF_opt ≥ TOF_min stays true);
+       ``tof_opt`` is shifted by the same Δ_i, so TOF_opt ≥ TOF_min stays true); a
+       planned lift is planned with the bounds' heavier payload
+       (``Supervisor.planned_lift_mass``);
     3. ``supervisor.step(obs, nominal)``.
 
     Every other attribute is the wrapped supervisor's, so the scenario runner takes it as
@@ -764,6 +766,8 @@ class RobustSupervisor:
         self.supervisor = supervisor
         self.estimator = estimator
         self.uncertainty = uncertainty
+        if uncertainty is not None and hasattr(supervisor, "lift_uncertainty"):
+            supervisor.lift_uncertainty = uncertainty  # a planned lift's mass bound too
         self.correct_attitude = bool(correct_attitude)
         base = supervisor.tof_min if base_tof_min is None else base_tof_min
         self.base_tof_min = np.broadcast_to(np.asarray(base, dtype=float), (4,)).copy()

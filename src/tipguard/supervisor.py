@@ -227,6 +227,8 @@ class Supervisor:
             getattr(self.config, "payload_estimator", False))
         self.estimator = _preset_estimator(self.arm) if self._own_estimator else estimator
         self.uncertainty = uncertainty
+        #: the bounds a planned lift's mass is planned with (``planned_lift_mass``)
+        self.lift_uncertainty = uncertainty
         self.load_feedback = self._build_load_feedback(load_feedback)
         self.correct_attitude = bool(correct_attitude)
         self.plausibility = plausibility if plausibility is not None else PlausibilityLimits()
@@ -497,11 +499,25 @@ class Supervisor:
         # (Observation.payload_planned); the load feedback above and the Decision's
         # predicted loads below keep the payload that is on it. The lift lasts while the
         # announced mass exceeds that payload; it is planned with the announced mass's
-        # upper bound (1 + e_p) m (a log announced and on the tool is no longer lifted)
+        # upper bound (planned_lift_mass; a log announced and on the tool is no longer
+        # lifted).
+        # Whether to start a chassis motion from rest is judged with the payload on the
+        # tool (Controller.start_load_offset): the stop a start must allow comes before
+        # the grip
         planned = float(obs.payload_planned) if self.config.planned_lift else 0.0
         lifting = planned > self._payload
         if lifting:
-            self.arm.set_payload(planned * (1.0 + self.config.planned_lift_mass_error))
+            try:
+                now = self._predict_tof_terms(obs, self._previous, self._previous,
+                                              orientation_list)[0]
+                self.arm.set_payload(self.planned_lift_mass(planned))
+                then = self._predict_tof_terms(obs, self._previous, self._previous,
+                                               orientation_list)[0]
+            except Exception as exc:  # never raise in the loop
+                self.arm.set_payload(self._payload)
+                self.latch.trip(f"load prediction failed: {type(exc).__name__}: {exc}")
+                return self._stop(None, nominal)
+            self.controller.start_load_offset = np.asarray(now, dtype=float) - then
             margins = (self.controller.tof_min, self.controller.tof_opt)
             relief = (1.0 - self.planned_lift_margin) * self.tof_min0
             self.controller.tof_min = margins[0] - relief
@@ -516,6 +532,7 @@ class Supervisor:
             if lifting:
                 self.arm.set_payload(self._payload)
                 self.controller.tof_min, self.controller.tof_opt = margins
+                self.controller.start_load_offset = np.zeros(4)
         solve_ms = (time.perf_counter() - t0) * 1e3
         cmd = out.command
         if out.fault is None and not (_all_finite(cmd.twist) and _all_finite(cmd.arm_qd)
@@ -552,6 +569,23 @@ class Supervisor:
                               solve_ms, None, out.plan_min_loads, info)
 
     # ---------------------------------------------------------------- helpers
+    def planned_lift_mass(self, announced: float) -> float:
+        """The mass a planned lift of ``announced`` kg is planned with [kg]: the upper
+        bound of its mass uncertainty,
+
+            m_plan = (1 + max(e_p, e_m)) m_announced + e_m,abs,
+
+        e_p the preset key ``planned_lift_mass_error`` and (e_m, e_m,abs) the payload
+        mass bounds of the uncertainty the margins are sized for (``lift_uncertainty``:
+        ``uncertainty``, or a ``RobustSupervisor``'s; 0 without): a supervisor told
+        that payloads are known to ±30 % plans the lift it prepares for the heavier log
+        too."""
+        e_m, e_abs = 0.0, 0.0
+        bounds = self.lift_uncertainty
+        if bounds is not None:
+            e_m, e_abs = float(bounds.payload_mass_rel), float(bounds.payload_mass_abs)
+        return (1.0 + max(self.config.planned_lift_mass_error, e_m)) * announced + e_abs
+
     def _along_the_path(self, cmd: Command, nominal: Command) -> Command:
         """During a planned lift, the arm moves along the operator's path: every joint the
         nominal moves gets the same share λ of its nominal rate, the share of the

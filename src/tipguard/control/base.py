@@ -568,6 +568,12 @@ class Controller(ABC):
         self.tof_opt = np.asarray(config.tof_opt, dtype=float)
         self.v_max = np.asarray(config.v_max, dtype=float)
         self.a_max = np.asarray(config.a_max, dtype=float)
+        #: TOF_i(payload on the tool) − TOF_i(payload planned with) at the current state
+        #: [N], (4,): set by the supervisor during a planned lift, zeros otherwise. A
+        #: controller that judges whether to start a motion from rest (tof_mpc, eq. M4)
+        #: judges it with the payload that is on the tool: the stop it prepares comes
+        #: before the grip; the plan itself keeps the announced payload.
+        self.start_load_offset = np.zeros(4)
 
     def reset(self) -> None:  # noqa: B027 - optional hook, default: stateless
         """Forget internal state (warm starts, filters)."""

@@ -1016,12 +1016,15 @@ class TofMpc(Controller):
         (``sign`` s_c: the sign of the nominal's ξ_c, else of ξ_0,c), one-sided (only the terms that
         unload a wheel count), from the rigid model of the last ``_load_model``. While a
         wheel is short of the floor, every resting component the nominal would start is
-        held."""
+        held. During a planned lift the loads are those with the payload on the tool
+        (``start_load_offset``, set by the supervisor), not the announced one the plan
+        carries: the stop a start must allow comes before the grip."""
         cfg = self.cfg
         h = self._rigid[2][0, :, :3]  # (4, 3): ∂TOF_1/∂ξ̇
         stop_terms = -h * (sign * self._hold_decel)[None, :]
         loads = (np.asarray(loads_1, dtype=float) - h @ np.asarray(u_ref_0[:3], dtype=float)
-                 + np.minimum(stop_terms, 0.0).sum(axis=1))
+                 + np.minimum(stop_terms, 0.0).sum(axis=1)
+                 + np.asarray(self.start_load_offset, dtype=float))
         # the floor rises with the margin (load feedback, sized margins) but never falls
         # below f_c TOF_min^preset: a measured load above the model's (the chassis
         # rebounding) does not release the inhibit
