@@ -226,6 +226,29 @@ def kinematic_loop(mpc: TofMpc, q0, nominal: Command, steps: int, payload=350.0,
     return np.array(commands), np.array(loads), q
 
 
+def test_startup_solves_have_the_cold_time_limit(models):
+    """Until a solve has converged (OSQP status "solved"), every solve has the cold time
+    limit: its warm start is an unconverged iterate (the second cycle of a planned lift
+    from rest took 350 ADMM iterations, up to 10.8 ms, after a first one that ended at
+    max_iter, and a time-out there latched the stop of the nominal overreach_pickup).
+    Once one has converged, the next is held to ``time_limit_ms``."""
+    nominal = Command(np.zeros(3), np.array([0.0, 0.0, 0.0, 0.2]))
+    q = np.array([0.785, 0.26, -0.44, 0.3])
+    # 10 iterations: not converged, accepted (``accept_inaccurate``)
+    mpc = make_mpc(models, max_iter=10, time_limit_ms=1e-3, cold_time_limit_ms=1e3)
+    prev = Command.stop(4)
+    for _ in range(3):
+        out = mpc.compute(cycle_at(q, nominal, prev))
+        assert out.fault is None, out.fault
+        assert out.info["status"] in ("maximum iterations reached", "solved inaccurate")
+        prev = out.command
+    settled = make_mpc(models, time_limit_ms=1e-3, cold_time_limit_ms=1e3)
+    first = settled.compute(cycle_at(q, nominal, Command.stop(4)))
+    assert first.info["status"] == "solved", first.info
+    second = settled.compute(cycle_at(q, nominal, first.command))
+    assert second.info["status"] == "run time limit reached", second.info
+
+
 def test_direction_selective(models):
     """Near the margin (RR ≈ 1430 N, TOF_min = 1000 N): retracting the telescope (raises RR)
     passes unchanged; extending (lowers RR) is stopped before RR crosses TOF_min and
@@ -266,8 +289,8 @@ def _capture_qps(mpc: TofMpc) -> list[dict]:
     record: list[dict] = []
     solve = mpc.solver.solve
 
-    def spy(a_values, q, lower, upper, x0, y0):
-        res = solve(a_values, q, lower, upper, x0, y0)
+    def spy(a_values, q, lower, upper, x0, y0, **kwargs):
+        res = solve(a_values, q, lower, upper, x0, y0, **kwargs)
         record.append(dict(a=a_values.copy(), q=q.copy(), l=lower.copy(), u=upper.copy(),
                            res=res))
         return res

@@ -177,7 +177,8 @@ class Supervisor:
         uncertainty: optional ``tipguard.uncertainty.UncertaintyBounds``: each cycle
             TOF_min,i is sized by ``sized_margins`` (bounds tightened by a converged
             estimate) and TOF_opt,i shifted by the same amount; the controlled stop keeps
-            the preset TOF_min.
+            the preset TOF_min. A planned lift is planned with the bounds' heavier
+            payload (``planned_lift_mass``).
         correct_attitude: see ``estimator``.
         load_feedback: measured-load feedback (``tipguard.load_feedback``): ``True`` (or
             ``None`` with the preset key ``load_feedback = true``) for the default

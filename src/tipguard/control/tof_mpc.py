@@ -247,7 +247,9 @@ class TofMpcConfig(ControllerConfig):
         solver: "osqp" (direct, fixed sparsity, warm start) or "qpsolvers:<name>".
         time_limit_ms: solver time-out (CPU time of update + solve) [ms]; a time-out is a
             fault. Default 10 ms = one control period at 100 Hz.
-        cold_time_limit_ms: time-out of a cold solve (first cycle, no warm start) [ms].
+        cold_time_limit_ms: time-out of a cold solve (first cycle, no warm start) and of
+            every solve until one has converged (start-up: the warm start is an
+            unconverged iterate) [ms].
         max_iter: solver iteration limit; reaching it is a fault.
         eps_abs, eps_rel: OSQP tolerances.
         accept_inaccurate: accept OSQP's "solved inaccurate" and "maximum iterations
@@ -441,11 +443,15 @@ class OsqpSolver:
                         check_termination=10, check_dualgap=False, scaling=10)
 
     def solve(self, a_values: np.ndarray, q: np.ndarray, lower: np.ndarray,
-              upper: np.ndarray, x0: np.ndarray | None, y0: np.ndarray | None) -> QpResult:
+              upper: np.ndarray, x0: np.ndarray | None, y0: np.ndarray | None,
+              startup: bool = False) -> QpResult:
         """Update the values and solve.
 
         The time-out is the CPU time of this thread for update + solve
-        (``time_limit_ms``; ``cold_time_limit_ms`` without a warm start): on a real-time
+        (``time_limit_ms``; ``cold_time_limit_ms`` without a warm start, or while
+        ``startup``: no solve has converged yet, so the warm start is an unconverged
+        iterate — the second cycle of a planned lift from rest took 350 ADMM iterations,
+        5.7–10.8 ms, after a first one that ended at max_iter): on a real-time
         core it equals the wall time, and on a shared machine a descheduled process is not
         mistaken for a solver that failed to converge in time. OSQP's own (wall-clock)
         ``time_limit`` is disabled; ``max_iter`` bounds a runaway solve. The wall time is
@@ -472,7 +478,8 @@ class OsqpSolver:
         elapsed = (time.perf_counter() - t0) * 1e3
         cpu = (time.thread_time() - c0) * 1e3
         status = str(res.info.status)
-        limit = self.config.cold_time_limit_ms if cold else self.config.time_limit_ms
+        limit = (self.config.cold_time_limit_ms if cold or startup
+                 else self.config.time_limit_ms)
         accepted = ("solved", "solved inaccurate", "maximum iterations reached") \
             if self.config.accept_inaccurate else ("solved",)
         if status in accepted and cpu > limit:
@@ -695,6 +702,7 @@ class TofMpc(Controller):
         self._start_short = np.zeros(4, dtype=bool)  # eq. M4 state
         self._x_prev: np.ndarray | None = None
         self._y_prev: np.ndarray | None = None
+        self._converged = False  # a solve has converged since reset (start-up over)
         self._failures = 0
 
     # ----------------------------------------------------------------- prediction
@@ -816,7 +824,7 @@ class TofMpc(Controller):
             x0, y0 = self._warm(u_ref, v0)
             if isinstance(self.solver, OsqpSolver):
                 result = self.solver.solve(a_dense.T.ravel()[self.a_index], q_vec, lower,
-                                           upper, x0, y0)
+                                           upper, x0, y0, startup=not self._converged)
             else:
                 result = self.solver.solve(a_dense, q_vec, lower, upper, x0, y0)
             info.update(status=result.status, iterations=result.iterations,
@@ -848,6 +856,7 @@ class TofMpc(Controller):
         self._u_prev = u
         self._x_prev = x_v
         self._y_prev = result.y
+        self._converged = self._converged or result.status == "solved"
         self._failures = 0
         # command: the plan's share of the nominal's step one control period ahead
         # (``_command_velocity``: exactly the nominal when the plan is the nominal plan),
