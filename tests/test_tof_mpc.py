@@ -228,9 +228,9 @@ def kinematic_loop(mpc: TofMpc, q0, nominal: Command, steps: int, payload=350.0,
 
 def test_startup_solves_have_the_cold_time_limit(models):
     """Until a solve has converged (OSQP status "solved"), every solve has the cold time
-    limit: its warm start is an unconverged iterate (the second cycle of a planned lift
-    from rest took 350 ADMM iterations, up to 10.8 ms, after a first one that ended at
-    max_iter, and a time-out there latched the stop of the nominal overreach_pickup).
+    limit: its warm start is an unconverged iterate (the nominal overreach_pickup's
+    second cycle takes 170 ADMM iterations, 350 with ``planned_lift_mass_error`` = 0.3,
+    up to 10.8 ms against the 10 ms limit, after a first one that ends at max_iter).
     Once one has converged, the next is held to ``time_limit_ms``."""
     nominal = Command(np.zeros(3), np.array([0.0, 0.0, 0.0, 0.2]))
     q = np.array([0.785, 0.26, -0.44, 0.3])

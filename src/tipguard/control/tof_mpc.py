@@ -450,8 +450,9 @@ class OsqpSolver:
         The time-out is the CPU time of this thread for update + solve
         (``time_limit_ms``; ``cold_time_limit_ms`` without a warm start, or while
         ``startup``: no solve has converged yet, so the warm start is an unconverged
-        iterate — the second cycle of a planned lift from rest took 350 ADMM iterations,
-        5.7–10.8 ms, after a first one that ended at max_iter): on a real-time
+        iterate — the nominal overreach_pickup's second cycle, a planned lift from rest,
+        takes 170 ADMM iterations, 350 with ``planned_lift_mass_error`` = 0.3 (5.7–10.8
+        ms), after a first one that ends at max_iter): on a real-time
         core it equals the wall time, and on a shared machine a descheduled process is not
         mistaken for a solver that failed to converge in time. OSQP's own (wall-clock)
         ``time_limit`` is disabled; ``max_iter`` bounds a runaway solve. The wall time is
