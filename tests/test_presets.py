@@ -22,12 +22,68 @@ def test_one_preset_per_controller_and_all_load():
     assert set(shipped) <= set(available_presets())
     for name in shipped:
         controller, cfg = load_preset(name)
-        assert controller == name
-        _, cls = controller_classes(name)
+        assert controller == (name if name in CONTROLLERS else "tof_mpc"), name
+        _, cls = controller_classes(controller)
         assert isinstance(cfg, cls)
         assert dataclasses.is_dataclass(cfg)
         with pytest.raises(dataclasses.FrozenInstanceError):
             cfg.tof_min = (0.0,) * 4  # type: ignore[misc]
+
+
+def test_the_robust_preset_is_tof_mpc_planning_the_lift_30_percent_heavier():
+    """tof_mpc_robust.toml names its base and one key; it loads as tof_mpc with exactly
+    that field changed, from the repo folder as from any other."""
+    _, base = load_preset("tof_mpc")
+    name, robust = load_preset("tof_mpc_robust")
+    assert name == "tof_mpc"
+    changed = {f.name for f in dataclasses.fields(base)
+               if getattr(base, f.name) != getattr(robust, f.name)}
+    assert changed == {"planned_lift_mass_error"}
+    assert base.planned_lift_mass_error == 0.0 and robust.planned_lift_mass_error == 0.3
+
+
+def test_a_base_is_read_first_and_the_preset_keys_replace_its_own(tmp_path):
+    from tipguard.control.presets import preset_mapping, preset_text
+
+    (tmp_path / "mid.toml").write_text('base = "tof_mpc"\nhorizon_nodes = 12\n'
+                                      'tof_min = [900.0, 900.0, 900.0, 900.0]\n')
+    leaf = tmp_path / "leaf.toml"
+    leaf.write_text('base = "mid.toml"\ncontroller = "tof_mpc"\nhorizon_nodes = 14\n')
+    name, cfg = load_preset(leaf)
+    _, ref = load_preset("tof_mpc")
+    assert name == "tof_mpc" and cfg.horizon_nodes == 14 and cfg.tof_min == (900.0,) * 4
+    assert cfg.tof_opt == ref.tof_opt and cfg.rho_deep == ref.rho_deep
+    path, data = preset_mapping(leaf)
+    assert path == leaf and "base" not in data and data["horizon_nodes"] == 14
+    # the self-contained text (a campaign snapshot) loads to the same config elsewhere
+    flat = tmp_path / "elsewhere" / "leaf.toml"
+    flat.parent.mkdir()
+    flat.write_text(preset_text(leaf))
+    assert not any(line.startswith("base") for line in flat.read_text().splitlines())
+    assert load_preset(flat) == (name, cfg)
+    # a tuned copy (tipguard tune) stands alone too
+    from tipguard.engine import write_preset_with_overrides
+
+    tuned = write_preset_with_overrides(leaf, {"horizon_nodes": 16}, tmp_path / "tune")
+    assert load_preset(tuned) == (name, dataclasses.replace(cfg, horizon_nodes=16))
+    # a preset without a base is carried as written (its comments too)
+    assert preset_text("tof_mpc") == find_preset("tof_mpc").read_text()
+
+
+@pytest.mark.parametrize(("text", "fragment"), [
+    ('base = "no_such_preset"', "no such preset"),
+    ("base = 3", "a preset name"),
+    ('base = "loop.toml"', "circular base"),
+    ('base = "tof_mpc"\ncontroller = "fa_scaling"', "the controller of its base"),
+    ('base = "tof_mpc"\nhorizon_secs = 1.0', "unknown key"),
+    ('base = "tof_mpc"\nhorizon_nodes = 0', "horizon_nodes"),
+])
+def test_a_bad_base_names_the_file_and_the_field(tmp_path, text, fragment):
+    p = tmp_path / "loop.toml"
+    p.write_text(text + "\n")
+    with pytest.raises(ConfigError) as exc:
+        load_preset(p)
+    assert str(p) in str(exc.value) and fragment in str(exc.value), str(exc.value)
 
 
 def test_preset_keys_are_exactly_the_config_fields():

@@ -532,12 +532,13 @@ def held_before(log: Mapping[str, Any], t_lift: float | None,
 
 
 def preset_snapshot(controllers: Sequence[str]) -> dict[str, str]:
-    """The TOML text of each controller preset now (jobs carry it, so a preset edited
-    while a campaign runs cannot mix two versions into one figure)."""
-    from tipguard.control.presets import find_preset
+    """The TOML text of each controller preset now, its ``base`` resolved (jobs carry it,
+    so a preset edited while a campaign runs cannot mix two versions into one figure,
+    and a worker needs no other file)."""
+    from tipguard.control.presets import preset_text
 
     names = {REFERENCE, *controllers}
-    return {c: find_preset(c).read_text(encoding="utf-8") for c in names}
+    return {c: preset_text(c) for c in names}
 
 
 def preset_digests(snapshot: Mapping[str, str]) -> dict[str, str]:

@@ -66,24 +66,19 @@ def write_preset_with_overrides(
     Raises:
         ConfigError: unknown field or bad value (the preset loader's checks).
     """
-    import tomllib
+    from tipguard.control.presets import load_preset, preset_mapping
 
-    from tipguard.control.presets import find_preset, load_preset
-
-    src = find_preset(controller)
-    with src.open("rb") as fh:
-        data = tomllib.load(fh)
-    name, config = load_preset(src)
-    data["controller"] = name
+    src, data = preset_mapping(controller)  # a base chain resolved: the copy stands alone
+    _, config = load_preset(src)
     effective = {f.name: list(v) if isinstance(v := getattr(config, f.name), tuple) else v
                  for f in dataclasses.fields(config)}
     data.update(broadcast_overrides(effective, overrides))
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    suffix = "-".join(f"{k}={_toml_value(v)}" for k, v in overrides.items()) or "copy"
+    suffix = "-".join(f"{k}={toml_value(v)}" for k, v in overrides.items()) or "copy"
     safe = "".join(c if c.isalnum() or c in "._=-" else "_" for c in suffix)
     dst = folder / f"{src.stem}-{safe}.toml"
-    dst.write_text("".join(f"{k} = {_toml_value(v)}\n" for k, v in data.items()),
+    dst.write_text("".join(f"{k} = {toml_value(v)}\n" for k, v in data.items()),
                    encoding="utf-8")
     try:
         load_preset(dst)
@@ -114,7 +109,8 @@ def broadcast_overrides(preset: Mapping[str, Any], overrides: Mapping[str, Any]
     return out
 
 
-def _toml_value(v: Any) -> str:
+def toml_value(v: Any) -> str:
+    """A TOML literal of a preset value (bool, int, float, string, list)."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
@@ -126,7 +122,7 @@ def _toml_value(v: Any) -> str:
     if isinstance(v, str):
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     raise ValidationError("preset override", v, "a number, bool, string or list")
 
 

@@ -2,8 +2,11 @@
 
 A preset is a flat TOML table whose keys are exactly the fields of the controller's
 config dataclass, plus an optional ``controller = "<name>"`` selector (default: the
-file's stem). An unknown key, a wrong type or a value out of range raises
-``ConfigError(path, field, value, allowed)`` before anything runs.
+file's stem) and an optional ``base = "<preset name or path>"``: the preset is then its
+base with the keys it sets replaced (a path is relative to the preset's own folder; bases
+may chain, not circularly; a ``controller`` it names must be its base's). An unknown key, a
+wrong type or a value out of range raises ``ConfigError(path, field, value, allowed)``
+before anything runs.
 
 Lookup order (ARCHITECTURE.md): a given existing path first, then the repo-root
 ``controllers/`` next to the source tree, then the packaged copy
@@ -112,15 +115,68 @@ def config_from_mapping(config_class: type, data: dict[str, Any], path: Any = "<
         raise ConfigError(path, exc.field, exc.value, exc.allowed) from exc
 
 
-def load_preset(name_or_path: str | Path) -> tuple[str, Any]:
-    """Read a preset: (controller name, validated config)."""
-    path = find_preset(name_or_path)
+def _read_toml(path: Path) -> dict[str, Any]:
     try:
         with path.open("rb") as fh:
-            data = tomllib.load(fh)
+            return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(path, "<toml>", str(exc), "valid TOML") from exc
-    name = data.pop("controller", path.stem)
+
+
+def preset_mapping(name_or_path: str | Path) -> tuple[Path, dict[str, Any]]:
+    """(file, keys) of a preset with its ``base`` chain resolved: the base's keys, those
+    of the preset over them, and ``controller`` always set. Values are not validated
+    (``load_preset`` does)."""
+    return _mapping(find_preset(name_or_path), ())
+
+
+def _mapping(path: Path, seen: tuple[Path, ...]) -> tuple[Path, dict[str, Any]]:
+    data = _read_toml(path)
+    base = data.pop("base", None)
+    if base is None:
+        data.setdefault("controller", path.stem)
+        return path, data
+    allowed = f"a preset name ({', '.join(available_presets())}) or a path to a .toml file"
+    if not isinstance(base, str) or not base:
+        raise ConfigError(path, "base", base, allowed)
+    local = path.parent / base
+    try:
+        base_path = find_preset(local if local.suffix == ".toml" and local.is_file() else base)
+    except ConfigError as exc:
+        raise ConfigError(path, "base", base, allowed, "no such preset") from exc
+    chain = (*seen, path.resolve())
+    if base_path.resolve() in chain:
+        raise ConfigError(path, "base", base,
+                          "a preset that does not lead back to this one through its bases",
+                          "circular base")
+    _, merged = _mapping(base_path, chain)
+    own = data.get("controller", merged["controller"])
+    if own != merged["controller"]:
+        raise ConfigError(path, "controller", own,
+                          f"{merged['controller']!r}, the controller of its base {base!r}")
+    merged.update(data)
+    return path, merged
+
+
+def preset_text(name_or_path: str | Path) -> str:
+    """The TOML text a preset stands for, self-contained: the file as it is, or, for a
+    preset with a ``base``, its resolved keys (``preset_mapping``) — what a campaign
+    snapshot carries to a worker that may not have the base."""
+    path = find_preset(name_or_path)
+    text = path.read_text(encoding="utf-8")
+    if "base" not in _read_toml(path):
+        return text
+    from tipguard.engine import toml_value
+
+    _, data = preset_mapping(path)
+    head = f"# {path.name} with its base resolved\n"
+    return head + "".join(f"{k} = {toml_value(v)}\n" for k, v in data.items())
+
+
+def load_preset(name_or_path: str | Path) -> tuple[str, Any]:
+    """Read a preset (its ``base`` chain resolved): (controller name, validated config)."""
+    path, data = preset_mapping(name_or_path)
+    name = data.pop("controller")
     if name not in CONTROLLERS:
         raise ConfigError(path, "controller", name, f"one of {sorted(CONTROLLERS)}")
     _, config_class = controller_classes(name)
