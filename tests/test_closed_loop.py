@@ -56,3 +56,25 @@ def test_load_feedback_prevents_the_lift_off_of_a_kerb_warp(tmp_path) -> None:
     guarded = runs["tof_mpc"]
     assert not guarded["lifted"] and not guarded["tipped"], guarded
     assert guarded["min_load_n"] > 300.0, guarded
+
+
+@pytest.mark.slow
+def test_the_robust_preset_holds_a_log_heavier_than_announced():
+    """Campaign variant 255 (seed 0: overreach_pickup × 1.4, a 1000 kg log announced as
+    771 kg, gripped with the machine at rest): tof_mpc plans the reach for the announced
+    log, and when the heavier one is on the tool a rear wheel lifts — the release's one
+    lift-off since session 6. tof_mpc_robust plans the lift for 1.3 × the announced mass
+    and keeps a reserve (518 N in session 7's sweep) — both read from the plant's contact
+    forces."""
+    from tipguard.campaign import CampaignConfig, campaign_jobs, preset_snapshot, run_variant
+
+    cfg = CampaignConfig(variants=1, first_variant=255,
+                         controllers=("tof_mpc", "tof_mpc_robust"))
+    jobs = campaign_jobs(cfg, preset_snapshot(cfg.controllers))
+    assert jobs[0].scenario.name == "overreach_pickup"
+    runs = {j.label: run_variant(j) for j in jobs}
+    assert runs["passthrough"]["lifted"]
+    assert runs["tof_mpc"]["lifted"], runs["tof_mpc"]
+    robust = runs["tof_mpc_robust"]
+    assert not robust["lifted"] and not robust["tipped"], robust
+    assert robust["min_load_n"] > 300.0, robust

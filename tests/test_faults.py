@@ -142,7 +142,7 @@ def test_solver_time_out_stops(models):
     d, t = drive(sup, 1)  # the cold first solve has its own (large) limit
     assert d.level != "fault"
     d1 = sup.step(make_observation(t, twist=d.command.twist, arm_q=Q), MOVING)
-    assert d1.level == "fault" and "time limit" in d1.fault
+    assert d1.level == "fault" and "time-out: CPU time" in d1.fault, d1.fault
     assert np.all(d1.command.arm_qd == 0.0)
 
 

@@ -5,6 +5,8 @@ counts against a tight reference solve."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -246,7 +248,34 @@ def test_startup_solves_have_the_cold_time_limit(models):
     first = settled.compute(cycle_at(q, nominal, Command.stop(4)))
     assert first.info["status"] == "solved", first.info
     second = settled.compute(cycle_at(q, nominal, first.command))
-    assert second.info["status"] == "run time limit reached", second.info
+    assert second.info["status"].startswith("time-out: CPU time"), second.info
+
+
+def test_a_solve_at_its_deadline_stops_with_an_accepted_iterate(models):
+    """``deadline_fraction``: OSQP's own clock stops a solve at that share of the
+    time-out, and its iterate is used (it passes the constraint check). The same solve
+    without a deadline runs past the time-out: "time-out", the fallback. Driving and
+    slewing with the margins far above the loads, at an accuracy of 1e-12, this solve
+    takes ≈ 290 ADMM iterations, ≈ 4 ms; the time-out is 2 ms."""
+    nominal = Command(np.array([0.5, 0.0, 0.3]), np.array([0.0, -0.1, 0.2, 0.3]))
+    q = np.array([0.0, 0.26, -0.44, 0.6])
+    outs = {}
+    for fraction in (0.5, 0.0):
+        mpc = make_mpc(models, tof_min=(4000.0,) * 4, tof_opt=(5000.0,) * 4,
+                       deadline_fraction=fraction)
+        first = mpc.compute(cycle_at(q, nominal, Command.stop(4)))
+        assert first.info["status"] == "solved", first.info
+        mpc.solver.prob.update_settings(eps_abs=1e-12, eps_rel=1e-12, max_iter=20000,
+                                        polishing=False)
+        mpc.solver.config = dataclasses.replace(mpc.solver.config, time_limit_ms=2.0)
+        outs[fraction] = mpc.compute(cycle_at(q, nominal, first.command))
+    held = outs[0.5]
+    assert held.fault is None and held.info["status"] == "run time limit reached", held.info
+    assert 0 < held.info["iterations"] < 290 and "fallback" not in held.info
+    assert np.all(np.isfinite(held.command.arm_qd))
+    late = outs[0.0]
+    assert late.info["status"].startswith("time-out: CPU time"), late.info
+    assert "fallback" in late.info
 
 
 def test_direction_selective(models):

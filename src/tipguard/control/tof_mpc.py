@@ -165,8 +165,8 @@ completed 15 % instead of 80 %). Measured on the campaign's diagonal variant 182
 wheel keeps 277 N instead of lifting.
 
 A QP that is not solved (infeasible, solver error, CPU time over ``time_limit_ms``) is a
-fault; an iteration-limit or "inaccurate" iterate is used only if it passes the
-hard-constraint check (``accept_inaccurate``, ``constraint_tol``).
+fault; an iteration-limit, deadline (``deadline_fraction``) or "inaccurate" iterate is used
+only if it passes the hard-constraint check (``accept_inaccurate``, ``constraint_tol``).
 """
 
 from __future__ import annotations
@@ -250,6 +250,12 @@ class TofMpcConfig(ControllerConfig):
         cold_time_limit_ms: time-out of a cold solve (first cycle, no warm start) and of
             every solve until one has converged (start-up: the warm start is an
             unconverged iterate) [ms].
+        deadline_fraction: OSQP's own (wall-clock) time limit, as this fraction of the
+            time-out left after the update [-], 0..1; 0 = none. A solve still running
+            there stops with its iterate (status "run time limit reached"), which is used
+            like a "maximum iterations reached" one: only with ``accept_inaccurate`` and
+            if it passes the constraint check. A solve whose CPU time still exceeds the
+            time-out is one (a fault, ``QpResult.status`` "time-out: ...").
         max_iter: solver iteration limit; reaching it is a fault.
         eps_abs, eps_rel: OSQP tolerances.
         accept_inaccurate: accept OSQP's "solved inaccurate" and "maximum iterations
@@ -327,6 +333,7 @@ class TofMpcConfig(ControllerConfig):
     solver: str = "osqp"
     time_limit_ms: float = 10.0
     cold_time_limit_ms: float = 50.0
+    deadline_fraction: float = 0.0
     max_iter: int = 1000
     eps_abs: float = 1e-3
     eps_rel: float = 1e-2
@@ -378,6 +385,7 @@ class TofMpcConfig(ControllerConfig):
         check_range("time_limit_ms", self.time_limit_ms, 0.0, 1e4, lo_open=True, unit="ms")
         check_range("cold_time_limit_ms", self.cold_time_limit_ms, 0.0, 1e5, lo_open=True,
                     unit="ms")
+        check_range("deadline_fraction", self.deadline_fraction, 0.0, 1.0)
         check_range("eps_abs", self.eps_abs, 0.0, 1.0, lo_open=True)
         check_range("eps_rel", self.eps_rel, 0.0, 1.0)
         check_range("constraint_tol", self.constraint_tol, 0.0, 100.0, lo_open=True)
@@ -454,9 +462,15 @@ class OsqpSolver:
         takes 170 ADMM iterations, 350 with ``planned_lift_mass_error`` = 0.3 (5.7–10.8
         ms), after a first one that ends at max_iter): on a real-time
         core it equals the wall time, and on a shared machine a descheduled process is not
-        mistaken for a solver that failed to converge in time. OSQP's own (wall-clock)
-        ``time_limit`` is disabled; ``max_iter`` bounds a runaway solve. The wall time is
-        reported in ``solve_time_ms``.
+        mistaken for a solver that failed to converge in time. A solution past it has the
+        status "time-out: CPU time … ms > … ms" (not ok). OSQP's own (wall-clock)
+        ``time_limit`` is ``deadline_fraction`` × the time-out left after the update:
+        there OSQP stops with its iterate ("run time limit reached"), accepted as an
+        inaccurate one (``accept_inaccurate``; the caller's constraint check decides).
+        Wall time ≥ CPU time, so the solve ends before the time-out unless the update or
+        OSQP's own check (every ``check_termination`` iterations) overruns it. Without a
+        deadline (0) ``max_iter`` bounds a runaway solve. The wall time is reported in
+        ``solve_time_ms``.
 
         Settings (``__init__``): termination on the primal and dual residuals only
         (``check_dualgap = False``): OSQP ≥ 1.0 also requires the duality gap within
@@ -469,22 +483,27 @@ class OsqpSolver:
         """
         t0 = time.perf_counter()
         c0 = time.thread_time()
-        self.prob.update(q=q, l=lower, u=upper, Ax=a_values)
         cold = y0 is None
+        limit = (self.config.cold_time_limit_ms if cold or startup
+                 else self.config.time_limit_ms)
+        self.prob.update(q=q, l=lower, u=upper, Ax=a_values)
         if cold and x0 is not None:
             # a warm solve keeps OSQP's own last iterate (x, y consistent); a cold one
             # starts from the nominal plan
             self.prob.warm_start(x=x0)
+        if self.config.deadline_fraction > 0.0 and self.config.accept_inaccurate:
+            left = limit - (time.thread_time() - c0) * 1e3
+            self.prob.update_settings(
+                time_limit=max(self.config.deadline_fraction * left, 1e-3) * 1e-3)
         res = self.prob.solve(raise_error=False)
         elapsed = (time.perf_counter() - t0) * 1e3
         cpu = (time.thread_time() - c0) * 1e3
         status = str(res.info.status)
-        limit = (self.config.cold_time_limit_ms if cold or startup
-                 else self.config.time_limit_ms)
-        accepted = ("solved", "solved inaccurate", "maximum iterations reached") \
-            if self.config.accept_inaccurate else ("solved",)
+        accepted = (("solved", "solved inaccurate", "maximum iterations reached",
+                     "run time limit reached") if self.config.accept_inaccurate
+                    else ("solved",))
         if status in accepted and cpu > limit:
-            status = "run time limit reached"
+            status = f"time-out: CPU time {cpu:.3g} ms > {limit:.3g} ms"
         ok = status in accepted
         return QpResult(ok, status, np.array(res.x) if ok else None,
                         np.array(res.y) if ok else None, int(res.info.iter), elapsed)
@@ -522,7 +541,8 @@ class QpsolversSolver:
         if x is None:
             return QpResult(False, f"{self.name}: no solution", None, None, 0, dt)
         if cpu > self.config.cold_time_limit_ms:
-            return QpResult(False, "run time limit reached", None, None, 0, dt)
+            return QpResult(False, f"time-out: CPU time {cpu:.3g} ms > "
+                            f"{self.config.cold_time_limit_ms:.3g} ms", None, None, 0, dt)
         return QpResult(True, "solved", np.asarray(x), None, 0, dt)
 
 
