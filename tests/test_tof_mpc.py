@@ -278,6 +278,35 @@ def test_a_solve_at_its_deadline_stops_with_an_accepted_iterate(models):
     assert "fallback" in late.info
 
 
+def test_a_solve_cut_short_by_the_wall_clock_resumes_for_the_cpu_time_left(models,
+                                                                          monkeypatch):
+    """OSQP's deadline is wall-clock; the budget is CPU time. With this thread getting a
+    quarter of the wall time (a clock that reads ¼ of the CPU time), the solve is
+    resumed from OSQP's own iterate until its CPU deadline: ≥ 2× the iterations of the
+    same solve on the real clock, and still no time-out and no fallback."""
+    import time
+
+    nominal = Command(np.array([0.5, 0.0, 0.3]), np.array([0.0, -0.1, 0.2, 0.3]))
+    q = np.array([0.0, 0.26, -0.44, 0.6])
+    real = time.thread_time
+    outs = {}
+    for scale in (1.0, 0.25):
+        mpc = make_mpc(models, tof_min=(4000.0,) * 4, tof_opt=(5000.0,) * 4,
+                       deadline_fraction=0.5)
+        first = mpc.compute(cycle_at(q, nominal, Command.stop(4)))
+        mpc.solver.prob.update_settings(eps_abs=1e-12, eps_rel=1e-12, max_iter=20000,
+                                        polishing=False)
+        mpc.solver.config = dataclasses.replace(mpc.solver.config, time_limit_ms=2.0)
+        monkeypatch.setattr(time, "thread_time", lambda s=scale: s * real())
+        outs[scale] = mpc.compute(cycle_at(q, nominal, first.command))
+        monkeypatch.setattr(time, "thread_time", real)
+    plain, slow = outs[1.0], outs[0.25]
+    assert plain.info["status"] == "run time limit reached", plain.info
+    assert slow.fault is None and "fallback" not in slow.info, slow.info
+    assert slow.info["status"] in ("run time limit reached", "solved"), slow.info
+    assert slow.info["iterations"] >= 2 * plain.info["iterations"], (slow.info, plain.info)
+
+
 def test_direction_selective(models):
     """Near the margin (RR ≈ 1430 N, TOF_min = 1000 N): retracting the telescope (raises RR)
     passes unchanged; extending (lowers RR) is stopped before RR crosses TOF_min and

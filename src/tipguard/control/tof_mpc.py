@@ -196,6 +196,8 @@ INF = 1e30  # OSQP infinity
 
 #: eq. M4: a wheel short of the start floor is released only this far above it [N]
 START_HYSTERESIS_N = 200.0
+#: the shortest CPU-time slice a solve cut at its deadline is resumed for [ms]
+MIN_SLICE_MS = 0.2
 #: the fallback's "no worse than now": a stand-in node may be this much below node 1 [N]
 FALLBACK_TOL_N = 1.0
 
@@ -464,10 +466,15 @@ class OsqpSolver:
         core it equals the wall time, and on a shared machine a descheduled process is not
         mistaken for a solver that failed to converge in time. A solution past it has the
         status "time-out: CPU time … ms > … ms" (not ok). OSQP's own (wall-clock)
-        ``time_limit`` is ``deadline_fraction`` × the time-out left after the update:
-        there OSQP stops with its iterate ("run time limit reached"), accepted as an
-        inaccurate one (``accept_inaccurate``; the caller's constraint check decides).
-        Wall time ≥ CPU time, so the solve ends before the time-out unless the update or
+        ``time_limit`` is set to reach the CPU deadline: ``deadline_fraction`` × the
+        time-out left after the update. There OSQP stops with its iterate ("run time
+        limit reached"), accepted as an inaccurate one (``accept_inaccurate``; the
+        caller's constraint check decides). OSQP's clock is the wall clock, so a solve
+        cut short while this thread was descheduled (wall > CPU time) is resumed from its
+        own iterate for the CPU time left, in slices down to ``MIN_SLICE_MS`` (a single
+        wall-clock deadline had cut the approach solves of a campaign variant, 178 with
+        the estimator, short enough for three constraint-check failures in a row).
+        The solve ends before the time-out unless the update, a refactorisation or
         OSQP's own check (every ``check_termination`` iterations) overruns it. Without a
         deadline (0) ``max_iter`` bounds a runaway solve. The wall time is reported in
         ``solve_time_ms``.
@@ -491,11 +498,21 @@ class OsqpSolver:
             # a warm solve keeps OSQP's own last iterate (x, y consistent); a cold one
             # starts from the nominal plan
             self.prob.warm_start(x=x0)
-        if self.config.deadline_fraction > 0.0 and self.config.accept_inaccurate:
-            left = limit - (time.thread_time() - c0) * 1e3
-            self.prob.update_settings(
-                time_limit=max(self.config.deadline_fraction * left, 1e-3) * 1e-3)
-        res = self.prob.solve(raise_error=False)
+        fraction = self.config.deadline_fraction if self.config.accept_inaccurate else 0.0
+        spent = (time.thread_time() - c0) * 1e3
+        deadline = spent + fraction * (limit - spent)  # CPU time since c0 [ms]
+        iterations = 0
+        while True:
+            if fraction > 0.0:
+                self.prob.update_settings(time_limit=max(deadline - spent, 1e-3) * 1e-3)
+            res = self.prob.solve(raise_error=False)
+            iterations += int(res.info.iter)
+            spent = (time.thread_time() - c0) * 1e3
+            # OSQP's clock is the wall clock: a slice cut short while this thread was
+            # descheduled resumes (warm, from OSQP's own iterate) until the CPU deadline
+            if (fraction <= 0.0 or str(res.info.status) != "run time limit reached"
+                    or deadline - spent < MIN_SLICE_MS):
+                break
         elapsed = (time.perf_counter() - t0) * 1e3
         cpu = (time.thread_time() - c0) * 1e3
         status = str(res.info.status)
@@ -506,7 +523,7 @@ class OsqpSolver:
             status = f"time-out: CPU time {cpu:.3g} ms > {limit:.3g} ms"
         ok = status in accepted
         return QpResult(ok, status, np.array(res.x) if ok else None,
-                        np.array(res.y) if ok else None, int(res.info.iter), elapsed)
+                        np.array(res.y) if ok else None, iterations, elapsed)
 
 
 class QpsolversSolver:
