@@ -251,29 +251,43 @@ def test_startup_solves_have_the_cold_time_limit(models):
     assert second.info["status"].startswith("time-out: CPU time"), second.info
 
 
+def slow_second_solve(models, deadline_fraction: float, monkeypatch=None,
+                      clock_scale: float = 1.0):
+    """The second cycle of a drive-and-slew plan with the margins far above the loads,
+    after a converged first, at an accuracy of 1e-12 (≈ 290 ADMM iterations, ≈ 4 ms)
+    against a 2 ms time-out; with ``clock_scale`` < 1 the thread's CPU clock reads that
+    share of itself (a thread descheduled for the rest of the wall time)."""
+    import time
+
+    nominal = Command(np.array([0.5, 0.0, 0.3]), np.array([0.0, -0.1, 0.2, 0.3]))
+    q = np.array([0.0, 0.26, -0.44, 0.6])
+    mpc = make_mpc(models, tof_min=(4000.0,) * 4, tof_opt=(5000.0,) * 4,
+                   deadline_fraction=deadline_fraction)
+    first = mpc.compute(cycle_at(q, nominal, Command.stop(4)))
+    assert first.info["status"] == "solved", first.info
+    mpc.solver.prob.update_settings(eps_abs=1e-12, eps_rel=1e-12, max_iter=20000,
+                                    polishing=False)
+    mpc.solver.config = dataclasses.replace(mpc.solver.config, time_limit_ms=2.0)
+    if clock_scale == 1.0:
+        return mpc.compute(cycle_at(q, nominal, first.command))
+    real = time.thread_time
+    monkeypatch.setattr(time, "thread_time", lambda: clock_scale * real())
+    try:
+        return mpc.compute(cycle_at(q, nominal, first.command))
+    finally:
+        monkeypatch.setattr(time, "thread_time", real)
+
+
 def test_a_solve_at_its_deadline_stops_with_an_accepted_iterate(models):
     """``deadline_fraction``: OSQP's own clock stops a solve at that share of the
     time-out, and its iterate is used (it passes the constraint check). The same solve
-    without a deadline runs past the time-out: "time-out", the fallback. Driving and
-    slewing with the margins far above the loads, at an accuracy of 1e-12, this solve
-    takes ≈ 290 ADMM iterations, ≈ 4 ms; the time-out is 2 ms."""
-    nominal = Command(np.array([0.5, 0.0, 0.3]), np.array([0.0, -0.1, 0.2, 0.3]))
-    q = np.array([0.0, 0.26, -0.44, 0.6])
-    outs = {}
-    for fraction in (0.5, 0.0):
-        mpc = make_mpc(models, tof_min=(4000.0,) * 4, tof_opt=(5000.0,) * 4,
-                       deadline_fraction=fraction)
-        first = mpc.compute(cycle_at(q, nominal, Command.stop(4)))
-        assert first.info["status"] == "solved", first.info
-        mpc.solver.prob.update_settings(eps_abs=1e-12, eps_rel=1e-12, max_iter=20000,
-                                        polishing=False)
-        mpc.solver.config = dataclasses.replace(mpc.solver.config, time_limit_ms=2.0)
-        outs[fraction] = mpc.compute(cycle_at(q, nominal, first.command))
-    held = outs[0.5]
+    without a deadline runs past the time-out: "time-out", the fallback
+    (``slow_second_solve``: ≈ 290 iterations, ≈ 4 ms, against 2 ms)."""
+    held = slow_second_solve(models, 0.5)
     assert held.fault is None and held.info["status"] == "run time limit reached", held.info
     assert 0 < held.info["iterations"] < 290 and "fallback" not in held.info
     assert np.all(np.isfinite(held.command.arm_qd))
-    late = outs[0.0]
+    late = slow_second_solve(models, 0.0)
     assert late.info["status"].startswith("time-out: CPU time"), late.info
     assert "fallback" in late.info
 
@@ -284,23 +298,8 @@ def test_a_solve_cut_short_by_the_wall_clock_resumes_for_the_cpu_time_left(model
     quarter of the wall time (a clock that reads ¼ of the CPU time), the solve is
     resumed from OSQP's own iterate until its CPU deadline: ≥ 2× the iterations of the
     same solve on the real clock, and still no time-out and no fallback."""
-    import time
-
-    nominal = Command(np.array([0.5, 0.0, 0.3]), np.array([0.0, -0.1, 0.2, 0.3]))
-    q = np.array([0.0, 0.26, -0.44, 0.6])
-    real = time.thread_time
-    outs = {}
-    for scale in (1.0, 0.25):
-        mpc = make_mpc(models, tof_min=(4000.0,) * 4, tof_opt=(5000.0,) * 4,
-                       deadline_fraction=0.5)
-        first = mpc.compute(cycle_at(q, nominal, Command.stop(4)))
-        mpc.solver.prob.update_settings(eps_abs=1e-12, eps_rel=1e-12, max_iter=20000,
-                                        polishing=False)
-        mpc.solver.config = dataclasses.replace(mpc.solver.config, time_limit_ms=2.0)
-        monkeypatch.setattr(time, "thread_time", lambda s=scale: s * real())
-        outs[scale] = mpc.compute(cycle_at(q, nominal, first.command))
-        monkeypatch.setattr(time, "thread_time", real)
-    plain, slow = outs[1.0], outs[0.25]
+    plain = slow_second_solve(models, 0.5)
+    slow = slow_second_solve(models, 0.5, monkeypatch, clock_scale=0.25)
     assert plain.info["status"] == "run time limit reached", plain.info
     assert slow.fault is None and "fallback" not in slow.info, slow.info
     assert not slow.info["status"].startswith("time-out"), slow.info  # an accepted status

@@ -115,10 +115,10 @@ def config_from_mapping(config_class: type, data: dict[str, Any], path: Any = "<
         raise ConfigError(path, exc.field, exc.value, exc.allowed) from exc
 
 
-def _read_toml(path: Path) -> dict[str, Any]:
+def _read_toml(path: Path, text: str | None = None) -> dict[str, Any]:
+    """The TOML table of ``path`` (or of its ``text``, already read)."""
     try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
+        return tomllib.loads(path.read_text(encoding="utf-8") if text is None else text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(path, "<toml>", str(exc), "valid TOML") from exc
 
@@ -136,14 +136,16 @@ def _mapping(path: Path, seen: tuple[Path, ...]) -> tuple[Path, dict[str, Any]]:
     if base is None:
         data.setdefault("controller", path.stem)
         return path, data
-    allowed = f"a preset name ({', '.join(available_presets())}) or a path to a .toml file"
+    def allowed() -> str:  # the folders are listed only for an error
+        return f"a preset name ({', '.join(available_presets())}) or a path to a .toml file"
+
     if not isinstance(base, str) or not base:
-        raise ConfigError(path, "base", base, allowed)
+        raise ConfigError(path, "base", base, allowed())
     local = path.parent / base
     try:
         base_path = find_preset(local if local.suffix == ".toml" and local.is_file() else base)
     except ConfigError as exc:
-        raise ConfigError(path, "base", base, allowed, "no such preset") from exc
+        raise ConfigError(path, "base", base, allowed(), "no such preset") from exc
     chain = (*seen, path.resolve())
     if base_path.resolve() in chain:
         raise ConfigError(path, "base", base,
@@ -164,7 +166,7 @@ def preset_text(name_or_path: str | Path) -> str:
     snapshot carries to a worker that may not have the base."""
     path = find_preset(name_or_path)
     text = path.read_text(encoding="utf-8")
-    if "base" not in _read_toml(path):
+    if "base" not in _read_toml(path, text):
         return text
     from tipguard.engine import toml_value
 

@@ -432,6 +432,11 @@ class QpResult:
     solve_time_ms: float = 0.0
 
 
+def _time_out(cpu_ms: float, limit_ms: float) -> str:
+    """The status of a solve whose CPU time exceeds its time-out (not ok)."""
+    return f"time-out: CPU time {cpu_ms:.3g} ms > {limit_ms:.3g} ms"
+
+
 class OsqpSolver:
     """OSQP with a fixed sparsity pattern: P, A structure set once; values updated."""
 
@@ -514,13 +519,12 @@ class OsqpSolver:
                     or deadline - spent < MIN_SLICE_MS):
                 break
         elapsed = (time.perf_counter() - t0) * 1e3
-        cpu = (time.thread_time() - c0) * 1e3
         status = str(res.info.status)
         accepted = (("solved", "solved inaccurate", "maximum iterations reached",
                      "run time limit reached") if self.config.accept_inaccurate
                     else ("solved",))
-        if status in accepted and cpu > limit:
-            status = f"time-out: CPU time {cpu:.3g} ms > {limit:.3g} ms"
+        if status in accepted and spent > limit:
+            status = _time_out(spent, limit)
         ok = status in accepted
         return QpResult(ok, status, np.array(res.x) if ok else None,
                         np.array(res.y) if ok else None, iterations, elapsed)
@@ -558,8 +562,8 @@ class QpsolversSolver:
         if x is None:
             return QpResult(False, f"{self.name}: no solution", None, None, 0, dt)
         if cpu > self.config.cold_time_limit_ms:
-            return QpResult(False, f"time-out: CPU time {cpu:.3g} ms > "
-                            f"{self.config.cold_time_limit_ms:.3g} ms", None, None, 0, dt)
+            return QpResult(False, _time_out(cpu, self.config.cold_time_limit_ms), None,
+                            None, 0, dt)
         return QpResult(True, "solved", np.asarray(x), None, 0, dt)
 
 
