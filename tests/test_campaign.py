@@ -168,6 +168,42 @@ def test_summary_counts_and_json_schema(tmp_path) -> None:
         assert set(values) >= {"lifted", "tipped", "failure_rate_ub95", "completion_mean"}
 
 
+def test_completion_before_the_first_lift_off_and_the_reference() -> None:
+    """The passthrough's mean completion before its first lift-off is the campaign's
+    reference completion; per scenario too. A record without the field counts with its
+    completion when it did not lift, and leaves the mean unknown when it did (a chunk
+    written before the field existed)."""
+    from tipguard.campaign import format_table
+
+    cfg = CampaignConfig(controllers=("tof_mpc",), variants=4)
+    recs = []
+    for v in range(4):
+        scenario = "a" if v < 2 else "b"
+        recs.append({**_rec(v, "passthrough", lifted=True, min_load=0.0, completion=1.0),
+                     "scenario": scenario, "completion_to_lift": 0.2 * (v + 1)})
+        recs.append({**_rec(v, "tof_mpc", completion=0.3 + 0.1 * v), "scenario": scenario})
+    s = summarise_campaign(recs, cfg)
+    assert s["reference_completion"] == pytest.approx(np.mean([0.2, 0.4, 0.6, 0.8]))
+    pt, mpc = s["results"]["passthrough"], s["results"]["tof_mpc"]
+    assert pt["completion_mean"] == 1.0
+    assert pt["per_scenario"]["a"]["completion_to_lift_mean"] == pytest.approx(0.3)
+    assert pt["per_scenario"]["b"]["completion_to_lift_mean"] == pytest.approx(0.7)
+    assert mpc["completion_to_lift_mean"] == pytest.approx(mpc["completion_mean"])
+    assert mpc["per_scenario"]["b"] == {"runs": 2, "lifted": 0, "tipped": 0,
+                                        "completion_mean": pytest.approx(0.55),
+                                        "completion_to_lift_mean": pytest.approx(0.55)}
+    table = format_table(s)
+    assert "to lift" in table and "completes 0.500 of the task before its first" in table
+    recs[0] = {k: x for k, x in recs[0].items() if k != "completion_to_lift"}
+    old = summarise_campaign(recs, cfg)
+    assert old["reference_completion"] is None
+    assert old["results"]["passthrough"]["per_scenario"]["a"]["completion_to_lift_mean"] \
+        is None
+    assert old["results"]["passthrough"]["per_scenario"]["b"]["completion_to_lift_mean"] \
+        == pytest.approx(0.7)
+    assert "before its first" not in format_table(old)
+
+
 # --------------------------------------------------------------------------- real runs
 def test_small_campaign_end_to_end(tmp_path) -> None:
     """Two quick variants in this process: every run has a record, passthrough lifts a
@@ -190,6 +226,11 @@ def test_small_campaign_end_to_end(tmp_path) -> None:
         assert r["margin_consumed"] == pytest.approx((tof_min - r["min_load_n"]) / tof_min)
     assert summary["results"]["tof_gradient"]["lifted"] == sum(
         r["lifted"] for r in runs if r["controller"] == "tof_gradient")
+    for r in runs:  # progress before the first lift-off: all of it when none lifted
+        if r["lifted"]:
+            assert r["completion_to_lift"] <= r["completion"] + 1e-12
+        else:
+            assert r["completion_to_lift"] == r["completion"]
 
 
 def test_command_help_documents_the_distribution(capsys) -> None:

@@ -292,12 +292,23 @@ def test_lift_off_and_report(tmp_path: Path, passthrough_preset) -> None:
     mask = lift_mask(r.log["loads"], 1.0, 2)
     assert first == pytest.approx(r.log["time"][np.argmax(mask.any(axis=1))])
     assert s["min_load_n"] < 1.0
+    # completion before the first lift-off: the progress counted up to the lift-off step
+    # only, against the same nominal; the machine kept driving and extending after it
+    k = int(np.argmax(mask.any(axis=1)))
+    task = r.meta["scenario"].task
+    expected, _ = completion(r.meta["nominal_full_twist"], r.meta["nominal_full_arm_qd"],
+                             r.log["measured_twist"][:k], r.log["arm_qd"][:k],
+                             float(r.meta["dt"]),
+                             (task.path_weight, task.heading_weight, task.arm_weight))
+    assert s["completion_to_lift"] == pytest.approx(expected, abs=1e-12)
+    assert 0.0 < s["completion_to_lift"] < s["completion"] - 0.05
     files = r.files
     for key in ("summary", "log_npz", "log_csv", "loads_png", "terms_png", "support_png",
                 "commands_png"):
         assert files[key].is_file() and files[key].stat().st_size > 0, key
     data = json.loads(files["summary"].read_text())
     assert data["lifted"] is True and data["scenario"] == "kerb_strike"
+    assert data["completion_to_lift"] == pytest.approx(s["completion_to_lift"])
     with np.load(files["log_npz"]) as npz:
         np.testing.assert_array_equal(npz["loads"], r.log["loads"])
         assert npz["level"].dtype.kind == "U"

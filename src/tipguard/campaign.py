@@ -28,7 +28,13 @@ Statistics per controller over the N variants:
 - margin consumed c = (TOF_min − min_t min_i N_i) / TOF_min [-] with N_i the ground-truth
   loads [N] and TOF_min the preset's nominal margin (c <= 0: the margin was never
   touched; c = 1: a wheel reached 0 N);
-- task completion (``tipguard.runner.completion``), mean over the variants;
+- task completion (``tipguard.runner.completion``), mean over the variants, and the
+  completion before the first lift-off; the passthrough's mean of the latter is the
+  ``reference_completion``: the share of the task the operator gets done unsupervised
+  before a wheel lifts, i.e. what a supervisor that only slows or stops the operator's
+  motions would keep if it stopped every one of them at that very instant (no margin,
+  no stopping distance). A supervisor may beat it (slowing a turn instead of stopping
+  it), but a completion goal above it asks for more than stopping in time;
 - the hazardous share: the fraction of variants whose ``passthrough`` run lifts a wheel
   (>= 0.9 or the campaign does not count, issue 6);
 - static variants: those whose passthrough run has a wheel lifted already at t = 0 (the
@@ -493,6 +499,7 @@ def run_variant(job: CampaignJob) -> dict[str, Any]:
         "min_load_n": float(s["min_load_n"]),
         "margin_consumed": margin_consumed(float(s["min_load_n"]), tof_min),
         "completion": float(s["completion"]),
+        "completion_to_lift": float(s["completion_to_lift"]),
         "first_fault": s.get("first_fault", ""),
         "error": error,
         "duration_s": float(s["duration_s"]),
@@ -644,6 +651,7 @@ def summarise_campaign(records: Sequence[Mapping[str, Any]], config: CampaignCon
         errors = sum(bool(r.get("error")) for r in rows)
         failures = sum(_failed(r) for r in rows)
         comp = np.array([r.get("completion", np.nan) for r in rows], dtype=float)
+        comp_lift = _completion_to_lift(rows)
         cons = np.array([r.get("margin_consumed", np.nan) for r in rows], dtype=float)
         mins = np.array([r.get("min_load_n", np.nan) for r in rows], dtype=float)
         haz_rows = [r for r in rows if int(r.get("variant", -1)) in hazardous]
@@ -652,13 +660,17 @@ def summarise_campaign(records: Sequence[Mapping[str, Any]], config: CampaignCon
         held = sum(bool(r.get("held_at_lift")) for r in rows)
         dyn_rows = [r for r in rows if int(r.get("variant", -1)) not in static]
         dyn_fail = sum(_failed(r) for r in dyn_rows)
-        per_scenario: dict[str, dict[str, int]] = {}
-        for r in rows:
-            key = str(r.get("scenario", "?"))
-            d = per_scenario.setdefault(key, {"runs": 0, "lifted": 0, "tipped": 0})
-            d["runs"] += 1
-            d["lifted"] += int(bool(r.get("lifted")))
-            d["tipped"] += int(bool(r.get("tipped")))
+        per_scenario: dict[str, dict[str, Any]] = {}
+        for key in sorted({str(r.get("scenario", "?")) for r in rows}):
+            sc_rows = [r for r in rows if str(r.get("scenario", "?")) == key]
+            sc_comp = np.array([r.get("completion", np.nan) for r in sc_rows], dtype=float)
+            per_scenario[key] = {
+                "runs": len(sc_rows),
+                "lifted": sum(bool(r.get("lifted")) for r in sc_rows),
+                "tipped": sum(bool(r.get("tipped")) for r in sc_rows),
+                "completion_mean": _nan_stat(np.nanmean, sc_comp),
+                "completion_to_lift_mean": _mean_of_all(_completion_to_lift(sc_rows)),
+            }
         results[label] = {
             "lifted": int(lifted),
             "tipped": int(tipped),
@@ -668,6 +680,7 @@ def summarise_campaign(records: Sequence[Mapping[str, Any]], config: CampaignCon
             "errors": int(errors),
             "failure_rate": failures / n if n else None,
             "completion_min": float(np.nanmin(comp)) if np.isfinite(comp).any() else None,
+            "completion_to_lift_mean": _mean_of_all(comp_lift),
             "margin_consumed_mean": _nan_stat(np.nanmean, cons),
             "margin_consumed_max": _nan_stat(np.nanmax, cons),
             "min_load_n_min": _nan_stat(np.nanmin, mins),
@@ -685,9 +698,11 @@ def summarise_campaign(records: Sequence[Mapping[str, Any]], config: CampaignCon
                 int(dyn_fail), len(dyn_rows)) if dyn_rows else None),
             "per_scenario": per_scenario,
         }
+    reference = results.get(REFERENCE, {}).get("completion_to_lift_mean")
     return {
         "variants": n,
         "hazardous_share": share,
+        "reference_completion": reference,
         "variants_requested": config.variants,
         "excluded_variants": excluded,
         "redrawn_variants": len(redrawn),
@@ -710,6 +725,23 @@ def summarise_campaign(records: Sequence[Mapping[str, Any]], config: CampaignCon
 
 def _nan_stat(fn: Any, arr: np.ndarray) -> float | None:
     return float(fn(arr)) if np.isfinite(arr).any() else None
+
+
+def _mean_of_all(arr: np.ndarray) -> float | None:
+    """The mean, or None unless every value is known (finite)."""
+    return float(np.mean(arr)) if arr.size and np.isfinite(arr).all() else None
+
+
+def _completion_to_lift(rows: Sequence[Mapping[str, Any]]) -> np.ndarray:
+    """Completion before the first lift-off of each record (its completion when it did
+    not lift; NaN for a record written before the field existed that did lift)."""
+    out = []
+    for r in rows:
+        value = r.get("completion_to_lift")
+        if value is None:
+            value = r.get("completion", np.nan) if not r.get("lifted") else np.nan
+        out.append(value)
+    return np.array(out, dtype=float)
 
 
 def run_campaign(config: CampaignConfig, *, engine: str = "local", address: str | None = None,
@@ -785,7 +817,7 @@ def format_table(summary: Mapping[str, Any]) -> str:
         f"{summary.get('redraws_idle', 0)} lifted while idle); "
         f"held = lifted with every command zero for {HELD_WINDOW_S:g} s before",
         f"{'controller':<22}{'lifted':>7}{'held':>6}{'tipped':>7}{'errors':>7}{'ub95':>8}"
-        f"{'compl.':>8}{'consumed':>10}{'min N':>9}",
+        f"{'compl.':>8}{'to lift':>9}{'consumed':>10}{'min N':>9}",
     ]
     for label, r in summary["results"].items():
         comp = r["completion_mean"]
@@ -797,9 +829,20 @@ def format_table(summary: Mapping[str, Any]) -> str:
             f"{r['tipped']:>7}{r['errors']:>7}"
             f"{(ub if ub is not None else math.nan):>8.3f}"
             f"{(comp if comp is not None else math.nan):>8.3f}"
+            f"{_or_nan(r.get('completion_to_lift_mean')):>9.3f}"
             f"{(cons if cons is not None else math.nan):>10.3f}"
             f"{(mn if mn is not None else math.nan):>9.0f}")
+    ref = summary.get("reference_completion")
+    if ref is not None:
+        lines.append(
+            f"to lift = completion before the first lift-off; {REFERENCE} completes "
+            f"{ref:.3f} of the task before its first lift-off: what stopping every motion "
+            "at that very instant would keep")
     return "\n".join(lines)
+
+
+def _or_nan(x: float | None) -> float:
+    return math.nan if x is None else float(x)
 
 
 def write_json(summary: Mapping[str, Any], path: str | Path, *, include_runs: bool = True

@@ -387,6 +387,9 @@ def summary_table(summary: Mapping[str, Any]) -> str:
         {"quantity": "max |predicted − true| load [N]",
          "value": summary.get("max_prediction_error_n")},
     ]
+    if summary.get("lifted") and summary.get("completion_to_lift") is not None:
+        facts.insert(6, {"quantity": "task completion before the first lift-off [%]",
+                         "value": 100.0 * summary["completion_to_lift"]})
     if summary.get("plant_error"):
         facts.append({"quantity": "plant error", "value": summary["plant_error"]})
     if summary.get("supervisor_error"):

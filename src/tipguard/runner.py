@@ -29,6 +29,13 @@ where û_k, s_ψ,k, s_j,k are the direction (unit vector, sign) of the nominal a
 held through pauses of the nominal (so the drives' lag after a stop counts as progress
 in the direction last asked for); each part is clipped to [0, 1] and completion is their
 weighted mean over the components the nominal task contains (non-zero denominator).
+
+Completion before the first lift-off (``completion_to_lift``) is the same figure with
+the progress counted only up to the first step at which a wheel is lifted (the whole
+run when none is): for the unsupervised run (passthrough) it is the share of the task an
+operator gets done before the machine lifts a wheel — what a supervisor that stopped
+every motion at that very instant (no margin, no stopping distance) would keep, the
+reference ``tipguard campaign`` reports its controllers' completion against.
 """
 
 from __future__ import annotations
@@ -712,8 +719,9 @@ def _grab_frame(plant: Any, frames: list[np.ndarray]) -> str:
 
 def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, Any]:
     """Summary dict of a run: min load per wheel [N], lift-off (first time [s], wheels),
-    tipped (time, reason), task completion [0-1], intervention share [0-1], step times
-    [ms] (mean, p50, p99, max), max tilt [deg]."""
+    tipped (time, reason), task completion [0-1] (also ``completion_to_lift``: the
+    progress made before the first lift-off), intervention share [0-1], step times [ms]
+    (mean, p50, p99, max), max tilt [deg]."""
     scenario = scenario or result.meta.get("scenario")
     log = result.log
     meta = result.meta
@@ -737,6 +745,11 @@ def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, 
                 scenario.task.arm_weight) if scenario is not None else (1.0, 1.0, 1.0))
     comp, parts = completion(nominal_full_twist, nominal_full_qd, log["measured_twist"],
                              log["arm_qd"], dt, weights)
+    # the progress made before the first lift-off (module docstring); the whole run if none
+    k_lift = int(np.argmax(any_lift)) if any_lift.any() else n
+    comp_lift, _ = completion(nominal_full_twist, nominal_full_qd,
+                              log["measured_twist"][:k_lift], log["arm_qd"][:k_lift], dt,
+                              weights)
     step = log["step_ms"]
     finite_pred = log["predicted_loads"][np.isfinite(log["predicted_loads"]).all(axis=1)] \
         if n else np.zeros((0, 4))
@@ -762,6 +775,7 @@ def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, 
         "max_tilt_deg": float(np.max(log["tilt_deg"])) if n else float("nan"),
         "completion": comp,
         "completion_parts": parts,
+        "completion_to_lift": comp_lift,
         "intervention_share": float(np.mean(log["changed"])) if n else 0.0,
         "faults": int(np.sum(log["fault"])) if n else 0,
         "step_ms_mean": float(np.mean(step)) if n else float("nan"),
