@@ -194,6 +194,8 @@ def test_completion_before_the_first_lift_off_and_the_reference() -> None:
                                         "completion_to_lift_mean": pytest.approx(0.55)}
     table = format_table(s)
     assert "to lift" in table and "completes 0.500 of the task before its first" in table
+    rows = {line.split()[0]: line.split()[1:] for line in table.splitlines()[-2:]}
+    assert rows == {"a": ["2", "0.300", "0.350"], "b": ["2", "0.700", "0.550"]}
     recs[0] = {k: x for k, x in recs[0].items() if k != "completion_to_lift"}
     old = summarise_campaign(recs, cfg)
     assert old["reference_completion"] is None

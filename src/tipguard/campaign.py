@@ -838,7 +838,30 @@ def format_table(summary: Mapping[str, Any]) -> str:
             f"to lift = completion before the first lift-off; {REFERENCE} completes "
             f"{ref:.3f} of the task before its first lift-off: what stopping every motion "
             "at that very instant would keep")
+    lines += _scenario_completion_lines(summary["results"])
     return "\n".join(lines)
+
+
+def _scenario_completion_lines(results: Mapping[str, Any]) -> list[str]:
+    """Mean completion per scenario and controller, with the passthrough's completion
+    before its first lift-off (the reference) next to it."""
+    scenarios = sorted({name for r in results.values() for name in r.get("per_scenario", {})})
+    if len(scenarios) < 2:
+        return []
+    labels = [label for label in results if label != REFERENCE]
+    head = f"{'completion by scenario':<24}{'runs':>5}{'reference':>11}"
+    head += "".join(f"{label:>{max(len(label) + 2, 9)}}" for label in labels)
+    lines = [head]
+    for name in scenarios:
+        ref = results.get(REFERENCE, {}).get("per_scenario", {}).get(name, {})
+        runs = max(int(r.get("per_scenario", {}).get(name, {}).get("runs", 0))
+                   for r in results.values())
+        row = f"{name:<24}{runs:>5}{_or_nan(ref.get('completion_to_lift_mean')):>11.3f}"
+        for label in labels:
+            value = results[label].get("per_scenario", {}).get(name, {}).get("completion_mean")
+            row += f"{_or_nan(value):>{max(len(label) + 2, 9)}.3f}"
+        lines.append(row)
+    return lines
 
 
 def _or_nan(x: float | None) -> float:
