@@ -180,10 +180,12 @@ def test_completion_before_the_first_lift_off_and_the_reference() -> None:
     for v in range(4):
         scenario = "a" if v < 2 else "b"
         recs.append({**_rec(v, "passthrough", lifted=True, min_load=0.0, completion=1.0),
-                     "scenario": scenario, "completion_to_lift": 0.2 * (v + 1)})
+                     "scenario": scenario, "completion_to_lift": 0.2 * (v + 1),
+                     "completion_to_margin": 0.1 * (v + 1)})
         recs.append({**_rec(v, "tof_mpc", completion=0.3 + 0.1 * v), "scenario": scenario})
     s = summarise_campaign(recs, cfg)
     assert s["reference_completion"] == pytest.approx(np.mean([0.2, 0.4, 0.6, 0.8]))
+    assert s["margin_reference_completion"] == pytest.approx(0.25)
     pt, mpc = s["results"]["passthrough"], s["results"]["tof_mpc"]
     assert pt["completion_mean"] == 1.0
     assert pt["per_scenario"]["a"]["completion_to_lift_mean"] == pytest.approx(0.3)
@@ -191,11 +193,14 @@ def test_completion_before_the_first_lift_off_and_the_reference() -> None:
     assert mpc["completion_to_lift_mean"] == pytest.approx(mpc["completion_mean"])
     assert mpc["per_scenario"]["b"] == {"runs": 2, "lifted": 0, "tipped": 0,
                                         "completion_mean": pytest.approx(0.55),
-                                        "completion_to_lift_mean": pytest.approx(0.55)}
+                                        "completion_to_lift_mean": pytest.approx(0.55),
+                                        "completion_to_margin_mean": None}
     table = format_table(s)
     assert "to lift" in table and "completes 0.500 of the task before its first" in table
+    assert "completes 0.250 of the task before a wheel's true load" in table
     rows = {line.split()[0]: line.split()[1:] for line in table.splitlines()[-2:]}
-    assert rows == {"a": ["2", "0.300", "0.350"], "b": ["2", "0.700", "0.550"]}
+    assert rows == {"a": ["2", "0.300", "0.150", "0.350"],
+                    "b": ["2", "0.700", "0.350", "0.550"]}
     recs[0] = {k: x for k, x in recs[0].items() if k != "completion_to_lift"}
     old = summarise_campaign(recs, cfg)
     assert old["reference_completion"] is None
@@ -233,6 +238,10 @@ def test_small_campaign_end_to_end(tmp_path) -> None:
             assert r["completion_to_lift"] <= r["completion"] + 1e-12
         else:
             assert r["completion_to_lift"] == r["completion"]
+        # a wheel's load passes below the margin before it reaches 0 N
+        assert r["completion_to_margin"] <= r["completion_to_lift"] + 1e-12
+        if r["min_load_n"] >= min(load_preset(r["controller"])[1].tof_min):
+            assert r["completion_to_margin"] == r["completion"]
 
 
 def test_command_help_documents_the_distribution(capsys) -> None:

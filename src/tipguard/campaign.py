@@ -462,7 +462,7 @@ class ConditionJob:
 
 def run_variant(job: CampaignJob) -> dict[str, Any]:
     """Run one job in this process; returns its record (summary subset + variant)."""
-    from tipguard.runner import run_scenario
+    from tipguard.runner import completion_until, run_scenario
     from tipguard.scenario import Scenario, load_scenario
 
     t0 = time.perf_counter()
@@ -487,6 +487,10 @@ def run_variant(job: CampaignJob) -> dict[str, Any]:
     result = run_scenario(scenario, job.controller, progress=False, duration=job.duration,
                           plant_factory=lambda _s: plant, supervisor=sup)
     s = result.summary
+    # the progress made before a wheel's true load first fell below the preset's TOF_min
+    below = np.flatnonzero(np.min(result.log["loads"], axis=1) < tof_min)
+    to_margin, _ = completion_until(
+        result, int(below[0]) if below.size else result.log["loads"].shape[0])
     held = held_before(result.log, s["lift_off_time_s"]) if s["lifted"] else None
     error = s.get("plant_error") or s.get("supervisor_error") or ""
     record: dict[str, Any] = {
@@ -500,6 +504,7 @@ def run_variant(job: CampaignJob) -> dict[str, Any]:
         "margin_consumed": margin_consumed(float(s["min_load_n"]), tof_min),
         "completion": float(s["completion"]),
         "completion_to_lift": float(s["completion_to_lift"]),
+        "completion_to_margin": float(to_margin),
         "first_fault": s.get("first_fault", ""),
         "error": error,
         "duration_s": float(s["duration_s"]),
@@ -652,6 +657,8 @@ def summarise_campaign(records: Sequence[Mapping[str, Any]], config: CampaignCon
         failures = sum(_failed(r) for r in rows)
         comp = np.array([r.get("completion", np.nan) for r in rows], dtype=float)
         comp_lift = _completion_to_lift(rows)
+        comp_margin = np.array([r.get("completion_to_margin", np.nan) for r in rows],
+                               dtype=float)
         cons = np.array([r.get("margin_consumed", np.nan) for r in rows], dtype=float)
         mins = np.array([r.get("min_load_n", np.nan) for r in rows], dtype=float)
         haz_rows = [r for r in rows if int(r.get("variant", -1)) in hazardous]
@@ -670,6 +677,8 @@ def summarise_campaign(records: Sequence[Mapping[str, Any]], config: CampaignCon
                 "tipped": sum(bool(r.get("tipped")) for r in sc_rows),
                 "completion_mean": _nan_stat(np.nanmean, sc_comp),
                 "completion_to_lift_mean": _mean_of_all(_completion_to_lift(sc_rows)),
+                "completion_to_margin_mean": _mean_of_all(np.array(
+                    [r.get("completion_to_margin", np.nan) for r in sc_rows], dtype=float)),
             }
         results[label] = {
             "lifted": int(lifted),
@@ -681,6 +690,7 @@ def summarise_campaign(records: Sequence[Mapping[str, Any]], config: CampaignCon
             "failure_rate": failures / n if n else None,
             "completion_min": float(np.nanmin(comp)) if np.isfinite(comp).any() else None,
             "completion_to_lift_mean": _mean_of_all(comp_lift),
+            "completion_to_margin_mean": _mean_of_all(comp_margin),
             "margin_consumed_mean": _nan_stat(np.nanmean, cons),
             "margin_consumed_max": _nan_stat(np.nanmax, cons),
             "min_load_n_min": _nan_stat(np.nanmin, mins),
@@ -698,11 +708,12 @@ def summarise_campaign(records: Sequence[Mapping[str, Any]], config: CampaignCon
                 int(dyn_fail), len(dyn_rows)) if dyn_rows else None),
             "per_scenario": per_scenario,
         }
-    reference = results.get(REFERENCE, {}).get("completion_to_lift_mean")
+    reference = results.get(REFERENCE, {})
     return {
         "variants": n,
         "hazardous_share": share,
-        "reference_completion": reference,
+        "reference_completion": reference.get("completion_to_lift_mean"),
+        "margin_reference_completion": reference.get("completion_to_margin_mean"),
         "variants_requested": config.variants,
         "excluded_variants": excluded,
         "redrawn_variants": len(redrawn),
@@ -838,6 +849,11 @@ def format_table(summary: Mapping[str, Any]) -> str:
             f"to lift = completion before the first lift-off; {REFERENCE} completes "
             f"{ref:.3f} of the task before its first lift-off: what stopping every motion "
             "at that very instant would keep")
+    at_margin = summary.get("margin_reference_completion")
+    if at_margin is not None:
+        lines.append(
+            f"{REFERENCE} completes {at_margin:.3f} of the task before a wheel's true load "
+            "first falls below its TOF_min: what stopping every motion there would keep")
     lines += _scenario_completion_lines(summary["results"])
     return "\n".join(lines)
 
@@ -849,14 +865,15 @@ def _scenario_completion_lines(results: Mapping[str, Any]) -> list[str]:
     if len(scenarios) < 2:
         return []
     labels = [label for label in results if label != REFERENCE]
-    head = f"{'completion by scenario':<24}{'runs':>5}{'reference':>11}"
+    head = f"{'completion by scenario':<24}{'runs':>5}{'reference':>11}{'at margin':>11}"
     head += "".join(f"{label:>{max(len(label) + 2, 9)}}" for label in labels)
     lines = [head]
     for name in scenarios:
         ref = results.get(REFERENCE, {}).get("per_scenario", {}).get(name, {})
         runs = max(int(r.get("per_scenario", {}).get(name, {}).get("runs", 0))
                    for r in results.values())
-        row = f"{name:<24}{runs:>5}{_or_nan(ref.get('completion_to_lift_mean')):>11.3f}"
+        row = (f"{name:<24}{runs:>5}{_or_nan(ref.get('completion_to_lift_mean')):>11.3f}"
+               f"{_or_nan(ref.get('completion_to_margin_mean')):>11.3f}")
         for label in labels:
             value = results[label].get("per_scenario", {}).get(name, {}).get("completion_mean")
             row += f"{_or_nan(value):>{max(len(label) + 2, 9)}.3f}"

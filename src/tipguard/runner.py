@@ -717,6 +717,23 @@ def _grab_frame(plant: Any, frames: list[np.ndarray]) -> str:
 # --------------------------------------------------------------------------- summary
 
 
+def completion_until(result: RunResult, steps: int, scenario: Scenario | None = None
+                     ) -> tuple[float, dict[str, float]]:
+    """Task completion (``completion``) of the progress a run made in its first ``steps``
+    control steps, against the nominal of the whole planned duration: e.g. up to its
+    first lift-off (``completion_to_lift``), or up to the first step at which a wheel's
+    true load fell below a margin."""
+    scenario = scenario or result.meta.get("scenario")
+    log, meta = result.log, result.meta
+    k = max(0, min(int(steps), log["measured_twist"].shape[0]))
+    weights = ((scenario.task.path_weight, scenario.task.heading_weight,
+                scenario.task.arm_weight) if scenario is not None else (1.0, 1.0, 1.0))
+    return completion(meta.get("nominal_full_twist", log["nominal_twist"]),
+                      meta.get("nominal_full_arm_qd", log["nominal_arm_qd"]),
+                      log["measured_twist"][:k], log["arm_qd"][:k],
+                      float(meta.get("dt", 0.01)), weights)
+
+
 def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, Any]:
     """Summary dict of a run: min load per wheel [N], lift-off (first time [s], wheels),
     tipped (time, reason), task completion [0-1] (also ``completion_to_lift``: the
@@ -739,17 +756,10 @@ def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, 
             else None)
         for j, w in enumerate(WHEELS)
     }
-    nominal_full_twist = meta.get("nominal_full_twist", log["nominal_twist"])
-    nominal_full_qd = meta.get("nominal_full_arm_qd", log["nominal_arm_qd"])
-    weights = ((scenario.task.path_weight, scenario.task.heading_weight,
-                scenario.task.arm_weight) if scenario is not None else (1.0, 1.0, 1.0))
-    comp, parts = completion(nominal_full_twist, nominal_full_qd, log["measured_twist"],
-                             log["arm_qd"], dt, weights)
+    comp, parts = completion_until(result, n, scenario)
     # the progress made before the first lift-off (module docstring); the whole run if none
-    k_lift = int(np.argmax(any_lift)) if any_lift.any() else n
-    comp_lift, _ = completion(nominal_full_twist, nominal_full_qd,
-                              log["measured_twist"][:k_lift], log["arm_qd"][:k_lift], dt,
-                              weights)
+    comp_lift, _ = completion_until(result, int(np.argmax(any_lift)) if any_lift.any() else n,
+                                    scenario)
     step = log["step_ms"]
     finite_pred = log["predicted_loads"][np.isfinite(log["predicted_loads"]).all(axis=1)] \
         if n else np.zeros((0, 4))
