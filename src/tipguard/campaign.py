@@ -859,8 +859,9 @@ def format_table(summary: Mapping[str, Any]) -> str:
 
 
 def _scenario_completion_lines(results: Mapping[str, Any]) -> list[str]:
-    """Mean completion per scenario and controller, with the passthrough's completion
-    before its first lift-off (the reference) next to it."""
+    """Mean completion per scenario and controller, next to the passthrough's completion
+    before its first lift-off ("reference") and before a true load first fell below
+    TOF_min ("at margin")."""
     scenarios = sorted({name for r in results.values() for name in r.get("per_scenario", {})})
     if len(scenarios) < 2:
         return []
