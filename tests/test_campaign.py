@@ -211,6 +211,30 @@ def test_completion_before_the_first_lift_off_and_the_reference() -> None:
     assert "before its first" not in format_table(old)
 
 
+def test_the_passthrough_reference_margin_is_the_supervised_presets_lowest(tmp_path) -> None:
+    """The passthrough job measures its completion_to_margin against the lowest TOF_min
+    of the supervised presets (their snapshot), the supervised jobs against their own;
+    a margin no load reaches keeps the whole run, one above every load keeps nothing."""
+    import dataclasses
+
+    from tipguard.campaign import campaign_jobs, preset_snapshot, run_variant
+
+    low = tmp_path / "low.toml"
+    low.write_text('controller = "tof_mpc"\nbase = "tof_mpc"\n'
+                   'tof_min = [900.0, 1000.0, 1000.0, 1000.0]\n')
+    cfg = CampaignConfig(scenarios=("side_slope_slew",), controllers=("tof_mpc", str(low)),
+                         variants=1, quick=True)
+    jobs = campaign_jobs(cfg, preset_snapshot(cfg.controllers))
+    assert [j.margin_n for j in jobs] == [900.0, None, None]
+    only = campaign_jobs(CampaignConfig(controllers=("passthrough",), variants=1))
+    assert [j.margin_n for j in only] == [None]
+    ref = dataclasses.replace(jobs[0], redraw_key=None)
+    none_below = run_variant(dataclasses.replace(ref, margin_n=-1.0))
+    all_below = run_variant(dataclasses.replace(ref, margin_n=1e9))
+    assert none_below["completion_to_margin"] == none_below["completion"] > 0.1
+    assert all_below["completion_to_margin"] == 0.0
+
+
 # --------------------------------------------------------------------------- real runs
 def test_small_campaign_end_to_end(tmp_path) -> None:
     """Two quick variants in this process: every run has a record, passthrough lifts a

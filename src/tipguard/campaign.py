@@ -434,6 +434,9 @@ class CampaignJob:
     redraw_idle: bool = False
     redraws: int = 0
     redraw_reasons: tuple[str, ...] = ()
+    #: the TOF_min [N] ``completion_to_margin`` is measured against (None: the preset's
+    #: own); the passthrough job carries the supervised presets' lowest
+    margin_n: float | None = None
 
     def __call__(self) -> dict[str, Any]:
         return run_variant(self)
@@ -487,8 +490,9 @@ def run_variant(job: CampaignJob) -> dict[str, Any]:
     result = run_scenario(scenario, job.controller, progress=False, duration=job.duration,
                           plant_factory=lambda _s: plant, supervisor=sup)
     s = result.summary
-    # the progress made before a wheel's true load first fell below the preset's TOF_min
-    below = np.flatnonzero(np.min(result.log["loads"], axis=1) < tof_min)
+    # the progress made before a wheel's true load first fell below the margin
+    margin = tof_min if job.margin_n is None else float(job.margin_n)
+    below = np.flatnonzero(np.min(result.log["loads"], axis=1) < margin)
     to_margin, _ = completion_until(
         result, int(below[0]) if below.size else result.log["loads"].shape[0])
     held = held_before(result.log, s["lift_off_time_s"]) if s["lifted"] else None
@@ -572,6 +576,7 @@ def campaign_jobs(config: CampaignConfig, snapshot: Mapping[str, str] | None = N
     snapshot = snapshot or {}
     conditioned = conditioned or {}
     scenarios = {s: load_scenario(s) for s in config.scenarios}
+    reference_margin = _reference_margin(config.controllers, snapshot)
     jobs = []
     for v in config.indices:
         name, p = config.variant(v)
@@ -590,8 +595,27 @@ def campaign_jobs(config: CampaignConfig, snapshot: Mapping[str, str] | None = N
                                     config.severity, snapshot.get(controller, ""), key,
                                     config.ranges,
                                     config.redraw_static and config.redraw_idle,
-                                    redraws, tuple(reasons)))
+                                    redraws, tuple(reasons),
+                                    reference_margin if label == REFERENCE else None))
     return jobs
+
+
+def _reference_margin(controllers: Sequence[str], snapshot: Mapping[str, str]
+                      ) -> float | None:
+    """The lowest TOF_min [N] of the supervised presets (their snapshot texts where
+    given): the margin of the passthrough's ``completion_to_margin``; None when only
+    passthrough runs (its own reporting TOF_min then)."""
+    margins = []
+    with tempfile.TemporaryDirectory(prefix="tipguard-preset-") as tmp:
+        for c in controllers:
+            if c == REFERENCE:
+                continue
+            path: str | Path = c
+            if snapshot.get(c):
+                path = Path(tmp) / f"{Path(c).stem}.toml"
+                path.write_text(snapshot[c], encoding="utf-8")
+            margins.append(_preset_tof_min(path))
+    return min(margins) if margins else None
 
 
 def conditioned_variants(config: CampaignConfig, *, engine: str = "local",
