@@ -252,11 +252,11 @@ def test_startup_solves_have_the_cold_time_limit(models):
 
 
 def slow_second_solve(models, deadline_fraction: float, monkeypatch=None,
-                      clock_scale: float = 1.0):
+                      clock_scale: float = 1.0, time_limit_ms: float = 2.0):
     """The second cycle of a drive-and-slew plan with the margins far above the loads,
     after a converged first, at an accuracy of 1e-12 (≈ 290 ADMM iterations, ≈ 4 ms)
-    against a 2 ms time-out; with ``clock_scale`` < 1 the thread's CPU clock reads that
-    share of itself (a thread descheduled for the rest of the wall time)."""
+    against a ``time_limit_ms`` time-out (2 ms); with ``clock_scale`` < 1 the thread's
+    CPU clock reads that share of itself."""
     import time
 
     nominal = Command(np.array([0.5, 0.0, 0.3]), np.array([0.0, -0.1, 0.2, 0.3]))
@@ -265,9 +265,9 @@ def slow_second_solve(models, deadline_fraction: float, monkeypatch=None,
                    deadline_fraction=deadline_fraction)
     first = mpc.compute(cycle_at(q, nominal, Command.stop(4)))
     assert first.info["status"] == "solved", first.info
-    mpc.solver.prob.update_settings(eps_abs=1e-12, eps_rel=1e-12, max_iter=20000,
-                                    polishing=False)
-    mpc.solver.config = dataclasses.replace(mpc.solver.config, time_limit_ms=2.0)
+    mpc.solver.prob.update_settings(eps_abs=1e-12, eps_rel=1e-12, polishing=False)
+    mpc.solver.config = dataclasses.replace(mpc.solver.config, time_limit_ms=time_limit_ms,
+                                            max_iter=20000)
     if clock_scale == 1.0:
         return mpc.compute(cycle_at(q, nominal, first.command))
     real = time.thread_time
@@ -279,10 +279,10 @@ def slow_second_solve(models, deadline_fraction: float, monkeypatch=None,
 
 
 def test_a_solve_at_its_deadline_stops_with_an_accepted_iterate(models):
-    """``deadline_fraction``: OSQP's own clock stops a solve at that share of the
-    time-out, and its iterate is used (it passes the constraint check). The same solve
-    without a deadline runs past the time-out: "time-out", the fallback
-    (``slow_second_solve``: ≈ 290 iterations, ≈ 4 ms, against 2 ms)."""
+    """``deadline_fraction``: the solve stops at that share of the CPU time-out, and its
+    iterate is used (it passes the constraint check). The same solve without a deadline
+    runs past the time-out: "time-out", the fallback (``slow_second_solve``: ≈ 290
+    iterations, ≈ 4 ms, against 2 ms)."""
     held = slow_second_solve(models, 0.5)
     assert held.fault is None and held.info["status"] == "run time limit reached", held.info
     assert 0 < held.info["iterations"] < 290 and "fallback" not in held.info
@@ -292,18 +292,33 @@ def test_a_solve_at_its_deadline_stops_with_an_accepted_iterate(models):
     assert "fallback" in late.info
 
 
-def test_a_solve_cut_short_by_the_wall_clock_resumes_for_the_cpu_time_left(models,
-                                                                          monkeypatch):
-    """OSQP's deadline is wall-clock; the budget is CPU time. With this thread getting a
-    quarter of the wall time (a clock that reads ¼ of the CPU time), the solve is
-    resumed from OSQP's own iterate until its CPU deadline: ≥ 2× the iterations of the
-    same solve on the real clock, and still no time-out and no fallback."""
+def test_the_deadline_is_the_threads_cpu_time(models, monkeypatch):
+    """The budget is this thread's CPU time, not the wall clock: with a CPU clock that
+    reads ¼ of itself the same solve runs ≥ 2× the iterations before its deadline, and
+    still no time-out and no fallback."""
     plain = slow_second_solve(models, 0.5)
     slow = slow_second_solve(models, 0.5, monkeypatch, clock_scale=0.25)
     assert plain.info["status"] == "run time limit reached", plain.info
     assert slow.fault is None and "fallback" not in slow.info, slow.info
     assert not slow.info["status"].startswith("time-out"), slow.info  # an accepted status
     assert slow.info["iterations"] >= 2 * plain.info["iterations"], (slow.info, plain.info)
+
+
+def test_the_chunked_solve_is_one_admm_run(models, monkeypatch):
+    """ADMM runs in chunks of ``CHUNK_ITERATIONS`` with the CPU deadline checked between
+    them: the chunks continue one run exactly — the same iteration count and the same
+    command, bit for bit, as one uninterrupted OSQP call (no deadline, time-out far)."""
+    from tipguard.control import tof_mpc
+
+    chunked = slow_second_solve(models, 0.0, time_limit_ms=1e4)
+    assert chunked.info["iterations"] > 3 * tof_mpc.CHUNK_ITERATIONS, chunked.info
+    monkeypatch.setattr(tof_mpc, "CHUNK_ITERATIONS", 10**6)
+    whole = slow_second_solve(models, 0.0, time_limit_ms=1e4)
+    assert whole.info["status"] == chunked.info["status"] == "solved", (whole.info,
+                                                                        chunked.info)
+    assert whole.info["iterations"] == chunked.info["iterations"]
+    assert np.array_equal(whole.command.twist, chunked.command.twist)
+    assert np.array_equal(whole.command.arm_qd, chunked.command.arm_qd)
 
 
 def test_direction_selective(models):

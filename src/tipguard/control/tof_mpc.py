@@ -196,8 +196,12 @@ INF = 1e30  # OSQP infinity
 
 #: eq. M4: a wheel short of the start floor is released only this far above it [N]
 START_HYSTERESIS_N = 200.0
-#: the shortest CPU-time slice a solve cut at its deadline is resumed for [ms]
-MIN_SLICE_MS = 0.2
+#: ADMM iterations per OSQP call (a multiple of check_termination = 10 and
+#: adaptive_rho_interval = 25: the chunks continue one ADMM run exactly); the CPU
+#: deadline is checked between chunks (``OsqpSolver.solve``)
+CHUNK_ITERATIONS = 50
+#: the statuses of a chunk that stopped at its iteration count, to be continued
+_UNFINISHED = ("solved inaccurate", "maximum iterations reached")
 #: the fallback's "no worse than now": a stand-in node may be this much below node 1 [N]
 FALLBACK_TOL_N = 1.0
 
@@ -252,12 +256,14 @@ class TofMpcConfig(ControllerConfig):
         cold_time_limit_ms: time-out of a cold solve (first cycle, no warm start) and of
             every solve until one has converged (start-up: the warm start is an
             unconverged iterate) [ms].
-        deadline_fraction: OSQP's own (wall-clock) time limit, as this fraction of the
-            time-out left after the update [-], 0..1; 0 = none. A solve still running
-            there stops with its iterate (status "run time limit reached"), which is used
-            like a "maximum iterations reached" one: only with ``accept_inaccurate`` and
-            if it passes the constraint check. A solve whose CPU time still exceeds the
-            time-out is one (a fault, ``QpResult.status`` "time-out: ...").
+        deadline_fraction: the solve's CPU deadline, as this fraction of the time-out
+            left after the update [-], 0..1; 0 = none. Checked between chunks of
+            ``CHUNK_ITERATIONS`` ADMM iterations (``OsqpSolver.solve``): a solve whose
+            next chunk would pass it stops with its iterate (status "run time limit
+            reached"), which is used like a "maximum iterations reached" one: only with
+            ``accept_inaccurate`` and if it passes the constraint check. A solve whose
+            CPU time still exceeds the time-out is one (a fault, ``QpResult.status``
+            "time-out: ...").
         max_iter: solver iteration limit; reaching it is a fault.
         eps_abs, eps_rel: OSQP tolerances.
         accept_inaccurate: accept OSQP's "solved inaccurate" and "maximum iterations
@@ -467,22 +473,27 @@ class OsqpSolver:
         ``startup``: no solve has converged yet, so the warm start is an unconverged
         iterate — the nominal overreach_pickup's second cycle, a planned lift from rest,
         takes 170 ADMM iterations, 350 with ``planned_lift_mass_error`` = 0.3 (5.7–10.8
-        ms), after a first one that ends at max_iter): on a real-time
-        core it equals the wall time, and on a shared machine a descheduled process is not
-        mistaken for a solver that failed to converge in time. A solution past it has the
-        status "time-out: CPU time … ms > … ms" (not ok). OSQP's own (wall-clock)
-        ``time_limit`` is set to reach the CPU deadline: ``deadline_fraction`` × the
-        time-out left after the update. There OSQP stops with its iterate ("run time
-        limit reached"), accepted as an inaccurate one (``accept_inaccurate``; the
-        caller's constraint check decides). OSQP's clock is the wall clock, so a solve
-        cut short while this thread was descheduled (wall > CPU time) is resumed from its
-        own iterate for the CPU time left, in slices down to ``MIN_SLICE_MS`` (a single
-        wall-clock deadline had cut the approach solves of a campaign variant, 178 with
-        the estimator, short enough for three constraint-check failures in a row).
-        The solve ends before the time-out unless the update, a refactorisation or
-        OSQP's own check (every ``check_termination`` iterations) overruns it. Without a
-        deadline (0) ``max_iter`` bounds a runaway solve. The wall time is reported in
-        ``solve_time_ms``.
+        ms), after a first one that ends at max_iter): on a real-time core it equals the
+        wall time, and on a shared machine a descheduled process is not mistaken for a
+        solver that failed to converge in time. A solution past it has the status
+        "time-out: CPU time … ms > … ms" (not ok).
+
+        **Deterministic iterations.** ADMM runs in chunks of ``CHUNK_ITERATIONS`` (a
+        multiple of OSQP's termination-check and ρ-update intervals, so the chunks continue
+        one ADMM run exactly: the same iterates as one uninterrupted solve, checked in
+        ``test_tof_mpc``), at most ``max_iter`` in all. The deadline (``deadline_fraction``
+        × the time-out left after the update, CPU time) is checked between chunks: a solve
+        whose next chunk would pass it (at the solve's mean CPU time per iteration so far)
+        stops there with its iterate, status "run time limit reached", used like a "maximum
+        iterations reached" one (``accept_inaccurate``; the caller's constraint check
+        decides). OSQP's own wall-clock ``time_limit`` is not used: it cut solves at points
+        that depended on the machine's load (session 10: campaign variant 255 with
+        tof_mpc_robust was latched at rest by a constraint-check failure of such an iterate
+        in 2 of 16 repeats, two at a time on 2 cores; 0 of 31 with the chunks). A run now
+        changes with the load only where the CPU deadline itself binds. The solve ends
+        before the time-out unless the update, a refactorisation (ρ update) or a chunk
+        overruns it. Without a deadline (0) ``max_iter`` bounds a runaway solve. The wall
+        time is reported in ``solve_time_ms``.
 
         Settings (``__init__``): termination on the primal and dual residuals only
         (``check_dualgap = False``): OSQP ≥ 1.0 also requires the duality gap within
@@ -506,20 +517,25 @@ class OsqpSolver:
         fraction = self.config.deadline_fraction if self.config.accept_inaccurate else 0.0
         spent = (time.thread_time() - c0) * 1e3
         deadline = spent + fraction * (limit - spent)  # CPU time since c0 [ms]
-        iterations = 0
+        iterations, chunk, start = 0, -1, spent
         while True:
-            if fraction > 0.0:
-                self.prob.update_settings(time_limit=max(deadline - spent, 1e-3) * 1e-3)
+            size = min(CHUNK_ITERATIONS, self.config.max_iter - iterations)
+            if size != chunk:
+                self.prob.update_settings(max_iter=size)
+                chunk = size
             res = self.prob.solve(raise_error=False)
             iterations += int(res.info.iter)
             spent = (time.thread_time() - c0) * 1e3
-            # OSQP's clock is the wall clock: a slice cut short while this thread was
-            # descheduled resumes (warm, from OSQP's own iterate) until the CPU deadline
-            if (fraction <= 0.0 or str(res.info.status) != "run time limit reached"
-                    or deadline - spent < MIN_SLICE_MS):
+            status = str(res.info.status)
+            if status not in _UNFINISHED or iterations >= self.config.max_iter:
+                break
+            # the next chunk at this solve's mean CPU time per iteration so far
+            next_ms = (spent - start) / iterations * min(CHUNK_ITERATIONS,
+                                                         self.config.max_iter - iterations)
+            if fraction > 0.0 and spent + next_ms > deadline:
+                status = "run time limit reached"  # the next chunk would pass it
                 break
         elapsed = (time.perf_counter() - t0) * 1e3
-        status = str(res.info.status)
         accepted = (("solved", "solved inaccurate", "maximum iterations reached",
                      "run time limit reached") if self.config.accept_inaccurate
                     else ("solved",))
