@@ -9,7 +9,7 @@ from dataclasses import replace as dataclasses_replace
 import numpy as np
 import pinocchio as pin
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from tipguard.arm import ArmModel
@@ -377,13 +377,17 @@ def _bias_rotation(dx: float, dy: float) -> np.ndarray:
 
 @settings(max_examples=10, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), dx=st.floats(-0.05, 0.05), dy=st.floats(-0.05, 0.05))
+@example(seed=1375724, dx=-0.046875, dy=-0.046875)
 def test_attitude_bias_is_estimated(arm, seed, dx, dy):
     """Efforts from the TRUE attitude, observation with R_meas = R_true exp(−[δ]×):
     δ and the payload are recovered (the payload part of (E3) uses the running estimate,
-    so not to machine precision)."""
+    so not to machine precision). Change detection is off (``change_samples = 0``): with
+    1 N·m effort noise, the first, worst-linearised samples of a 2.7° bias are
+    "inconsistent", and the example above restarted the estimator and ended 1 sample
+    short of ``min_samples`` — accurate, but not converged (session 10's CI)."""
     rng = np.random.default_rng(seed)
     cfg = PayloadEstimatorConfig(joint_damping=NO_DAMPING, max_jerk=math.inf,
-                                 effort_noise=(1.0,) * 4, forgetting=1.0)
+                                 effort_noise=(1.0,) * 4, forgetting=1.0, change_samples=0)
     est = PayloadEstimator(arm, cfg)
     bias_inv = _bias_rotation(dx, dy).T
     for k in range(60):
@@ -395,6 +399,7 @@ def test_attitude_bias_is_estimated(arm, seed, dx, dy):
         e = est.update(observation_from(seen, tau, 280.0, 0.01 * k))
     # (E3) is an iterated linearisation (and λ = 1 keeps the first, worst-linearised
     # samples): ≈ 0.05-0.1 kg and 1e-4 rad at 2-3°, not machine precision
+    assert e.converged and e.n_restarts == 0, e
     np.testing.assert_allclose(e.attitude_bias, [dx, dy], atol=5e-4)
     assert abs(e.mass - 400.0) < 1.0
     np.testing.assert_allclose(e.com_offset, (0.05, 0.0, -0.05), atol=5e-3)
