@@ -517,23 +517,21 @@ class OsqpSolver:
         fraction = self.config.deadline_fraction if self.config.accept_inaccurate else 0.0
         spent = (time.thread_time() - c0) * 1e3
         deadline = spent + fraction * (limit - spent)  # CPU time since c0 [ms]
-        iterations, chunk, start = 0, -1, spent
+        iterations, start = 0, spent
         while True:
             size = min(CHUNK_ITERATIONS, self.config.max_iter - iterations)
-            if size != chunk:
-                self.prob.update_settings(max_iter=size)
-                chunk = size
+            # after the first chunk: stop if the next one, at this solve's mean CPU time
+            # per iteration so far, would pass the deadline
+            if (fraction > 0.0 and iterations
+                    and spent + (spent - start) / iterations * size > deadline):
+                status = "run time limit reached"
+                break
+            self.prob.update_settings(max_iter=size)
             res = self.prob.solve(raise_error=False)
             iterations += int(res.info.iter)
             spent = (time.thread_time() - c0) * 1e3
             status = str(res.info.status)
             if status not in _UNFINISHED or iterations >= self.config.max_iter:
-                break
-            # the next chunk at this solve's mean CPU time per iteration so far
-            next_ms = (spent - start) / iterations * min(CHUNK_ITERATIONS,
-                                                         self.config.max_iter - iterations)
-            if fraction > 0.0 and spent + next_ms > deadline:
-                status = "run time limit reached"  # the next chunk would pass it
                 break
         elapsed = (time.perf_counter() - t0) * 1e3
         accepted = (("solved", "solved inaccurate", "maximum iterations reached",
