@@ -489,7 +489,7 @@ class OsqpSolver:
         decides). OSQP's own wall-clock ``time_limit`` is not used: it cut solves at points
         that depended on the machine's load (session 10: campaign variant 255 with
         tof_mpc_robust was latched at rest by a constraint-check failure of such an iterate
-        in 2 of 16 repeats, two at a time on 2 cores; 0 of 31 with the chunks). A run now
+        in 2 of 16 repeats, two at a time on 2 cores; 1 of 35 with the chunks). A run now
         changes with the load only where the CPU deadline itself binds. The solve ends
         before the time-out unless the update, a refactorisation (ρ update) or a chunk
         overruns it. Without a deadline (0) ``max_iter`` bounds a runaway solve. The wall
