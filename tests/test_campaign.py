@@ -24,6 +24,7 @@ from tipguard.campaign import (
     margin_consumed,
     rest_min_load,
     run_campaign,
+    run_variant,
     standing_variant,
     summarise_campaign,
     write_json,
@@ -111,6 +112,8 @@ def test_jobs_and_labels() -> None:
     ({"scenarios": ()}, "CampaignConfig.scenarios"),
     ({"seed": -1}, "CampaignConfig.seed"),
     ({"first_variant": -2}, "CampaignConfig.first_variant"),
+    ({"repeatable": "yes"}, "CampaignConfig.repeatable"),
+    ({"quick": 1}, "CampaignConfig.quick"),
 ])
 def test_config_validation(kwargs, field) -> None:
     with pytest.raises(ValidationError) as exc:
@@ -236,6 +239,30 @@ def test_the_passthrough_reference_margin_is_the_supervised_presets_lowest(tmp_p
 
 
 # --------------------------------------------------------------------------- real runs
+def test_a_repeatable_run_does_not_depend_on_the_clock(monkeypatch) -> None:
+    """A CPU clock that runs 6 ms per reading makes every solve of the shipped preset a
+    time-out (10 ms), so its run ends in the fault stop; the repeatable preset
+    (``CampaignConfig.repeatable``: no deadline, no time-out that a solve can reach) gives
+    the record of an ordinary clock to the last digit."""
+    import dataclasses
+    import time
+
+    def record(cfg: CampaignConfig) -> dict:
+        rec = run_variant(dataclasses.replace(campaign_jobs(cfg)[1], redraw_key=None))
+        return {k: v for k, v in rec.items() if k not in ("p99_step_ms", "wall_s")}
+
+    shipped = CampaignConfig(scenarios=("side_slope_slew",), variants=1, quick=True)
+    repeatable = dataclasses.replace(shipped, repeatable=True)
+    plain = record(repeatable)
+    assert not plain["first_fault"] and plain["completion"] > 0.3, plain
+    clock = iter(range(10**9))
+    monkeypatch.setattr(time, "thread_time", lambda: 0.006 * next(clock))
+    assert record(repeatable) == plain
+    slow = record(shipped)
+    assert "time-out" in slow["first_fault"], slow
+    assert slow["completion"] < plain["completion"]
+
+
 def test_small_campaign_end_to_end(tmp_path) -> None:
     """Two quick variants in this process: every run has a record, passthrough lifts a
     wheel in them (the hazard survives the perturbation), the summary is consistent."""

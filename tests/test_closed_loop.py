@@ -65,12 +65,15 @@ def test_the_robust_preset_holds_a_log_heavier_than_announced():
     log, and when the heavier one is on the tool a rear wheel lifts — the release's one
     lift-off since session 6. tof_mpc_robust plans the lift for 1.3 × the announced mass
     and keeps a reserve (518 N in session 7's sweep) — both read from the plant's contact
-    forces."""
-    from tipguard.campaign import CampaignConfig, campaign_jobs, preset_snapshot, run_variant
+    forces. Repeatable (``CampaignConfig.repeatable``: the solver on its iteration budget
+    alone): with the shipped CPU deadline, 1 of 35 repeats of the robust run latched at
+    rest on a deadline-cut iterate (session 10), so this is the control law's margin, not
+    the machine's speed."""
+    from tipguard.campaign import CampaignConfig, campaign_jobs, run_variant
 
     cfg = CampaignConfig(variants=1, first_variant=255,
-                         controllers=("tof_mpc", "tof_mpc_robust"))
-    jobs = campaign_jobs(cfg, preset_snapshot(cfg.controllers))
+                         controllers=("tof_mpc", "tof_mpc_robust"), repeatable=True)
+    jobs = campaign_jobs(cfg)
     assert jobs[0].scenario.name == "overreach_pickup"
     runs = {j.label: run_variant(j) for j in jobs}
     assert runs["passthrough"]["lifted"]

@@ -70,6 +70,25 @@ def test_a_base_is_read_first_and_the_preset_keys_replace_its_own(tmp_path):
     assert preset_text("tof_mpc") == find_preset("tof_mpc").read_text()
 
 
+def test_a_repeatable_preset_changes_only_the_solvers_clock(tmp_path):
+    """``repeatable_text``: the tof_mpc presets get ``ITERATION_BUDGET`` and nothing else
+    changes; a controller without those fields is carried as it is."""
+    from tipguard.control.presets import ITERATION_BUDGET, preset_text, repeatable_text
+
+    for name in ("tof_mpc", "tof_mpc_robust"):
+        path = tmp_path / f"{name}.toml"
+        path.write_text(repeatable_text(name))
+        _, cfg = load_preset(path)
+        _, ref = load_preset(name)
+        changed = {f.name for f in dataclasses.fields(cfg)
+                   if getattr(cfg, f.name) != getattr(ref, f.name)}
+        assert changed == set(ITERATION_BUDGET)
+        assert cfg.deadline_fraction == 0.0
+        assert cfg.time_limit_ms == 1e4 and cfg.cold_time_limit_ms == 1e5
+    for name in ("passthrough", "fa_scaling", "tof_gradient"):
+        assert repeatable_text(name) == preset_text(name)
+
+
 @pytest.mark.parametrize(("text", "fragment"), [
     ('base = "no_such_preset"', "no such preset"),
     ("base = 3", "a preset name"),

@@ -169,6 +169,10 @@ class CampaignConfig:
             scenario while idle (``idle_lifts``: a draw that lifts a wheel with every
             command zero — a gripped payload, a tool pull, or a machine that barely
             stands — is redrawn).
+        repeatable: run the presets on the solver's iteration budget alone (no CPU
+            deadline or time-out: ``presets.repeatable_text``): every run is then a
+            function of its draw, the same on any machine and under any load, but the
+            real-time budget is not enforced. Off (the default): the presets as shipped.
     """
 
     scenarios: tuple[str, ...] = HAZARDOUS_SCENARIOS
@@ -183,6 +187,7 @@ class CampaignConfig:
     severity: float = DEFAULT_SEVERITY
     redraw_static: bool = True
     redraw_idle: bool = True
+    repeatable: bool = False
 
     def __post_init__(self) -> None:
         if not self.scenarios:
@@ -206,6 +211,10 @@ class CampaignConfig:
         if isinstance(sev, bool) or not isinstance(sev, (int, float)) or not (
                 math.isfinite(sev) and 0.5 <= sev <= 3.0):
             raise ValidationError("CampaignConfig.severity", sev, "0.5 to 3")
+        for key in ("sized_margins", "quick", "redraw_static", "redraw_idle", "repeatable"):
+            if not isinstance(getattr(self, key), bool):
+                raise ValidationError(f"CampaignConfig.{key}", getattr(self, key),
+                                      "True or False")
         if not isinstance(self.ranges, PerturbationRanges):
             raise ValidationError("CampaignConfig.ranges", self.ranges, "PerturbationRanges")
 
@@ -547,14 +556,17 @@ def held_before(log: Mapping[str, Any], t_lift: float | None,
     return bool(np.all(np.abs(cmd) < 1e-3))
 
 
-def preset_snapshot(controllers: Sequence[str]) -> dict[str, str]:
+def preset_snapshot(controllers: Sequence[str], repeatable: bool = False
+                    ) -> dict[str, str]:
     """The TOML text of each controller preset now, its ``base`` resolved (jobs carry it,
     so a preset edited while a campaign runs cannot mix two versions into one figure,
-    and a worker needs no other file)."""
-    from tipguard.control.presets import preset_text
+    and a worker needs no other file); ``repeatable``: on the solver's iteration budget
+    alone (``presets.repeatable_text``)."""
+    from tipguard.control.presets import preset_text, repeatable_text
 
+    text = repeatable_text if repeatable else preset_text
     names = {REFERENCE, *controllers}
-    return {c: preset_text(c) for c in names}
+    return {c: text(c) for c in names}
 
 
 def preset_digests(snapshot: Mapping[str, str]) -> dict[str, str]:
@@ -568,12 +580,14 @@ def campaign_jobs(config: CampaignConfig, snapshot: Mapping[str, str] | None = N
                   conditioned: Mapping[int, tuple[Perturbation, int, tuple[str, ...]]]
                   | None = None) -> list[CampaignJob]:
     """All jobs of a campaign: variant-major, labels in ``config.run_labels()`` order;
-    ``snapshot`` (``preset_snapshot``) pins the preset texts; ``conditioned``
-    (``conditioned_variants``) gives the already conditioned draws — a variant missing
-    from it is conditioned in each of its jobs (``redraw_key``)."""
+    ``snapshot`` (``preset_snapshot``) pins the preset texts (default: those of now,
+    ``config.repeatable`` applied); ``conditioned`` (``conditioned_variants``) gives the
+    already conditioned draws — a variant missing from it is conditioned in each of its
+    jobs (``redraw_key``)."""
     from tipguard.scenario import load_scenario
 
-    snapshot = snapshot or {}
+    if snapshot is None:
+        snapshot = preset_snapshot(config.controllers, config.repeatable)
     conditioned = conditioned or {}
     scenarios = {s: load_scenario(s) for s in config.scenarios}
     reference_margin = _reference_margin(config.controllers, snapshot)
@@ -752,6 +766,7 @@ def summarise_campaign(records: Sequence[Mapping[str, Any]], config: CampaignCon
             "sized_margins": config.sized_margins, "quick": config.quick,
             "first_variant": config.first_variant, "severity": config.severity,
             "redraw_static": config.redraw_static, "redraw_idle": config.redraw_idle,
+            "repeatable": config.repeatable,
         },
         "distribution": dataclasses.asdict(config.ranges),
         "distribution_text": config.ranges.describe(),
@@ -787,7 +802,7 @@ def run_campaign(config: CampaignConfig, *, engine: str = "local", address: str 
     ``records_path`` when given)."""
     from tipguard.engine import run_many
 
-    snapshot = preset_snapshot(config.controllers)
+    snapshot = preset_snapshot(config.controllers, config.repeatable)
     t0 = time.perf_counter()
     conditioned = conditioned_variants(config, engine=engine, address=address,
                                        workers=workers)

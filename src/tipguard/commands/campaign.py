@@ -60,6 +60,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--keep-idle-lifts", action="store_true",
                         help="keep draws whose scripted payload or tool pull lifts a wheel "
                         "of the idle machine (every command zero); default: redraw them")
+    parser.add_argument("--repeatable", action="store_true",
+                        help="solver on its iteration budget alone (no CPU deadline or "
+                        "time-out): the same runs on any machine and load; the real-time "
+                        "budget is not enforced")
     parser.add_argument("--quick", action="store_true",
                         help="run the short slice of each scenario around its hazard")
     parser.add_argument("--json", default=None, metavar="PATH", help="write the summary here")
@@ -105,7 +109,8 @@ def execute(args: argparse.Namespace) -> int:
                             first_variant=args.first_variant,
                             severity=DEFAULT_SEVERITY if args.severity is None
                             else args.severity, redraw_static=not args.keep_static,
-                            redraw_idle=not args.keep_idle_lifts)
+                            redraw_idle=not args.keep_idle_lifts,
+                            repeatable=args.repeatable)
     records = Path(args.out) / "runs.jsonl" if args.out else None
     if args.merge:
         from tipguard.campaign import load_records, summarise_campaign
