@@ -104,6 +104,13 @@ def test_jobs_and_labels() -> None:
     assert [j.estimator for j in jobs[:3]] == [False, False, True]
     assert [j.sized_margins for j in jobs[:3]] == [False, False, True]
     assert len({j.perturbation for j in jobs}) == 3
+    # the jobs carry the preset texts; repeatable ones have the solver's iteration budget
+    assert all(j.preset_text for j in jobs)
+    assert "deadline_fraction = 0.8" in jobs[1].preset_text
+    again = campaign_jobs(CampaignConfig(scenarios=("kerb_strike",), variants=1,
+                                         repeatable=True))
+    assert "deadline_fraction = 0.0" in again[1].preset_text
+    assert "time_limit_ms = 10000.0" in again[1].preset_text
 
 
 @pytest.mark.parametrize("kwargs,field", [
@@ -302,7 +309,7 @@ def test_command_help_documents_the_distribution(capsys) -> None:
         main(["campaign", "--help"])
     out = capsys.readouterr().out
     for text in ("0.3", "0.1)", "deg RMS", "delay", "slope", "friction", "--variants 300",
-                 "Clopper-Pearson"):
+                 "Clopper-Pearson", "--repeatable"):
         assert text in out
 
 

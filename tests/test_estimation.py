@@ -375,6 +375,30 @@ def _bias_rotation(dx: float, dy: float) -> np.ndarray:
     return pin.exp3(np.array([dx, dy, 0.0]))
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_the_shipped_estimator_learns_a_bias_three_times_the_declared_one(arm, seed):
+    """The shipped settings (100 N·m assumed effort noise, change detection on) with a
+    6° IMU bias — 3× the campaign's ±2° — in any direction and 30 N·m of real effort
+    noise: no restart, converged, the bias to 0.05° and the 400 kg payload to 2 kg
+    (session 11 measured ≤ 0.03° and ≤ 0.5 kg over 12 seeds each at 1-6°)."""
+    rng = np.random.default_rng(seed)
+    angle = rng.uniform(0.0, 2.0 * np.pi)
+    delta = math.radians(6.0) * np.array([np.cos(angle), np.sin(angle)])
+    est = PayloadEstimator(arm, PayloadEstimatorConfig(joint_damping=NO_DAMPING,
+                                                       max_jerk=math.inf))
+    bias_inv = _bias_rotation(*delta).T
+    for k in range(100):
+        m = random_motion(rng, arm)
+        arm.set_payload(400.0, (0.05, 0.0, -0.05))
+        tau = arm.joint_torques(**m) + rng.normal(size=4) * 30.0
+        arm.set_payload(0.0)
+        e = est.update(observation_from(dict(m, rotation=m["rotation"] @ bias_inv), tau,
+                                        280.0, 0.01 * k))
+    assert e.converged and e.n_restarts == 0, e
+    assert np.degrees(np.hypot(*(np.asarray(e.attitude_bias) - delta))) < 0.05
+    assert abs(e.mass - 400.0) < 2.0
+
+
 @settings(max_examples=10, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), dx=st.floats(-0.05, 0.05), dy=st.floats(-0.05, 0.05))
 @example(seed=1375724, dx=-0.046875, dy=-0.046875)
