@@ -178,8 +178,8 @@ def preset_text(name_or_path: str | Path) -> str:
 #: The solver settings of a repeatable run (``repeatable_text``): no CPU deadline
 #: (``deadline_fraction`` 0: every QP runs to convergence or ``max_iter``) and time-outs
 #: far above any solve (10 s warm, 100 s cold, the validated maxima) [-, ms, ms].
-ITERATION_BUDGET: dict[str, float] = {"deadline_fraction": 0.0, "time_limit_ms": 1e4,
-                                      "cold_time_limit_ms": 1e5}
+ITERATION_BUDGET: typing.Mapping[str, float] = types.MappingProxyType(
+    {"deadline_fraction": 0.0, "time_limit_ms": 1e4, "cold_time_limit_ms": 1e5})
 
 
 def repeatable_text(name_or_path: str | Path) -> str:
