@@ -37,16 +37,18 @@ def test_load_feedback_prevents_the_lift_off_of_a_kerb_warp(tmp_path) -> None:
     """Campaign variant 16 (seed 0: kerb_strike × 1.4 on a 5.7° extra slope, IMU bias,
     delay, lag, strut sensor bias and noise): the chassis warp over the kerb is outside
     the flat-ground model. Without the strut-load feedback tof_mpc lets the front-left
-    wheel lift; with it (the shipped preset) the wheel keeps a reserve (965 N measured) —
-    both read from the plant's contact forces."""
+    wheel lift; with it (the shipped preset) the wheel keeps a reserve (1196 N in session 11,
+    real time and repeatable alike; 965 N when written) —
+    both read from the plant's contact forces. Repeatable (the solver on its iteration
+    budget alone, ``CampaignConfig.repeatable``): the same runs on any machine."""
     from tipguard.campaign import CampaignConfig, campaign_jobs, run_variant
-    from tipguard.control.presets import find_preset
 
-    text = find_preset("tof_mpc").read_text()
-    assert "load_feedback = true" in text
+    cfg = CampaignConfig(variants=1, first_variant=16, controllers=("tof_mpc",),
+                         repeatable=True)
+    jobs = campaign_jobs(cfg)
+    text = jobs[1].preset_text
+    assert "load_feedback = true" in text and "deadline_fraction = 0.0" in text
     without = text.replace("load_feedback = true", "load_feedback = false")
-    cfg = CampaignConfig(variants=1, first_variant=16, controllers=("tof_mpc",))
-    jobs = campaign_jobs(cfg, {"tof_mpc": text})
     assert jobs[0].scenario.name == "kerb_strike"
     runs = {j.label: run_variant(j) for j in jobs}
     runs["without"] = run_variant(dataclasses.replace(jobs[1], preset_text=without,
