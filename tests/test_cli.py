@@ -64,6 +64,8 @@ def test_bad_preset_and_arguments_are_clear(setup, tmp_path: Path) -> None:
                     ["compare", str(sc), "--controllers", f"{bad}"],
                     ["run", "no_such_scenario"],
                     ["tune", str(sc), "--param", "tof_min=5:1:1"],
+                    ["tune", str(sc), "--param", "deadline_fraction=0:0.5:0.5",
+                     "--repeatable"],
                     ["run", str(sc), "--duration", "-1"]):
         p = cli(*command, cwd=tmp_path)
         assert p.returncode == 2, (command, p.stderr)
@@ -81,6 +83,28 @@ def test_run_writes_summary_and_pictures(setup, tmp_path: Path) -> None:
     summary = json.loads((out / "summary.json").read_text())
     assert summary["steps"] == 50 and summary["lifted"] is False
     assert "| wheel" in p.stdout and "task completion" in p.stdout
+
+
+def test_run_repeatable_keeps_the_preset_it_ran(setup, tmp_path: Path) -> None:
+    """``run --repeatable`` with tof_mpc: the preset with the solver's iteration budget
+    is written next to the report, and the summary names it."""
+    from tipguard.commands.compare import repeatable_overrides
+    from tipguard.control.presets import ITERATION_BUDGET, load_preset
+
+    sc, pre = setup
+    out = tmp_path / "rep"
+    p = cli("run", str(sc), "--repeatable", "--duration", "0.3", "--no-progress",
+            "--out", str(out), cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    used = Path(json.loads((out / "summary.json").read_text())["controller"])
+    assert used.parent == out and used.is_file()
+    name, cfg = load_preset(used)
+    assert name == "tof_mpc"
+    assert {k: getattr(cfg, k) for k in ITERATION_BUDGET} == dict(ITERATION_BUDGET)
+    assert "repeatable: deadline_fraction = 0" in p.stdout
+    assert repeatable_overrides("tof_mpc", True) == tuple(ITERATION_BUDGET.items())
+    assert repeatable_overrides("tof_mpc", False) == ()
+    assert repeatable_overrides(str(pre), True) == ()  # passthrough: no solver
 
 
 def test_run_video_offscreen(setup, tmp_path: Path) -> None:

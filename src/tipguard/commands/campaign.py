@@ -17,7 +17,7 @@ from __future__ import annotations
 import argparse
 import textwrap
 
-from tipguard.commands.compare import add_engine_arguments
+from tipguard.commands.compare import add_engine_arguments, add_repeatable_argument
 
 
 def _epilog() -> str:
@@ -60,10 +60,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--keep-idle-lifts", action="store_true",
                         help="keep draws whose scripted payload or tool pull lifts a wheel "
                         "of the idle machine (every command zero); default: redraw them")
-    parser.add_argument("--repeatable", action="store_true",
-                        help="solver on its iteration budget alone (no CPU deadline or "
-                        "time-out): the same runs on any machine and load; the real-time "
-                        "budget is not enforced")
     parser.add_argument("--quick", action="store_true",
                         help="run the short slice of each scenario around its hazard")
     parser.add_argument("--json", default=None, metavar="PATH", help="write the summary here")
@@ -73,6 +69,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="do not run: summarise runs.jsonl files (or their folders) of "
                         "chunks; --variants/--first-variant give the range")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_repeatable_argument(parser)
     add_engine_arguments(parser)
 
 

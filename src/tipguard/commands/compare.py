@@ -24,6 +24,23 @@ def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
                         help="local processes / LocalCluster workers (default 2)")
 
 
+def add_repeatable_argument(parser: argparse.ArgumentParser) -> None:
+    """--repeatable, shared by run, compare, tune and campaign."""
+    parser.add_argument("--repeatable", action="store_true",
+                        help="run tof_mpc on its solver's iteration budget alone (no CPU "
+                        "deadline or time-out): the same runs on any machine and load; "
+                        "the real-time budget is not enforced")
+
+
+def repeatable_overrides(controller: str, repeatable: bool) -> tuple[tuple[str, float], ...]:
+    """The preset overrides of ``--repeatable`` for one controller (none without it)."""
+    if not repeatable:
+        return ()
+    from tipguard.control.presets import iteration_budget
+
+    return tuple(iteration_budget(controller).items())
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``tipguard compare``."""
     parser.add_argument("scenarios", nargs="*", metavar="SCENARIO",
@@ -37,6 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="run only the first S seconds of each scenario")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_repeatable_argument(parser)
     add_engine_arguments(parser)
 
 
@@ -77,9 +95,11 @@ def execute(args: argparse.Namespace) -> int:
             out = None
             if args.out:
                 out = str(Path(args.out) / f"{Path(path).stem}-{Path(c).stem}")
-            jobs.append(RunJob(path, c, duration=args.duration, out_dir=out))
+            jobs.append(RunJob(path, c, repeatable_overrides(c, args.repeatable),
+                               duration=args.duration, out_dir=out))
     print(f"tipguard compare: {len(paths)} scenarios × {len(controllers)} controllers "
-          f"= {len(jobs)} runs on engine {args.engine!r}")
+          f"= {len(jobs)} runs on engine {args.engine!r}"
+          + (" (repeatable)" if args.repeatable else ""))
     results = run_many(jobs, engine=args.engine, address=args.address, workers=args.workers,
                        progress=not args.no_progress)
     records = []

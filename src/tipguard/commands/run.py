@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from tipguard.commands.compare import add_repeatable_argument, repeatable_overrides
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``tipguard run``."""
@@ -27,6 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="run only the first S seconds of the scenario")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_repeatable_argument(parser)
     parser.add_argument("--list", action="store_true",
                         help="list the shipped scenarios and controller presets, then exit")
 
@@ -58,6 +61,14 @@ def execute(args: argparse.Namespace) -> int:
     print(f"tipguard run: scenario {scenario.name!r} ({scenario.duration:g} s) with "
           f"controller {label!r}")
     print(f"  {scenario.stands_for}")
+    budget = repeatable_overrides(controller, args.repeatable)
+    if args.repeatable:
+        print("  repeatable: " + (", ".join(f"{k} = {v:g}" for k, v in budget)
+                                  or "nothing to change for this controller"))
+    if budget:  # the preset run goes with the report (its summary names it)
+        from tipguard.engine import write_preset_with_overrides
+
+        controller = write_preset_with_overrides(controller, dict(budget), out)
     result = run_scenario(scenario, controller, out_dir=out, video=args.video,
                           progress=not args.no_progress, duration=args.duration)
     s = result.summary

@@ -16,7 +16,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from tipguard.commands.compare import add_engine_arguments
+from tipguard.commands.compare import (
+    add_engine_arguments,
+    add_repeatable_argument,
+    repeatable_overrides,
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -34,6 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="run only the first S seconds of each scenario")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_repeatable_argument(parser)
     add_engine_arguments(parser)
 
 
@@ -143,14 +148,19 @@ def execute(args: argparse.Namespace) -> int:
     if args.duration is not None and not args.duration > 0:
         raise ValidationError("--duration", args.duration, "> 0 s")
     paths = validate_inputs(list(args.scenarios), [args.controller])
+    budget = repeatable_overrides(args.controller, args.repeatable)
+    if param in dict(budget):
+        raise ValidationError("--param", args.param,
+                              f"a field other than {', '.join(dict(budget))} with --repeatable")
     with tempfile.TemporaryDirectory() as tmp:
         for v in (values[0], values[-1]):
-            write_preset_with_overrides(args.controller, {param: v}, tmp)
-    jobs = [RunJob(p, args.controller, overrides=((param, v),), variant=k,
+            write_preset_with_overrides(args.controller, {param: v, **dict(budget)}, tmp)
+    jobs = [RunJob(p, args.controller, overrides=((param, v), *budget), variant=k,
                    duration=args.duration, tag={param: v})
             for v in values for p in paths for k in range(args.variants + 1)]
     print(f"tipguard tune: {param} over {len(values)} values × {len(paths)} scenarios × "
-          f"{args.variants + 1} variants = {len(jobs)} runs on engine {args.engine!r}")
+          f"{args.variants + 1} variants = {len(jobs)} runs on engine {args.engine!r}"
+          + (" (repeatable)" if args.repeatable else ""))
     records = run_many(jobs, engine=args.engine, address=args.address, workers=args.workers,
                        progress=not args.no_progress)
     rows = aggregate(values, records, param)
@@ -159,7 +169,8 @@ def execute(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     png = plot_tradeoff(rows, param, out / "tradeoff.png", best)
-    write_json({"param": param, "controller": args.controller, "rows": rows,
+    write_json({"param": param, "controller": args.controller,
+                "repeatable": args.repeatable, "rows": rows,
                 "recommended": best, "runs": [
                     {k: r.get(k) for k in ("scenario", "variant", param, "lifted", "tipped",
                                            "min_load_n", "completion", "p99_step_ms",

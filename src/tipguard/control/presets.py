@@ -182,29 +182,36 @@ ITERATION_BUDGET: typing.Mapping[str, float] = types.MappingProxyType(
     {"deadline_fraction": 0.0, "time_limit_ms": 1e4, "cold_time_limit_ms": 1e5})
 
 
+def iteration_budget(name_or_path: str | Path) -> dict[str, float]:
+    """The ``ITERATION_BUDGET`` fields that a preset's controller has (``tof_mpc``: all
+    three; any other controller: none) — the overrides of a repeatable run
+    (``repeatable_text``; ``--repeatable`` of ``tipguard run / compare / tune``)."""
+    _, data = preset_mapping(name_or_path)
+    name = data.get("controller")
+    if name not in CONTROLLERS:
+        return {}  # load_preset names the bad controller
+    _, config_class = controller_classes(name)
+    names = {f.name for f in dataclasses.fields(config_class)}
+    return {k: v for k, v in ITERATION_BUDGET.items() if k in names}
+
+
 def repeatable_text(name_or_path: str | Path) -> str:
-    """``preset_text`` with the solver on its iteration budget alone (``ITERATION_BUDGET``
-    set on the controllers whose config has those fields, i.e. ``tof_mpc``; any other
-    preset as it is).
+    """``preset_text`` with the solver on its iteration budget alone (``iteration_budget``
+    set; a preset without those fields as it is).
 
     A controller whose QP is cut by a CPU deadline or failed by a CPU time-out acts on an
     iterate that depends on how fast the machine happened to be (``OsqpSolver.solve``):
     with this text a closed-loop run is a function of its inputs alone — the same on any
     machine, under any load — at the price of no longer enforcing the real-time budget
-    (step times are still measured and reported). For tests and reproducible campaigns
-    (``tipguard campaign --repeatable``), not for a machine.
+    (step times are still measured and reported). For tests, tuning and reproducible
+    campaigns (``--repeatable``), not for a machine.
     """
-    path, data = preset_mapping(name_or_path)
-    name = data.get("controller")
-    if name not in CONTROLLERS:
-        return preset_text(name_or_path)  # load_preset names the bad controller
-    _, config_class = controller_classes(name)
-    names = {f.name for f in dataclasses.fields(config_class)}
-    keys = {k: v for k, v in ITERATION_BUDGET.items() if k in names}
+    keys = iteration_budget(name_or_path)
     if not keys:
         return preset_text(name_or_path)
     from tipguard.engine import toml_value
 
+    path, data = preset_mapping(name_or_path)
     data.update(keys)
     head = f"# {path.name}, repeatable: {', '.join(keys)} set (iteration budget)\n"
     return head + "".join(f"{k} = {toml_value(v)}\n" for k, v in data.items())
