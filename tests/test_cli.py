@@ -182,6 +182,20 @@ def test_parse_sweep_and_recommend() -> None:
     assert recommend(rows[:1], "m") is None
 
 
+def test_a_closed_pipe_ends_quietly(setup, tmp_path: Path) -> None:
+    """``tipguard compare ... | head -1``: the reader has gone, so the output cannot be
+    written; the command ends with exit code 1 and no traceback."""
+    sc, pre = setup
+    p = subprocess.Popen([sys.executable, "-m", "tipguard", "compare", str(sc),
+                          "--controllers", str(pre), "--workers", "1", "--no-progress"],
+                         cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    p.stdout.close()  # before the command has written anything
+    err = p.stderr.read()
+    assert p.wait(timeout=600) == 1, err
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
+
+
 def test_main_in_process_returns_2_on_config_error(tmp_path: Path, capsys) -> None:
     bad = tmp_path / "x.toml"
     bad.write_text("[scenario]\nname = 'x'\n")

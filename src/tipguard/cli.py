@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from tipguard.errors import TipguardError
@@ -48,7 +49,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         args = parser.parse_args(["run", *(sys.argv[1:] if argv is None else argv)])
     try:
-        return int(args._module.execute(args) or 0)
+        code = int(args._module.execute(args) or 0)
+        sys.stdout.flush()  # a closed pipe (``| head``) shows here, not at interpreter exit
+        return code
+    except BrokenPipeError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     except TipguardError as exc:
         print(f"tipguard {args.command}: error: {exc}", file=sys.stderr)
         return 2
