@@ -102,9 +102,9 @@ def test_run_repeatable_keeps_the_preset_it_ran(setup, tmp_path: Path) -> None:
     assert name == "tof_mpc"
     assert {k: getattr(cfg, k) for k in ITERATION_BUDGET} == dict(ITERATION_BUDGET)
     assert "repeatable: deadline_fraction = 0" in p.stdout
-    assert repeatable_overrides("tof_mpc", True) == tuple(ITERATION_BUDGET.items())
-    assert repeatable_overrides("tof_mpc", False) == ()
-    assert repeatable_overrides(str(pre), True) == ()  # passthrough: no solver
+    assert repeatable_overrides("tof_mpc", True) == dict(ITERATION_BUDGET)
+    assert repeatable_overrides("tof_mpc", False) == {}
+    assert repeatable_overrides(str(pre), True) == {}  # passthrough: no solver
 
 
 def test_run_video_offscreen(setup, tmp_path: Path) -> None:

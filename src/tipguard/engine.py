@@ -66,7 +66,7 @@ def write_preset_with_overrides(
     Raises:
         ConfigError: unknown field or bad value (the preset loader's checks).
     """
-    from tipguard.control.presets import load_preset, preset_mapping
+    from tipguard.control.presets import load_preset, preset_mapping, preset_toml
 
     src, data = preset_mapping(controller)  # a base chain resolved: the copy stands alone
     _, config = load_preset(src)
@@ -78,8 +78,7 @@ def write_preset_with_overrides(
     suffix = "-".join(f"{k}={toml_value(v)}" for k, v in overrides.items()) or "copy"
     safe = "".join(c if c.isalnum() or c in "._=-" else "_" for c in suffix)
     dst = folder / f"{src.stem}-{safe}.toml"
-    dst.write_text("".join(f"{k} = {toml_value(v)}\n" for k, v in data.items()),
-                   encoding="utf-8")
+    dst.write_text(preset_toml(data), encoding="utf-8")
     try:
         load_preset(dst)
     except ConfigError as exc:

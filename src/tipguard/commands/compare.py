@@ -32,13 +32,13 @@ def add_repeatable_argument(parser: argparse.ArgumentParser) -> None:
                         "the real-time budget is not enforced")
 
 
-def repeatable_overrides(controller: str, repeatable: bool) -> tuple[tuple[str, float], ...]:
+def repeatable_overrides(controller: str, repeatable: bool) -> dict[str, float]:
     """The preset overrides of ``--repeatable`` for one controller (none without it)."""
     if not repeatable:
-        return ()
+        return {}
     from tipguard.control.presets import iteration_budget
 
-    return tuple(iteration_budget(controller).items())
+    return iteration_budget(controller)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -95,7 +95,7 @@ def execute(args: argparse.Namespace) -> int:
             out = None
             if args.out:
                 out = str(Path(args.out) / f"{Path(path).stem}-{Path(c).stem}")
-            jobs.append(RunJob(path, c, repeatable_overrides(c, args.repeatable),
+            jobs.append(RunJob(path, c, tuple(repeatable_overrides(c, args.repeatable).items()),
                                duration=args.duration, out_dir=out))
     print(f"tipguard compare: {len(paths)} scenarios × {len(controllers)} controllers "
           f"= {len(jobs)} runs on engine {args.engine!r}"

@@ -63,12 +63,12 @@ def execute(args: argparse.Namespace) -> int:
     print(f"  {scenario.stands_for}")
     budget = repeatable_overrides(controller, args.repeatable)
     if args.repeatable:
-        print("  repeatable: " + (", ".join(f"{k} = {v:g}" for k, v in budget)
+        print("  repeatable: " + (", ".join(f"{k} = {v:g}" for k, v in budget.items())
                                   or "nothing to change for this controller"))
     if budget:  # the preset run goes with the report (its summary names it)
         from tipguard.engine import write_preset_with_overrides
 
-        controller = write_preset_with_overrides(controller, dict(budget), out)
+        controller = write_preset_with_overrides(controller, budget, out)
     result = run_scenario(scenario, controller, out_dir=out, video=args.video,
                           progress=not args.no_progress, duration=args.duration)
     s = result.summary

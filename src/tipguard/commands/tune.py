@@ -149,13 +149,13 @@ def execute(args: argparse.Namespace) -> int:
         raise ValidationError("--duration", args.duration, "> 0 s")
     paths = validate_inputs(list(args.scenarios), [args.controller])
     budget = repeatable_overrides(args.controller, args.repeatable)
-    if param in dict(budget):
+    if param in budget:
         raise ValidationError("--param", args.param,
-                              f"a field other than {', '.join(dict(budget))} with --repeatable")
+                              f"a field other than {', '.join(budget)} with --repeatable")
     with tempfile.TemporaryDirectory() as tmp:
         for v in (values[0], values[-1]):
-            write_preset_with_overrides(args.controller, {param: v, **dict(budget)}, tmp)
-    jobs = [RunJob(p, args.controller, overrides=((param, v), *budget), variant=k,
+            write_preset_with_overrides(args.controller, {param: v, **budget}, tmp)
+    jobs = [RunJob(p, args.controller, overrides=((param, v), *budget.items()), variant=k,
                    duration=args.duration, tag={param: v})
             for v in values for p in paths for k in range(args.variants + 1)]
     print(f"tipguard tune: {param} over {len(values)} values × {len(paths)} scenarios × "

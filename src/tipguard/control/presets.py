@@ -168,10 +168,14 @@ def preset_text(name_or_path: str | Path) -> str:
     text = path.read_text(encoding="utf-8")
     if "base" not in _read_toml(path, text):
         return text
+    _, data = preset_mapping(path)
+    return preset_toml(data, f"# {path.name} with its base resolved\n")
+
+
+def preset_toml(data: typing.Mapping[str, Any], head: str = "") -> str:
+    """A flat preset's TOML text: ``head``, then one ``key = value`` line per key."""
     from tipguard.engine import toml_value
 
-    _, data = preset_mapping(path)
-    head = f"# {path.name} with its base resolved\n"
     return head + "".join(f"{k} = {toml_value(v)}\n" for k, v in data.items())
 
 
@@ -186,11 +190,13 @@ def iteration_budget(name_or_path: str | Path) -> dict[str, float]:
     """The ``ITERATION_BUDGET`` fields that a preset's controller has (``tof_mpc``: all
     three; any other controller: none) — the overrides of a repeatable run
     (``repeatable_text``; ``--repeatable`` of ``tipguard run / compare / tune``)."""
-    _, data = preset_mapping(name_or_path)
-    name = data.get("controller")
-    if name not in CONTROLLERS:
+    return _budget_fields(preset_mapping(name_or_path)[1].get("controller"))
+
+
+def _budget_fields(controller: Any) -> dict[str, float]:
+    if controller not in CONTROLLERS:
         return {}  # load_preset names the bad controller
-    _, config_class = controller_classes(name)
+    _, config_class = controller_classes(controller)
     names = {f.name for f in dataclasses.fields(config_class)}
     return {k: v for k, v in ITERATION_BUDGET.items() if k in names}
 
@@ -206,15 +212,12 @@ def repeatable_text(name_or_path: str | Path) -> str:
     (step times are still measured and reported). For tests, tuning and reproducible
     campaigns (``--repeatable``), not for a machine.
     """
-    keys = iteration_budget(name_or_path)
+    path, data = preset_mapping(name_or_path)
+    keys = _budget_fields(data.get("controller"))
     if not keys:
         return preset_text(name_or_path)
-    from tipguard.engine import toml_value
-
-    path, data = preset_mapping(name_or_path)
-    data.update(keys)
-    head = f"# {path.name}, repeatable: {', '.join(keys)} set (iteration budget)\n"
-    return head + "".join(f"{k} = {toml_value(v)}\n" for k, v in data.items())
+    return preset_toml({**data, **keys},
+                       f"# {path.name}, repeatable: {', '.join(keys)} set (iteration budget)\n")
 
 
 def load_preset(name_or_path: str | Path) -> tuple[str, Any]:
