@@ -10,7 +10,12 @@ from pathlib import Path
 import pytest
 
 from tipguard.control import CONTROLLERS, controller_classes
-from tipguard.control.presets import available_presets, find_preset, load_preset
+from tipguard.control.presets import (
+    ABSOLUTE_MARGIN_KEYS,
+    available_presets,
+    find_preset,
+    load_preset,
+)
 from tipguard.errors import ConfigError, ValidationError
 
 REPO = Path(__file__).resolve().parent.parent
@@ -113,7 +118,10 @@ def test_preset_keys_are_exactly_the_config_fields():
         data = tomllib.loads(path.read_text())
         data.pop("controller", None)
         _, cls = controller_classes(name)
-        assert set(data) == {f.name for f in dataclasses.fields(cls)}, name
+        fields = {f.name for f in dataclasses.fields(cls)}
+        if data.get("margin_share", 0.0) > 0.0:  # the newton keys are derived, not written
+            fields -= set(ABSOLUTE_MARGIN_KEYS)
+        assert set(data) == fields, name
 
 
 def write(tmp_path: Path, base: str, **changes) -> Path:
@@ -162,7 +170,8 @@ def test_unknown_key_is_rejected(tmp_path, base):
     ("passthrough", "stale_periods", "0", ">= 1"),
 ])
 def test_bad_value_is_rejected(tmp_path, base, key, value, fragment):
-    p = write(tmp_path, base, **{key: value})
+    newtons = {"margin_share": "0.0"} if key in ABSOLUTE_MARGIN_KEYS else {}
+    p = write(tmp_path, base, **newtons, **{key: value})
     with pytest.raises(ConfigError) as exc:
         load_preset(p)
     err = exc.value

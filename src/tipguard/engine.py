@@ -90,7 +90,9 @@ def broadcast_overrides(preset: Mapping[str, Any], overrides: Mapping[str, Any]
                         ) -> dict[str, Any]:
     """Overrides made to fit a preset: a scalar given for a per-wheel/per-axis list field
     (e.g. ``tof_min``) is repeated to that field's length; sweeping ``tof_min`` above
-    ``tof_opt`` raises ``tof_opt`` so that ``tof_opt − tof_min`` stays as in the preset.
+    ``tof_opt`` raises ``tof_opt`` so that ``tof_opt − tof_min`` stays as in the preset;
+    margins in newtons swept over a preset with relative margins replace them
+    (``margin_share`` = 0, ``presets.absolute_margins_over``).
     """
     out: dict[str, Any] = {}
     for key, value in overrides.items():
@@ -98,6 +100,12 @@ def broadcast_overrides(preset: Mapping[str, Any], overrides: Mapping[str, Any]
         if isinstance(current, list) and not isinstance(value, list | tuple):
             value = [value] * len(current)
         out[key] = value
+    from tipguard.control.presets import absolute_margins_over
+
+    share = {"margin_share": preset.get("margin_share", 0.0)}
+    absolute_margins_over(out, share, "overrides")
+    if share["margin_share"] != preset.get("margin_share", 0.0):
+        out["margin_share"] = share["margin_share"]
     if "tof_min" in out and "tof_opt" not in overrides:
         old_min = preset.get("tof_min", out["tof_min"])
         old_opt = preset.get("tof_opt")

@@ -240,6 +240,20 @@ class Machine:
         """m_BC + 4 m_w [kg] (chassis plus wheels, no arm)."""
         return self.m_bc + 4.0 * self.m_w
 
+    def static_wheel_load(self, arm_mass: float = 0.0) -> float:
+        """Mean static wheel load W̄ = g (m_BC + 4 m_w + m_arm) / 4 [N] on level ground.
+
+        The machine's own load scale (no payload): relative margins are a share of it
+        (``ControllerConfig.for_machine``).
+
+        Args:
+            arm_mass: Mass of the arm without payload [kg], >= 0.
+        """
+        m = _check_real("arm_mass", arm_mass, "finite >= 0 kg")
+        if m < 0.0:
+            raise ValidationError("arm_mass", arm_mass, "finite >= 0 kg")
+        return self.g * (self.total_mass + m) / 4.0
+
     @property
     def p_wheels_in_chassis(self) -> FloatArray:
         """Tyre contact points in {B_C}, rows FL, FR, RR, RL, at z = -z_c [m] (4, 3)."""

@@ -506,6 +506,7 @@ def run_scenario(
         sup = supervisor if supervisor is not None else make_supervisor(scenario, controller)
     else:
         plant, sup = build_closed_loop(scenario, controller, supervisor)
+    rest_warning = warn_margin_at_rest(scenario, sup)
     frames: list[np.ndarray] = []
     video_note = ""
     try:
@@ -521,6 +522,8 @@ def run_scenario(
     result = RunResult(scenario.name, controller, log, {}, meta=meta)
     result.meta["scenario"] = scenario
     result.summary = summarise(result, scenario)
+    if rest_warning:
+        result.summary["margin_warning"] = rest_warning
     if video_note:
         result.summary["video"] = video_note
     if out_dir is not None:
@@ -528,6 +531,25 @@ def run_scenario(
 
         result.files = write_report(result, out_dir, frames=frames if video else None)
     return result
+
+
+def warn_margin_at_rest(scenario: Scenario, sup: Any) -> str:
+    """Warn (``MarginWarning``) before the run when the supervisor's margins exceed what a
+    wheel carries at rest in the scenario's start posture, payload and slope
+    (``tipguard.control.rest_margins``); returns the warning text ("" if none or when
+    the supervisor has no controller context)."""
+    from tipguard.control.rest_margins import rest_margins, warn_if_not_held
+
+    context = getattr(sup, "context", None)
+    tof_min = getattr(sup, "tof_min", None)
+    if context is None or tof_min is None or len(scenario.arm_q0) != context.nq:
+        return ""
+    t = scenario.terrain
+    margins = rest_margins(context, tof_min, scenario.arm_q0, scenario.machine.payload_mass,
+                           (math.radians(t.slope_phi_deg), math.radians(t.slope_theta_deg),
+                            0.0))
+    warn_if_not_held(margins, f"scenario {scenario.name}")
+    return margins.message()
 
 
 def _loop(

@@ -39,6 +39,8 @@ from tipguard.control.base import (
     LoadModel,
     angles_from_rotation,
     check_range,
+    machine_config,
+    static_wheel_load,
 )
 from tipguard.control.safety import FaultLatch, stop_step
 from tipguard.errors import ValidationError
@@ -266,11 +268,15 @@ class Supervisor:
         if spec is False:
             return None
         if spec is True:
+            cfg = self.config
             spec = LoadFeedbackConfig(
-                time_constant=float(getattr(self.config, "load_feedback_tau", 0.15)),
-                positive_gain=float(getattr(self.config, "load_feedback_gain", 1.0)),
-                lead_time=float(getattr(self.config, "load_feedback_lead", 0.0)),
-                oscillation_hold=float(getattr(self.config, "load_feedback_hold", 0.0)))
+                time_constant=float(getattr(cfg, "load_feedback_tau", 0.15)),
+                positive_gain=float(getattr(cfg, "load_feedback_gain", 1.0)),
+                lead_time=float(getattr(cfg, "load_feedback_lead", 0.0)),
+                oscillation_hold=float(getattr(cfg, "load_feedback_hold", 0.0)),
+                max_correction=cfg.load_feedback_cap_share * static_wheel_load(self.context),
+                oscillation_deadband=cfg.load_feedback_deadband_ratio
+                * float(np.mean(cfg.tof_min)))
         if isinstance(spec, LoadFeedbackConfig):
             return LoadFeedback(self.machine, self.arm, self.context.loads, spec,
                                 self.control_dt)
@@ -820,13 +826,13 @@ def build_controller(spec: Any, context: ControllerContext) -> Controller:
     """A controller from a config dataclass, a registered name or a preset path."""
     if isinstance(spec, ControllerConfig):
         cls, _ = controller_classes(type(spec).name)
-        return cls(spec, context)
+        return cls(machine_config(spec, context), context)
     if isinstance(spec, (str, Path)):
         from tipguard.control.presets import load_preset
 
         name, config = load_preset(spec)
         cls, _ = controller_classes(name)
-        return cls(config, context)
+        return cls(machine_config(config, context), context)
     raise ValidationError("controller_or_preset", spec,
                           f"a Controller, a config dataclass, one of {sorted(CONTROLLERS)} "
                           "or a preset path")

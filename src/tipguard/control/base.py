@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
@@ -437,6 +437,18 @@ class ControllerConfig:
             plans with (1 + e_p) × the announced payload, the upper bound of a mass that
             is itself an estimate (a log's mass judged from its size; the campaign
             draws ±30 %). 0: the announced mass as it is.
+        margin_share: s [-], 0 to 0.9: margins relative to the machine (eq. S1 of
+            :meth:`for_machine`): TOF_min,i = max(F_floor, s W̄), W̄ the static wheel
+            load; ``tof_min``, ``tof_opt`` and ``warn_margin`` are then derived. 0: the
+            margins are ``tof_min``, ``tof_opt``, ``warn_margin`` in newtons as written.
+        margin_floor_n: F_floor of eq. S1 [N], 0 to 1e6: the smallest TOF_min,i a
+            relative margin gives (a light machine still keeps this much).
+        tof_opt_ratio: TOF_opt,i / TOF_min,i of a relative margin [-], 1 to 100.
+        warn_ratio: warn_margin / TOF_min of a relative margin [-], 0 to 100.
+        load_feedback_cap_share: c_max of eq. L3 as a share of the static wheel load W̄
+            [-], 0.01 to 10: the largest correction the load feedback applies.
+        load_feedback_deadband_ratio: δ_n of eq. L5 as a share of TOF_min [-], 0 to 10:
+            load dips up to this are sensor noise.
     """
 
     tof_min: tuple[float, ...] = (1500.0, 1500.0, 1500.0, 1500.0)
@@ -455,6 +467,12 @@ class ControllerConfig:
     tracking_monitor: bool = True
     planned_lift: bool = False
     planned_lift_mass_error: float = 0.0
+    margin_share: float = 0.0
+    margin_floor_n: float = 0.0
+    tof_opt_ratio: float = 2.0
+    warn_ratio: float = 1.0
+    load_feedback_cap_share: float = 1.0
+    load_feedback_deadband_ratio: float = 0.1
 
     name: ClassVar[str] = "base"
 
@@ -482,9 +500,68 @@ class ControllerConfig:
         check_range("load_feedback_gain", self.load_feedback_gain, 0.0, 1.0)
         check_range("load_feedback_lead", self.load_feedback_lead, 0.0, 2.0, unit="s")
         check_range("load_feedback_hold", self.load_feedback_hold, 0.0, 5.0, unit="s")
+        check_range("margin_share", self.margin_share, 0.0, 0.9)
+        check_range("margin_floor_n", self.margin_floor_n, 0.0, 1e6, unit="N")
+        check_range("tof_opt_ratio", self.tof_opt_ratio, 1.0, 100.0)
+        check_range("warn_ratio", self.warn_ratio, 0.0, 100.0)
+        check_range("load_feedback_cap_share", self.load_feedback_cap_share, 0.01, 10.0)
+        check_range("load_feedback_deadband_ratio", self.load_feedback_deadband_ratio,
+                    0.0, 10.0)
+
+    @property
+    def relative_margins(self) -> bool:
+        """True when the margins are a share of the machine's wheel load (``margin_share``
+        > 0) and still to be derived by :meth:`for_machine`."""
+        return self.margin_share > 0.0
+
+    def for_machine(self, static_wheel_load: float) -> ControllerConfig:
+        """This config with its margins in newtons for a machine of static wheel load W̄.
+
+        With ``margin_share`` s > 0 (eq. S1)::
+
+            TOF_min,i = max(F_floor, s W̄)        (every wheel)
+            TOF_opt,i = r_opt TOF_min,i,        warn_margin = r_warn TOF_min
+
+        W̄ = g (m_BC + 4 m_w + m_arm) / 4 [N] is the mean static wheel load on level
+        ground without payload (``Machine.static_wheel_load``): one preset then serves a
+        0.5 t robot and a 6 t forwarder alike. The result has ``margin_share`` = 0 (its
+        margins are final); a config with s = 0 is returned as it is.
+
+        Raises:
+            ValidationError: W̄ not finite and > 0.
+        """
+        if not self.relative_margins:
+            return self
+        check_range("static_wheel_load", static_wheel_load, 0.0, 1e7, lo_open=True, unit="N")
+        tof_min = max(self.margin_floor_n, self.margin_share * float(static_wheel_load))
+        return replace(self, tof_min=(tof_min,) * N_WHEELS,
+                       tof_opt=(self.tof_opt_ratio * tof_min,) * N_WHEELS,
+                       warn_margin=self.warn_ratio * tof_min, margin_share=0.0)
 
 
 # --------------------------------------------------------------------------- context
+def arm_mass_without_payload(arm: Any) -> float:
+    """The arm's own mass [kg]: ``total_mass − payload_mass`` of an arm model that has
+    them (``tipguard.arm.ArmModel``), 0 for an arm that does not say."""
+    total = getattr(arm, "total_mass", None)
+    if total is None:
+        return 0.0
+    return float(total) - float(getattr(arm, "payload_mass", 0.0))
+
+
+def static_wheel_load(context: ControllerContext) -> float:
+    """W̄ of a controller's machine and arm [N] (``Machine.static_wheel_load``)."""
+    return float(context.machine.static_wheel_load(arm_mass_without_payload(context.arm)))
+
+
+def machine_config(config: Any, context: ControllerContext) -> Any:
+    """``config`` with relative margins derived for the context's machine
+    (``ControllerConfig.for_machine``); a config in newtons as it is."""
+    if not config.relative_margins:
+        return config
+    return config.for_machine(static_wheel_load(context))
+
+
 @dataclass
 class ControllerContext:
     """What a controller is built with: the machine, its arm and the shared load model.
@@ -562,6 +639,7 @@ class Controller(ABC):
         if not isinstance(config, self.config_class):
             raise ValidationError("config", type(config).__name__,
                                   self.config_class.__name__)
+        config = machine_config(config, context)
         self.config = config
         self.context = context
         self.tof_min = np.asarray(config.tof_min, dtype=float)

@@ -130,10 +130,39 @@ def preset_mapping(name_or_path: str | Path) -> tuple[Path, dict[str, Any]]:
     return _mapping(find_preset(name_or_path), ())
 
 
+#: the margin keys in newtons; a preset that sets one gives up a base's relative margins
+ABSOLUTE_MARGIN_KEYS: tuple[str, ...] = ("tof_min", "tof_opt", "warn_margin")
+
+
+def absolute_margins_over(own: typing.Mapping[str, Any], merged: dict[str, Any],
+                          path: Any) -> None:
+    """Margins in newtons (``tof_min``, ...) set over a preset with relative margins
+    (``margin_share`` > 0, ``ControllerConfig.for_machine``) replace them: ``merged``
+    gets ``margin_share = 0`` unless ``own`` sets ``margin_share`` too, which is an error
+    when both are set to act.
+
+    Raises:
+        ConfigError: ``own`` sets ``margin_share`` > 0 together with a key in newtons.
+    """
+    absolute = [k for k in ABSOLUTE_MARGIN_KEYS if k in own]
+    if not absolute:
+        return
+    share = own.get("margin_share")
+    if share is None:
+        if merged.get("margin_share", 0.0):
+            merged["margin_share"] = 0.0
+        return
+    if isinstance(share, (int, float)) and not isinstance(share, bool) and share > 0.0:
+        raise ConfigError(path, absolute[0], own[absolute[0]],
+                          "not set together with margin_share > 0 (the margins are then "
+                          "derived from the machine; set margin_share = 0 for newtons)")
+
+
 def _mapping(path: Path, seen: tuple[Path, ...]) -> tuple[Path, dict[str, Any]]:
     data = _read_toml(path)
     base = data.pop("base", None)
     if base is None:
+        absolute_margins_over(data, {}, path)
         data.setdefault("controller", path.stem)
         return path, data
     def allowed() -> str:  # the folders are listed only for an error
@@ -157,6 +186,7 @@ def _mapping(path: Path, seen: tuple[Path, ...]) -> tuple[Path, dict[str, Any]]:
         raise ConfigError(path, "controller", own,
                           f"{merged['controller']!r}, the controller of its base {base!r}")
     merged.update(data)
+    absolute_margins_over(data, merged, path)
     return path, merged
 
 
