@@ -217,8 +217,9 @@ def test_arm_speed_and_acceleration_limits():
     plant.reset()
     big = Command(np.zeros(3), (5.0, 5.0, 5.0, 5.0))  # away from the ground
     first = plant.step(big)
-    limit = np.array(cfg.arm_speed_limit)
-    accel = np.array(cfg.arm_accel_limit)
+    limit = np.array(plant.description.joint_speed)  # the machine file's limits
+    accel = np.array(plant.description.joint_accel)
+    np.testing.assert_array_equal(plant.arm_speed_limit, limit)
     assert np.all(np.abs(first.arm_qd) <= accel * cfg.control_dt * 1.5 + 1e-3)
     peak = np.zeros(4)
     for _ in range(300):
@@ -236,7 +237,8 @@ def test_twist_is_limited():
     plant.reset()
     for _ in range(300):
         obs = plant.step(Command((10.0, 0.0, 0.0), np.zeros(4)))
-    assert obs.twist[0] == pytest.approx(cfg.twist_limit[0], abs=0.05)
+    assert obs.twist[0] == pytest.approx(plant.twist_limit[0], abs=0.05)
+    assert plant.twist_limit[0] == Plant(cfg).description.twist_limit[0]
 
 
 def test_deterministic_for_a_seed():
@@ -300,8 +302,10 @@ def test_validation_errors():
         PlantConfig(timestep=0.003)
     with pytest.raises(ValidationError, match="integrator"):
         PlantConfig(integrator="leapfrog")
-    with pytest.raises(ValidationError, match="arm_speed_limit"):
-        PlantConfig(arm_speed_limit=(0.1, 0.1, 0.1))
+    with pytest.raises(ValidationError, match="arm_speed_limit"):  # 3 for a 4-joint arm
+        Plant(PlantConfig(arm_speed_limit=(0.1, 0.1, 0.1)))
+    with pytest.raises(ValidationError, match="payload_mass.*rated payload"):
+        Plant(PlantConfig(payload_mass=1500.0))  # the shipped machine is rated 1000 kg
     plant = Plant(PlantConfig(settle_time=0.0))
     plant.reset()
     with pytest.raises(ValidationError, match="arm_qd"):

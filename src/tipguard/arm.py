@@ -61,11 +61,6 @@ PAYLOAD_BODY = "payload"
 TOOL_BODY = "tool"
 MOUNT_SITE = "arm_mount"
 
-#: fallback joint acceleration limits [rad/s², m/s²] (slew, lift, tilt, extend) when
-#: tipguard.plant cannot be imported
-DEFAULT_QDD_MAX: tuple[float, ...] = (0.5, 0.4, 0.4, 0.6)
-#: fallback joint velocity limits [rad/s, m/s] (PlantConfig's values at the time of writing)
-DEFAULT_QD_MAX: tuple[float, ...] = (0.4, 0.2, 0.2, 0.3)
 
 
 @dataclass(frozen=True)
@@ -104,15 +99,15 @@ def _mj_id(model: Any, obj: Any, name: str, kind: str) -> int:
     return int(i)
 
 
-def arm_mjcf_for_pinocchio(path: str | Path | None = None) -> str:
+def arm_mjcf_for_pinocchio(path: str | Path | None = None, root: str = ARM_ROOT_BODY) -> str:
     """The arm on a floating mount as an MJCF string for pinocchio.
 
-    The subtree under body ``slew`` is copied from the robot MJCF (ElementTree) and put
-    under a root body ``arm_mount`` with a free joint ``mount``, whose frame is site
-    ``arm_mount`` with chassis axes. Body placements, joint axes/positions and
-    ``<inertial>`` elements are rewritten from the compiled MuJoCo model; geoms, sites
-    and other non-kinematic children are removed. The payload body gets zero mass
-    (:meth:`ArmModel.set_payload` adds it).
+    The subtree under body ``root`` (the arm root, ``slew`` in the contract) is copied
+    from the robot MJCF (ElementTree) and put under a root body ``arm_mount`` with a
+    free joint ``mount``, whose frame is site ``arm_mount`` with chassis axes. Body
+    placements, joint axes/positions and ``<inertial>`` elements are rewritten from the
+    compiled MuJoCo model; geoms, sites and other non-kinematic children are removed.
+    The payload body gets zero mass (:meth:`ArmModel.set_payload` adds it).
     """
     import mujoco
 
@@ -123,15 +118,16 @@ def arm_mjcf_for_pinocchio(path: str | Path | None = None) -> str:
     tree = ET.parse(p)
     if tree.getroot().find(".//include") is not None:
         raise ValidationError("MJCF <include>", str(p), "a robot file without <include>")
-    src = next((b for b in tree.getroot().iter("body") if b.get("name") == ARM_ROOT_BODY), None)
+    src = next((b for b in tree.getroot().iter("body") if b.get("name") == root), None)
     if src is None:
-        raise ValidationError("MJCF body", ARM_ROOT_BODY, "present")
+        raise ValidationError("MJCF body", root, "present")
 
     b_obj, j_obj = mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_JOINT
     chassis = _mj_id(model, b_obj, "chassis", "body")
-    slew = _mj_id(model, b_obj, ARM_ROOT_BODY, "body")
+    slew = _mj_id(model, b_obj, root, "body")
     if int(model.body_parentid[slew]) != chassis:
-        raise ValidationError("body slew parent", int(model.body_parentid[slew]), "'chassis'")
+        raise ValidationError(f"body {root} parent", int(model.body_parentid[slew]),
+                              "'chassis'")
     site = _mj_id(model, mujoco.mjtObj.mjOBJ_SITE, MOUNT_SITE, "site")
     if int(model.site_bodyid[site]) != chassis:
         raise ValidationError("site arm_mount body", int(model.site_bodyid[site]), "'chassis'")
@@ -185,28 +181,30 @@ class ArmModel:
     """Pinocchio model of the arm on a floating mount (see module docstring).
 
     Attributes:
-        joint_names: ("slew", "lift", "tilt", "extend").
+        joint_names: The arm joints, root first (the machine file's ``arm_joints``;
+            ("slew", "lift", "tilt", "extend") for the contract).
         nq: Number of arm joints.
         q_min, q_max: Joint ranges from the MJCF ``range`` [rad, m] (±inf if unlimited).
-        qd_max: Joint speed limits [rad/s, m/s]: ``PlantConfig().arm_speed_limit`` (the
-            plant's hydraulic limits; :data:`DEFAULT_QD_MAX` if the plant is unavailable),
-            lowered to the |ctrlrange| of the joint's velocity servo if the MJCF sets one.
-        qdd_max: Joint acceleration limits [rad/s², m/s²]: ``PlantConfig().arm_accel_limit``
-            (:data:`DEFAULT_QDD_MAX` if the plant is unavailable).
+        qd_max: Joint speed limits [rad/s, m/s]: the machine file's ``joint_speed`` (the
+            plant enforces the same), lowered to the |ctrlrange| of the joint's velocity
+            servo if the MJCF sets one.
+        qdd_max: Joint acceleration limits [rad/s², m/s²]: the machine file's
+            ``joint_accel``.
         mount_in_chassis: B_M in {B_C} (eq. 63) [m] (3,).
         g: Gravity magnitude [m/s²].
     """
 
     def __init__(self, model: Any, mount_in_chassis: FloatArray, q_min: FloatArray,
                  q_max: FloatArray, qd_max: FloatArray, qdd_max: FloatArray,
-                 payload_mass: float = 0.0) -> None:
+                 payload_mass: float = 0.0, joint_names: tuple[str, ...] = ARM_JOINTS,
+                 tool_body: str = TOOL_BODY) -> None:
         import pinocchio as pin
 
         self._pin = pin
         self.model = model
         self.data = model.createData()
-        self.joint_names: tuple[str, ...] = ARM_JOINTS
-        self.nq = len(ARM_JOINTS)
+        self.joint_names: tuple[str, ...] = tuple(joint_names)
+        self.nq = len(self.joint_names)
         self.mount_in_chassis = np.asarray(mount_in_chassis, dtype=float).reshape(3)
         self.g = float(-model.gravity.linear[2])
         self.q_min, self.q_max = np.asarray(q_min, float), np.asarray(q_max, float)
@@ -221,7 +219,7 @@ class ArmModel:
         self._payload_joint = int(model.frames[fid].parentJoint)
         self._payload_placement = model.frames[fid].placement.copy()
         self._inertia_without_payload = model.inertias[self._payload_joint].copy()
-        self._tool_frame = int(model.getFrameId(TOOL_BODY))
+        self._tool_frame = int(model.getFrameId(tool_body))
         self._payload_mass = 0.0
         self._q = np.zeros(model.nq)
         self._q[6] = 1.0
@@ -231,21 +229,28 @@ class ArmModel:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_model(cls, path: str | Path | None = None, *, gravity: float | None = None
-                   ) -> ArmModel:
+    def from_model(cls, path: str | Path | None = None, *, gravity: float | None = None,
+                   description: Any = None) -> ArmModel:
         """Build the arm from the robot MJCF (None = the shipped model).
 
         Args:
-            path: Robot MJCF.
+            path: Robot MJCF with the contract's chassis names
+                (``tipguard.contract_model.contract_model_path``).
             gravity: g [m/s²]; None = :func:`tipguard.model.model_gravity` (the scenes').
+            description: ``tipguard.machine_file.MachineDescription`` naming the arm root,
+                its joints (in order), the tool and the joint speed/acceleration limits;
+                None = :func:`tipguard.machine_file.describe` of ``path``.
         """
         import mujoco
         import pinocchio as pin
 
+        from tipguard.machine_file import describe
         from tipguard.model import _resolve, model_gravity
 
         p = _resolve(path)
-        xml = arm_mjcf_for_pinocchio(p)
+        desc = describe(p) if description is None else description
+        joints = tuple(desc.arm_joints)
+        xml = arm_mjcf_for_pinocchio(p, desc.arm_root)
         fd, tmp = tempfile.mkstemp(suffix=".xml", prefix="tipguard_arm_")
         try:
             with os.fdopen(fd, "w") as fh:
@@ -259,19 +264,15 @@ class ArmModel:
             raise ValidationError("gravity", gravity, "> 0 m/s²")
         model.gravity = pin.Motion(np.array([0.0, 0.0, -g]), np.zeros(3))
         names = [model.names[i] for i in range(1, model.njoints)]
-        if names != ["mount", *ARM_JOINTS]:
-            raise ValidationError("arm joints", names, f"mount then {ARM_JOINTS}")
+        if names != ["mount", *joints]:
+            raise ValidationError("arm joints", names, f"mount then {joints}")
 
+        n = len(joints)
         j_obj = mujoco.mjtObj.mjOBJ_JOINT
-        q_min, q_max = np.full(4, -np.inf), np.full(4, np.inf)
-        qd_max = np.array(DEFAULT_QD_MAX, dtype=float)
-        qdd_max = np.array(DEFAULT_QDD_MAX, dtype=float)
-        plant_qd, plant_qdd = _plant_config_limits()
-        if plant_qd is not None:
-            qd_max = plant_qd
-        if plant_qdd is not None:
-            qdd_max = plant_qdd
-        for i, name in enumerate(ARM_JOINTS):
+        q_min, q_max = np.full(n, -np.inf), np.full(n, np.inf)
+        qd_max = np.array(desc.joint_speed, dtype=float)
+        qdd_max = np.array(desc.joint_accel, dtype=float)
+        for i, name in enumerate(joints):
             jid = _mj_id(mj, j_obj, name, "joint")
             if bool(mj.jnt_limited[jid]):
                 q_min[i], q_max[i] = mj.jnt_range[jid]
@@ -283,7 +284,8 @@ class ArmModel:
         chassis = _mj_id(mj, mujoco.mjtObj.mjOBJ_BODY, "chassis", "body")
         mount = np.array(mj.site_pos[site]) - np.array(mj.body_ipos[chassis])
         pay = _mj_id(mj, mujoco.mjtObj.mjOBJ_BODY, PAYLOAD_BODY, "body")
-        return cls(model, mount, q_min, q_max, qd_max, qdd_max, float(mj.body_mass[pay]))
+        return cls(model, mount, q_min, q_max, qd_max, qdd_max, float(mj.body_mass[pay]),
+                   joint_names=joints, tool_body=desc.tool)
 
     # ------------------------------------------------------------------ payload
     @property
@@ -459,22 +461,3 @@ class ArmModel:
             d_xi_dot=-(da[:6, :6] @ jac),
             d_orientation=-(dq[:6, 3:6] @ axes),
         )
-
-
-def _plant_config_limits() -> tuple[FloatArray | None, FloatArray | None]:
-    """``PlantConfig().arm_speed_limit`` / ``arm_accel_limit`` (hydraulic limits)."""
-    try:
-        from tipguard.plant import PlantConfig
-    except Exception:
-        return None, None
-    try:
-        cfg = PlantConfig()
-    except Exception:
-        return None, None
-    qd = getattr(cfg, "arm_speed_limit", None)
-    qdd = getattr(cfg, "arm_accel_limit", None)
-    return _as4(qd), _as4(qdd)
-
-
-def _as4(x: Any) -> FloatArray | None:
-    return None if x is None else np.asarray(x, dtype=float).reshape(4)

@@ -28,6 +28,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import re
+import tempfile
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -37,7 +39,10 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from tipguard.contract_model import contract_model_path
 from tipguard.errors import TipguardError, ValidationError, check_real, check_vector
+from tipguard.machine_file import FORMAT_PAYLOAD_BOUND_KG, MachineDescription, describe
+from tipguard.model import static_suspension_qpos
 from tipguard.observation import Command, Observation
 from tipguard.wheel_control import (
     WheelCommand,
@@ -49,16 +54,19 @@ from tipguard.wheel_control import (
 FloatArray = NDArray[np.float64]
 
 WHEELS: tuple[str, str, str, str] = ("fl", "fr", "rr", "rl")
-ARM_JOINTS: tuple[str, str, str, str] = ("slew", "lift", "tilt", "extend")
-ARM_BODIES: tuple[str, ...] = ("slew", "boom", "jib", "telescope", "tool", "payload")
+#: the arm posture at reset of the contract arm (slew, lift, tilt, extend) [rad, m]
+CONTRACT_ARM_Q0: tuple[float, ...] = (0.0, 0.35, -1.2, 0.0)
 SCENES: dict[str, str] = {
     "flat": "scene_flat.xml",
     "slope": "scene_slope.xml",
     "kerb": "scene_kerb.xml",
     "low_friction": "scene_low_friction.xml",
 }
-#: Largest payload the plant accepts [kg].
-MAX_PAYLOAD = 1000.0
+#: Largest payload the plant accepts on a machine without a rating [kg] (the scenario
+#: format's bound); a machine file's ``rating.payload_kg`` lowers it.
+MAX_PAYLOAD = FORMAT_PAYLOAD_BOUND_KG
+#: Clearance of the lowest tyre above the ground when the machine is placed at reset [m].
+RESET_CLEARANCE = 1e-4
 #: Wheel speed above which the drives are pure velocity servos (below: position hold,
 #: the parking brake of a hydrostatic drive) [rad/s].
 _MOVING_WHEEL_SPEED = 0.02
@@ -108,19 +116,32 @@ class PlantConfig:
         slope_theta: Ground pitch Θ of eq. 8 [rad], |Θ| ≤ 0.6.
         heading: Initial heading Ψ in the ground plane [rad].
         friction: Tyre-ground friction coefficient μ [-]; ``None`` keeps the scene's.
-        payload_mass: Payload at reset [kg], 0 to 1000.
+        machine: The machine: a machine file (``.toml``, ``tipguard.machine_file``) or a
+            robot model; None = the shipped machine. Its model must be the robot the
+            scene includes (a scene other than the shipped ones is taken as it is; with
+            a shipped scene name the plant includes the machine's model itself). The
+            machine file's rated payload and drive and joint limits are the plant's.
+        payload_mass: Payload at reset [kg], 0 to the machine's rated payload (a machine
+            without a rating: 0 to the format's bound, 20 t).
         payload_com: Payload COM offset in the payload body frame [m].
         control_dt: Control period [s] (one :meth:`Plant.step`).
         timestep: Physics time step [s]; ``None`` keeps the scene's (0.002 s).
             ``control_dt`` must be an integer multiple of it.
         integrator: ``"implicitfast"``, ``"implicit"``, ``"RK4"``, ``"Euler"`` or ``None``.
         seed: Seed of the sensor-noise generator.
-        settle_time: Time simulated at reset with a zero command before t = 0 [s].
-        arm_q0: Initial arm joint positions (slew, lift, tilt, extend) [rad, m].
-        arm_speed_limit: Hydraulic speed limits |q̇| [rad/s, m/s].
-        arm_accel_limit: Limits on the change of the commanded arm velocity [rad/s², m/s²].
-        twist_limit: |v_x|, |v_y|, |ψ̇| limits [m/s, m/s, rad/s].
-        twist_accel_limit: Limits on the change of the commanded twist [m/s², m/s², rad/s²].
+        settle_time: Time simulated at reset with a zero command before t = 0 [s]
+            (default 1.5 s). The machine is placed at its static spring deflection and
+            its own ride height, so it is at rest from the start.
+        arm_q0: Initial arm joint positions, in the machine's joint order [rad, m];
+            None: (0, 0.35, −1.2, 0) for the contract arm, zeros for another.
+        arm_speed_limit: Hydraulic speed limits |q̇| [rad/s, m/s]; None: the machine
+            file's ``joint_speed``.
+        arm_accel_limit: Limits on the change of the commanded arm velocity [rad/s², m/s²];
+            None: the machine file's ``joint_accel``.
+        twist_limit: |v_x|, |v_y|, |ψ̇| limits [m/s, m/s, rad/s]; None: the machine
+            file's ``twist``.
+        twist_accel_limit: Limits on the change of the commanded twist [m/s², m/s², rad/s²];
+            None: the machine file's ``twist_accel``.
         steer_rate_limit: Steering rate limit of the wheel controller [rad/s].
         position_gain: Gain k_p of the outer position loops [1/s].
         gyro_noise: Gyro noise standard deviation [rad/s] (0 = off).
@@ -138,6 +159,7 @@ class PlantConfig:
     """
 
     scene: str = "flat"
+    machine: str | None = None
     slope_phi: float = 0.0
     slope_theta: float = 0.0
     heading: float = 0.0
@@ -149,11 +171,11 @@ class PlantConfig:
     integrator: str | None = None
     seed: int = 0
     settle_time: float = 1.5
-    arm_q0: tuple[float, float, float, float] = (0.0, 0.35, -1.2, 0.0)
-    arm_speed_limit: tuple[float, float, float, float] = (0.4, 0.2, 0.2, 0.3)
-    arm_accel_limit: tuple[float, float, float, float] = (0.5, 0.4, 0.4, 0.6)
-    twist_limit: tuple[float, float, float] = (2.0, 1.0, 0.8)
-    twist_accel_limit: tuple[float, float, float] = (3.0, 3.0, 2.0)
+    arm_q0: tuple[float, ...] | None = None
+    arm_speed_limit: tuple[float, ...] | None = None
+    arm_accel_limit: tuple[float, ...] | None = None
+    twist_limit: tuple[float, ...] | None = None
+    twist_accel_limit: tuple[float, ...] | None = None
     steer_rate_limit: float = 1.5
     position_gain: float = 10.0
     gyro_noise: float = 0.0
@@ -173,7 +195,9 @@ class PlantConfig:
         _real("heading", self.heading, -4 * math.pi, 4 * math.pi, "|Ψ| ≤ 4π rad")
         if self.friction is not None:
             _real("friction", self.friction, 1e-3, 3.0, "μ in [0.001, 3]")
-        _real("payload_mass", self.payload_mass, 0.0, MAX_PAYLOAD, f"0 to {MAX_PAYLOAD} kg")
+        if self.machine is not None and not isinstance(self.machine, str):
+            object.__setattr__(self, "machine", str(self.machine))
+        _real("payload_mass", self.payload_mass, 0.0, MAX_PAYLOAD, f"0 to {MAX_PAYLOAD:g} kg")
         object.__setattr__(
             self, "payload_com", _vector("payload_com", self.payload_com, 3, -2, 2, "|.| ≤ 2 m")
         )
@@ -191,12 +215,18 @@ class PlantConfig:
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
             raise ValidationError("PlantConfig.seed", self.seed, "an integer")
         _real("settle_time", self.settle_time, 0.0, 30.0, "0 to 30 s")
-        object.__setattr__(self, "arm_q0", _vector("arm_q0", self.arm_q0, 4, -3.2, 3.2, "4 values"))
+        if self.arm_q0 is not None:
+            n = len(tuple(self.arm_q0))
+            object.__setattr__(self, "arm_q0", _vector("arm_q0", self.arm_q0, max(n, 1), -10.0,
+                                                       10.0, "one value per arm joint"))
         for name, n, hi in (
-            ("arm_speed_limit", 4, 10.0), ("arm_accel_limit", 4, 100.0),
+            ("arm_speed_limit", None, 10.0), ("arm_accel_limit", None, 100.0),
             ("twist_limit", 3, 10.0), ("twist_accel_limit", 3, 100.0),
         ):
-            vec = _vector(name, getattr(self, name), n, 1e-6, hi, f"{n} values in (0, {hi}]")
+            if getattr(self, name) is None:
+                continue
+            k = n if n is not None else max(len(tuple(getattr(self, name))), 1)
+            vec = _vector(name, getattr(self, name), k, 1e-6, hi, f"{k} values in (0, {hi}]")
             object.__setattr__(self, name, vec)
         _real("steer_rate_limit", self.steer_rate_limit, 1e-3, 20.0, "(0, 20] rad/s")
         _real("position_gain", self.position_gain, 0.0, 0.5 / dt, f"0 to {0.5 / dt} 1/s")
@@ -327,6 +357,43 @@ class _Refs:
     tool_force_until: float = math.inf
 
 
+def _descends(model: Any, body: int, root: int) -> bool:
+    """True when ``body`` is ``root`` or lies in its subtree."""
+    while body > 0:
+        if body == root:
+            return True
+        body = int(model.body_parentid[body])
+    return False
+
+
+def scene_with_robot(scene: Path, robot: Path, folder: Path) -> Path:
+    """A copy of ``scene`` in ``folder`` whose ``<include>`` names ``robot`` instead of
+    the shipped robot file.
+
+    Raises:
+        ValidationError: the scene includes no robot file.
+    """
+    text = scene.read_text(encoding="utf-8")
+    text, n = re.subn(r'<include\s+file="[^"]*"\s*/>', f'<include file="{robot}"/>', text,
+                      count=1)
+    if n != 1:
+        raise ValidationError("scene include", str(scene), "a scene that <include>s the robot")
+    out = folder / f"{scene.stem}_{robot.stem}.xml"
+    out.write_text(text, encoding="utf-8")
+    return out
+
+
+def _load_scene(scene: str, machine: str | None, desc: MachineDescription) -> Any:
+    """The compiled scene: a scene path as it is; a shipped scene with the shipped robot
+    as it is, or with the machine's model (in the contract's names) included instead."""
+    path = scene_file(scene)
+    if machine is None or scene not in SCENES:
+        return mujoco.MjModel.from_xml_path(str(path))
+    with tempfile.TemporaryDirectory(prefix="tipguard-plant-") as tmp:
+        robot = contract_model_path(desc, tmp)
+        return mujoco.MjModel.from_xml_path(str(scene_with_robot(path, robot, Path(tmp))))
+
+
 class Plant:
     """The reference machine in MuJoCo: ``reset`` / ``step`` / ``observation`` / ``close``.
 
@@ -341,7 +408,9 @@ class Plant:
     def __init__(self, config: PlantConfig | None = None) -> None:
         self.config = config if config is not None else PlantConfig()
         cfg = self.config
-        self.model = mujoco.MjModel.from_xml_path(str(scene_file(cfg.scene)))
+        #: the machine simulated (names, rated payload, limits)
+        self.description: MachineDescription = describe(cfg.machine)
+        self.model = _load_scene(cfg.scene, cfg.machine, self.description)
         m = self.model
         if cfg.timestep is not None:
             m.opt.timestep = cfg.timestep
@@ -355,13 +424,10 @@ class Plant:
                 f"an integer multiple of the scene timestep {m.opt.timestep} s",
             )
         self.n_substeps = round(ratio)
-        self._limits = (
-            np.asarray(cfg.twist_limit), np.asarray(cfg.twist_accel_limit) * cfg.control_dt,
-            np.asarray(cfg.arm_speed_limit), np.asarray(cfg.arm_accel_limit) * cfg.control_dt,
-        )
         self.data = mujoco.MjData(m)
         self._scratch = mujoco.MjData(m)
         self._ids()
+        self._limits = self._machine_limits()
         self._tilt_world(cfg.slope_phi, cfg.slope_theta)
         self._world_friction0 = m.geom_friction[self._world_geoms, 0].copy()
         self.geometry = self._wheel_geometry()
@@ -381,30 +447,58 @@ class Plant:
         self._diverged: str | None = None
 
     # ------------------------------------------------------------------ set-up helpers
+    def _machine_limits(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """(twist, twist step, arm speed, arm step) limits: the config's, else the machine
+        file's; the payload limit and the start posture are checked here too."""
+        cfg, desc, n = self.config, self.description, len(self.description.arm_joints)
+        self.payload_limit = desc.payload_limit_kg
+        what = "the machine's rated payload" if desc.rated_payload_kg is not None \
+            else "the format's bound"
+        self._payload_allowed = f"0 to {self.payload_limit:g} kg ({what})"
+        _real("payload_mass", cfg.payload_mass, 0.0, self.payload_limit, self._payload_allowed)
+        q0 = cfg.arm_q0 if cfg.arm_q0 is not None else (
+            CONTRACT_ARM_Q0 if n == len(CONTRACT_ARM_Q0) else (0.0,) * n)
+        self._arm_q0 = np.asarray(_vector("arm_q0", q0, n, -10.0, 10.0,
+                                          f"{n} values, one per arm joint"))
+        out = []
+        for name, own, k in (("twist_limit", desc.twist_limit, 3),
+                             ("twist_accel_limit", desc.twist_accel_limit, 3),
+                             ("arm_speed_limit", desc.joint_speed, n),
+                             ("arm_accel_limit", desc.joint_accel, n)):
+            value = getattr(cfg, name)
+            value = own if value is None else value
+            out.append(np.asarray(_vector(name, value, k, 1e-6, 100.0,
+                                          f"{k} values in (0, 100]")))
+        dt = cfg.control_dt
+        return out[0], out[1] * dt, out[2], out[3] * dt
+
     def _ids(self) -> None:
         m = self.model
         obj = mujoco.mjtObj
         self._chassis = mujoco.mj_name2id(m, obj.mjOBJ_BODY, "chassis")
-        self._slew_body = mujoco.mj_name2id(m, obj.mjOBJ_BODY, "slew")
-        self._tool = mujoco.mj_name2id(m, obj.mjOBJ_BODY, "tool")
+        desc = self.description
+        self._slew_body = mujoco.mj_name2id(m, obj.mjOBJ_BODY, desc.arm_root)
+        self._tool = mujoco.mj_name2id(m, obj.mjOBJ_BODY, desc.tool)
         self._payload = mujoco.mj_name2id(m, obj.mjOBJ_BODY, "payload")
         self._mount_site = mujoco.mj_name2id(m, obj.mjOBJ_SITE, "arm_mount")
         self._tool_tip = mujoco.mj_name2id(m, obj.mjOBJ_SITE, "tool_tip")
-        self._arm_bodies = [mujoco.mj_name2id(m, obj.mjOBJ_BODY, b) for b in ARM_BODIES]
-        self._tree_root = int(m.body_rootid[self._slew_body])
+        self._tree_root = int(m.body_rootid[max(self._slew_body, 0)])
         self._tyres = np.array(
             [mujoco.mj_name2id(m, obj.mjOBJ_GEOM, f"tyre_{w}") for w in WHEELS]
         )
         if min(self._chassis, self._slew_body, self._payload, self._mount_site, *self._tyres) < 0:
             raise ValidationError("PlantConfig.scene", self.config.scene, "the tipguard machine")
+        self._arm_bodies = [b for b in range(m.nbody) if _descends(m, b, self._slew_body)]
+        arm_joints = desc.arm_joints
 
         def joint(name: str) -> tuple[int, int]:
             j = mujoco.mj_name2id(m, obj.mjOBJ_JOINT, name)
             return int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j])
 
-        self._arm_qadr = np.array([joint(n)[0] for n in ARM_JOINTS])
-        self._arm_vadr = np.array([joint(n)[1] for n in ARM_JOINTS])
-        self._arm_range = np.array([m.jnt_range[m.joint(n).id] for n in ARM_JOINTS])
+        self._arm_qadr = np.array([joint(n)[0] for n in arm_joints])
+        self._arm_vadr = np.array([joint(n)[1] for n in arm_joints])
+        self._arm_range = np.array([m.jnt_range[m.joint(n).id] if m.jnt_limited[m.joint(n).id]
+                                    else (-np.inf, np.inf) for n in arm_joints])
         self._steer_qadr = np.array([joint(f"steer_{w}")[0] for w in WHEELS])
         self._steer_vadr = np.array([joint(f"steer_{w}")[1] for w in WHEELS])
         self._drive_qadr = np.array([joint(f"drive_{w}")[0] for w in WHEELS])
@@ -417,9 +511,11 @@ class Plant:
 
         self._act_steer = np.array([act(f"steer_{w}") for w in WHEELS])
         self._act_drive = np.array([act(f"drive_{w}") for w in WHEELS])
-        self._act_arm = np.array([act(n) for n in ARM_JOINTS])
+        self._act_arm = np.array([act(n) for n in arm_joints])
         if min(*self._act_steer, *self._act_drive, *self._act_arm) < 0:
-            raise ValidationError("PlantConfig.scene", self.config.scene, "all 12 actuators")
+            raise ValidationError("PlantConfig.scene", self.config.scene,
+                                  "a velocity actuator named after every steering, drive "
+                                  "and arm joint")
         self._world_geoms = np.flatnonzero(m.geom_bodyid == 0)
         self._tyre_of_geom = {int(g): i for i, g in enumerate(self._tyres)}
         sensors = [mujoco.mj_name2id(m, obj.mjOBJ_SENSOR, f"load_{w}") for w in WHEELS]
@@ -466,8 +562,18 @@ class Plant:
     # ------------------------------------------------------------------ public API
     @property
     def n_arm(self) -> int:
-        """Number of arm joints (4: slew, lift, tilt, extend)."""
-        return len(ARM_JOINTS)
+        """Number of arm joints (4 for the contract arm: slew, lift, tilt, extend)."""
+        return len(self.description.arm_joints)
+
+    @property
+    def twist_limit(self) -> FloatArray:
+        """|v_x|, |v_y|, |ψ̇| limits in force [m/s, m/s, rad/s] (config, else machine)."""
+        return self._limits[0].copy()
+
+    @property
+    def arm_speed_limit(self) -> FloatArray:
+        """Arm joint speed limits in force [rad/s, m/s] (config, else machine)."""
+        return self._limits[2].copy()
 
     @property
     def time(self) -> float:
@@ -503,10 +609,11 @@ class Plant:
         self.set_payload(cfg.payload_mass, cfg.payload_com)
         self._payload_planned = 0.0
         rot = self._ground_rot @ _rot_z(cfg.heading)
-        d.qpos[0:3] = self._ground_rot @ np.array([0.0, 0.0, 0.45 + 1e-4])
-        d.qpos[3:7] = _quat(rot)
-        q0 = np.clip(np.asarray(cfg.arm_q0), self._arm_range[:, 0], self._arm_range[:, 1])
+        q0 = np.clip(self._arm_q0, self._arm_range[:, 0], self._arm_range[:, 1])
         d.qpos[self._arm_qadr] = q0
+        d.qpos[self._susp_qadr] = static_suspension_qpos(m, float(np.linalg.norm(m.opt.gravity)))
+        d.qpos[0:3] = self._ground_rot @ np.array([0.0, 0.0, self._ride_height()])
+        d.qpos[3:7] = _quat(rot)
         self._refs = _Refs(arm_q=q0.copy())
         self._refs.drive_q = d.qpos[self._drive_qadr].copy()
         self._refs.steer = d.qpos[self._steer_qadr].copy()
@@ -529,6 +636,17 @@ class Plant:
             self._wrench_mean = self._mount_wrench()
         self._loads_mean = np.maximum(self._loads_mean, 0.0)
         return self.observation()
+
+    def _ride_height(self) -> float:
+        """Height of the chassis body origin above the ground at which the lowest tyre
+        touches it (+ ``RESET_CLEARANCE``) in the state ``data`` holds [m]: the machine's
+        own ride height at its suspension and arm state, level, in ground axes."""
+        m, d = self.model, self._scratch
+        d.qpos[:] = self.data.qpos
+        d.qpos[0:7] = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+        mujoco.mj_kinematics(m, d)
+        bottom = d.geom_xpos[self._tyres, 2] - m.geom_size[self._tyres, 0]
+        return float(-np.min(bottom)) + RESET_CLEARANCE
 
     def step(self, command: Command) -> Observation:
         """Apply ``command`` for one control period and return the new observation.
@@ -858,13 +976,13 @@ class Plant:
         """Change the payload at run time.
 
         Args:
-            mass: Payload mass [kg], 0 to ``MAX_PAYLOAD``.
+            mass: Payload mass [kg], 0 to the machine's ``payload_limit``.
             com_offset: Payload COM in the payload body frame [m].
             declared_mass: What the operator declares (``Observation.payload_mass``) [kg];
                 default = ``mass``.
         """
         self._check_open()
-        mass = _real("payload_mass", mass, 0.0, MAX_PAYLOAD, f"0 to {MAX_PAYLOAD} kg")
+        mass = _real("payload_mass", mass, 0.0, self.payload_limit, self._payload_allowed)
         com = np.asarray(_vector("payload_com", com_offset, 3, -2.0, 2.0, "|.| ≤ 2 m"))
         m = self.model
         side = (mass / PAYLOAD_DENSITY) ** (1.0 / 3.0)
@@ -876,15 +994,15 @@ class Plant:
         if declared_mass is None:
             declared_mass = mass
         self._payload_declared = _real(
-            "declared_mass", declared_mass, 0.0, MAX_PAYLOAD, f"0 to {MAX_PAYLOAD} kg"
+            "declared_mass", declared_mass, 0.0, self.payload_limit, self._payload_allowed
         )
 
     def set_planned_payload(self, declared_mass: float) -> None:
         """Announce the payload about to be picked up (``Observation.payload_planned``)
-        [kg], 0 to ``MAX_PAYLOAD``; 0 = none. Nothing changes in the simulation."""
+        [kg], 0 to the machine's ``payload_limit``; 0 = none. Nothing changes in the simulation."""
         self._check_open()
-        self._payload_planned = _real("payload_planned", declared_mass, 0.0, MAX_PAYLOAD,
-                                      f"0 to {MAX_PAYLOAD} kg")
+        self._payload_planned = _real("payload_planned", declared_mass, 0.0,
+                                      self.payload_limit, self._payload_allowed)
 
     def set_tool_force(self, force_world: ArrayLike) -> None:
         """Apply a constant force at the tool tip, in {G} [N], until changed."""

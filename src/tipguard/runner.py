@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from tipguard.errors import ConfigError
+from tipguard.errors import ConfigError, ValidationError
 from tipguard.scenario import Scenario, load_scenario
 
 WHEELS: tuple[str, ...] = ("FL", "FR", "RR", "RL")
@@ -248,22 +248,26 @@ def plant_config_kwargs(scenario: Scenario, scene: str | None = None) -> dict[st
         "control_dt": scenario.control_dt,
         "seed": scenario.seed,
         "arm_q0": tuple(scenario.arm_q0),
+        "machine": None if m.model is None else str(m.model),
     }
     if scenario.settle_time is not None:
         kwargs["settle_time"] = scenario.settle_time
     return kwargs
 
 
-def variant_robot_xml(scenario: Scenario) -> str:
-    """The robot MJCF text of the scenario's machine variant: the ``[machine] model``
-    file (or the shipped one) with ``chassis_mass_scale`` and ``body_mass_scale`` applied
-    to the mass and inertia of the named bodies' ``<inertial>``."""
+def variant_robot_xml(scenario: Scenario, source: Path | None = None) -> str:
+    """The robot MJCF text of the scenario's machine variant: ``source`` (default: the
+    ``[machine] model`` file or the shipped one; a described machine's model in the
+    contract's names, ``contract_model.contract_model_path``) with
+    ``chassis_mass_scale`` and ``body_mass_scale`` applied to the mass and inertia of the
+    named bodies' ``<inertial>``."""
     import xml.etree.ElementTree as ET
 
     from tipguard.model import default_model_path
 
     m = scenario.machine
-    src = m.model if m.model is not None else default_model_path()
+    src = source if source is not None else (
+        m.model if m.model is not None else default_model_path())
     tree = ET.parse(src)
     scales = dict(m.body_mass_scale)
     if m.chassis_mass_scale != 1.0:
@@ -307,25 +311,24 @@ def prepare_variant(scenario: Scenario, folder: str | Path) -> tuple[Path, Path]
         (robot path, scene path); the scene is the scenario's terrain scene with its
         ``<include>`` pointing at the variant robot.
     """
-    import re
-
-    from tipguard.model import default_model_path, scene_path
+    from tipguard.contract_model import contract_model_path
+    from tipguard.machine_file import describe
+    from tipguard.model import scene_path
+    from tipguard.plant import scene_with_robot
 
     folder = Path(folder)
     m = scenario.machine
+    base = contract_model_path(describe(m.model), folder).resolve()
     if m.chassis_mass_scale != 1.0 or m.body_mass_scale or m.suspension_stiffness_scale != 1.0:
         robot = folder / "robot_variant.xml"
-        robot.write_text(variant_robot_xml(scenario), encoding="utf-8")
+        robot.write_text(variant_robot_xml(scenario, base), encoding="utf-8")
     else:
-        robot = Path(m.model or default_model_path()).resolve()
+        robot = base
     scene_src = scene_path(scenario.terrain.scene)
-    text = scene_src.read_text(encoding="utf-8")
-    text, n = re.subn(r'<include\s+file="[^"]*"\s*/>', f'<include file="{robot}"/>', text,
-                      count=1)
-    if n != 1:
-        raise ConfigError(scene_src, "include", "<none>", "a scene that <include>s the robot")
-    scene = folder / f"scene_{scenario.terrain.scene}_variant.xml"
-    scene.write_text(text, encoding="utf-8")
+    try:
+        scene = scene_with_robot(scene_src, robot, folder)
+    except ValidationError as exc:
+        raise ConfigError(scene_src, "include", "<none>", exc.allowed) from exc
     return robot, scene
 
 
@@ -347,10 +350,11 @@ def make_supervisor(scenario: Scenario, controller: str | Path,
     machine = arm = None
     if robot is not None and scenario.machine.supervisor_knows_variant:
         from tipguard.arm import ArmModel
+        from tipguard.machine_file import describe
         from tipguard.model import machine_from_model
 
         machine = machine_from_model(robot)
-        arm = ArmModel.from_model(robot)
+        arm = ArmModel.from_model(robot, description=describe(scenario.machine.model))
     return Supervisor.from_preset(controller, machine=machine, arm=arm,
                                   control_dt=scenario.control_dt)
 

@@ -43,7 +43,9 @@ from typing import Any
 
 import numpy as np
 
+from tipguard.contract_model import contract_spec
 from tipguard.errors import ConfigError
+from tipguard.machine_file import FORMAT_PAYLOAD_BOUND_KG, MachineDescription, describe
 
 ARM_JOINTS: tuple[str, ...] = ("slew", "lift", "tilt", "extend")
 SCENES: tuple[str, ...] = ("flat", "slope", "kerb", "low_friction")
@@ -57,7 +59,7 @@ MAX_SPEED = 5.0  # [m/s]
 MAX_YAW_RATE = 2.0  # [rad/s]
 MAX_JOINT_RATE = 2.0  # [rad/s or m/s]
 MAX_SLOPE_DEG = 35.0
-MAX_PAYLOAD_KG = 20000.0
+MAX_PAYLOAD_KG = FORMAT_PAYLOAD_BOUND_KG
 MAX_TOOL_FORCE_N = 2.0e5
 
 
@@ -443,6 +445,28 @@ def _check_robot_file(r: _Reader, text: str, model: Path) -> None:
                       + ", ".join(REQUIRED_BODIES), "missing: " + ", ".join(missing))
 
 
+def _machine_description(r: _Reader, model: Path | None) -> MachineDescription:
+    """The description of the scenario's machine (``tipguard.machine_file.describe``), its
+    names checked against the model (``contract_model.contract_spec``)."""
+    try:
+        desc = describe(model)
+        if not desc.is_contract:
+            contract_spec(desc)
+    except ConfigError as exc:
+        raise r.error("model", str(model), "a machine whose file names the parts of its "
+                      "model", str(exc)) from exc
+    return desc
+
+
+def _check_payload(path: Any, field: str, mass: float, desc: MachineDescription) -> None:
+    """A payload above the machine's rating (or the format's bound) is an error."""
+    limit = desc.payload_limit_kg
+    if mass > limit:
+        what = "the machine's rated payload" if desc.rated_payload_kg is not None \
+            else "the format's bound"
+        raise ConfigError(path, field, mass, f"0 to {limit:g} kg ({what})")
+
+
 def _body_scales(path: Any, r: _Reader, model: Path | None) -> tuple[tuple[str, float], ...]:
     r.used.add("body_mass_scale")
     if "body_mass_scale" not in r.table:
@@ -500,9 +524,11 @@ def parse_scenario(doc: Mapping[str, Any], path: Any = "<scenario>") -> Scenario
         if not model.is_absolute():
             model = (base / model).resolve()
         if not model.is_file():
-            raise r.error("model", model_text, "an existing MJCF file",
+            raise r.error("model", model_text, "an existing MJCF, URDF or machine file",
                           f"resolved to {model}")
-        _check_robot_file(r, model_text, model)
+        if model.suffix.lower() == ".xml" and describe(model).is_contract:
+            _check_robot_file(r, model_text, model)
+    description = _machine_description(r, model)
     machine = MachineVariant(
         model=model,
         chassis_mass_scale=r.number("chassis_mass_scale", 1.0, lo=0.2, hi=5.0),
@@ -514,6 +540,7 @@ def parse_scenario(doc: Mapping[str, Any], path: Any = "<scenario>") -> Scenario
         supervisor_knows_variant=r.boolean("supervisor_knows_variant", True),
     )
     r.finish()
+    _check_payload(path, "machine.payload_mass", machine.payload_mass, description)
 
     r = _Reader(path, _table(path, doc, "terrain"), "terrain")
     scene = r.string("scene", "flat", choices=SCENES)
@@ -586,6 +613,11 @@ def parse_scenario(doc: Mapping[str, Any], path: Any = "<scenario>") -> Scenario
         else:
             ev = Event(t, kind, mu=r.number("mu", lo=0.0, hi=2.0, lo_open=True, required=True))
         r.finish()
+        if kind == "payload":
+            _check_payload(path, f"events[{i}].mass", ev.mass, description)
+            if ev.declared_mass is not None:
+                _check_payload(path, f"events[{i}].declared_mass", ev.declared_mass,
+                               description)
         events.append(ev)
 
     r = _Reader(path, _table(path, doc, "task"), "task")
