@@ -2,13 +2,15 @@
 
 Written from the rigid-body equations only (not from eqs. 59-111 nor from
 ``tipguard.loads``): the chassis (mass m_bc, inertia I about its COM) and four point
-wheels (mass m_w at (±, ±, -z_c + r_w), no inertia, Assumption 7) form one body. Known
+wheels (mass m_w at (l2, ±w_f) and (-l1, ±w_r), height -z_c + r_w, no inertia,
+Assumption 7) form one body; the front and rear tracks may differ. Known
 loads: gravity -g (r31, r32, r33) in {B_C} on every mass, the arm wrench at the mount,
 the chassis inertial force m a with a = (v̇_x - v_y ψ̇, v̇_y + v_x ψ̇, 0) and its Euler
 term I ω̇ + ω × I ω, ω = (0, 0, ψ̇). Unknowns: four normal forces and the tangential tyre
 forces; taking the z-force balance and the x/y moment balances about the ground point O
 under the COM removes the tangential forces (they act in the plane through O). The
-fourth equation is eq. 57.
+fourth equation is eq. 57: the front axle carries the share D of the roll moment of the
+lateral load differences, w_f (FL - FR) = D [w_f (FL - FR) + w_r (RL - RR)].
 """
 
 from __future__ import annotations
@@ -64,11 +66,13 @@ def newton_euler_loads(
     g_body = rotation.T @ np.array([0.0, 0.0, -g])
 
     origin = np.array([0.0, 0.0, -machine.z_c])  # O, ground point under the COM
+    w_f = getattr(machine, "w_front", None) or machine.w
+    w_r = machine.w
     wheel_xy = [
-        (machine.l2, machine.w),
-        (machine.l2, -machine.w),
-        (-machine.l1, -machine.w),
-        (-machine.l1, machine.w),
+        (machine.l2, w_f),
+        (machine.l2, -w_f),
+        (-machine.l1, -w_r),
+        (-machine.l1, w_r),
     ]
     contacts = [np.array([x, y, -machine.z_c]) for x, y in wheel_xy]
     wheel_centres = [np.array([x, y, -machine.z_c + machine.r_w]) for x, y in wheel_xy]
@@ -104,9 +108,10 @@ def newton_euler_loads(
     rhs[1] = moment_inertial[0] - moment_known[0]
     rhs[2] = moment_inertial[1] - moment_known[1]
     if split == "d":
-        # Eq. 57: FR - FL = D (FR + RR - FL - RL).
+        # Eq. 57 as a moment share: (1 - D) w_f (FL - FR) - D w_r (RL - RR) = 0
+        # (equal tracks: FR - FL = D (FR + RR - FL - RL)).
         d = machine.d_split
-        a[3] = [-1.0 + d, 1.0 - d, -d, d]
+        a[3] = [(1.0 - d) * w_f, -(1.0 - d) * w_f, d * w_r, -d * w_r]
     elif split == "springs":
         basis = np.array([[1.0, c[0], c[1]] for c in contacts])  # (4, 3): 1, x, y
         a[3] = np.linalg.svd(basis.T)[2][-1]  # null vector of basis^T
@@ -114,7 +119,7 @@ def newton_euler_loads(
         raise ValueError(split)
     rhs[3] = 0.0
     loads = np.linalg.solve(a, rhs)
-    span = min(machine.w, machine.l1 + machine.l2)
+    span = min(w_f, w_r, machine.l1 + machine.l2)
     pieces = [force_known, force_inertial, moment_known / span, moment_inertial / span, loads]
     scale = float(max(np.max(np.abs(p)) for p in pieces))
     return loads, scale
@@ -131,7 +136,8 @@ def random_inertia(rng: np.random.Generator) -> np.ndarray:
 
 
 def random_machine_params(rng: np.random.Generator) -> dict:
-    """Keyword arguments of a random valid Machine (l1 ≠ l2, full inertia, any D)."""
+    """Keyword arguments of a random valid Machine (l1 ≠ l2, w_f ≠ w_r, full inertia,
+    any D)."""
     return dict(
         m_bc=rng.uniform(300.0, 20000.0),
         l1=rng.uniform(0.3, 3.0),
@@ -146,6 +152,7 @@ def random_machine_params(rng: np.random.Generator) -> dict:
         inertia=random_inertia(rng),
         d_split=rng.uniform(0.0, 1.0),
         g=rng.uniform(9.7, 9.9),
+        w_front=rng.uniform(0.3, 2.0),
     )
 
 
@@ -202,6 +209,7 @@ def _hypothesis_strategies():
             inertia=draw(inertias()),
             d_split=draw(fl(0.0, 1.0)),
             g=draw(fl(9.7, 9.9)),
+            w_front=draw(fl(0.3, 2.0)),
         )
 
     @st.composite

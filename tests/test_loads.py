@@ -122,6 +122,7 @@ def test_terms_equal_printed_paper_terms_at_half_split(seed):
     rng = np.random.default_rng(seed)
     params = random_machine_params(rng)
     params["d_split"] = 0.5
+    params["w_front"] = params["w"]  # the paper's symmetric chassis
     machine = Machine(**params)
     from newton_euler import random_inputs
 
@@ -187,9 +188,12 @@ def test_mirror_symmetry_swaps_left_and_right(params, inputs):
 
 @settings(max_examples=100, deadline=None)
 @given(params=MACHINE_PARAMS, inputs=LOAD_INPUTS)
-def test_half_split_is_rigid_chassis_on_equal_springs(params, inputs):
-    """DESIGN.md §2: D = 0.5 is the load split of a rigid chassis on four equal springs."""
-    machine = Machine(**params).replace(d_split=0.5)
+def test_default_split_is_rigid_chassis_on_equal_springs(params, inputs):
+    """The default D = w_f² / (w_f² + w_r²) (eq. T2) is the load split of a rigid chassis on
+    four equal springs, for unequal front and rear tracks too (0.5 when equal)."""
+    machine = Machine(**{**params, "d_split": None})
+    assert machine.d_split == pytest.approx(params["w_front"] ** 2
+                                            / (params["w_front"] ** 2 + params["w"] ** 2))
     orientation, xi, xi_dot, wrench = inputs
     springs, scale = newton_euler_loads(machine, orientation, xi, xi_dot, wrench, "springs")
     got = wheel_loads(machine, state_of(orientation, xi, xi_dot), wrench).total

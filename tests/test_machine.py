@@ -81,7 +81,8 @@ NON_FINITE = [np.nan, np.inf, -np.inf, "0", None]
 BAD_VALUES: list[tuple[str, object]] = (
     [(f, v) for f in ("m_bc", "l1", "l2", "w", "m_w", "r_w", "z_c", "g") for v in NON_POSITIVE]
     + [(f, v) for f in ("x_ca", "y_ca", "z_ca") for v in NON_FINITE]
-    + [("d_split", v) for v in (-0.01, 1.01, np.nan, np.inf, None)]
+    + [("d_split", v) for v in (-0.01, 1.01, np.nan, np.inf, "0.5")]
+    + [("w_front", v) for v in NON_POSITIVE if v is not None]
     + [
         ("inertia", [[1.0, 0.0], [0.0, 1.0]]),  # shape
         ("inertia", np.diag([1.0, 1.0, np.nan])),  # not finite

@@ -121,5 +121,5 @@ def test_newtons_over_a_relative_base_replace_it_and_both_in_one_file_is_an_erro
     both = tmp_path / "both.toml"
     both.write_text('base = "tof_mpc"\nmargin_share = 0.2\ntof_min = [900.0, 900.0, 900.0, '
                     '900.0]\n')
-    with pytest.raises(ConfigError, match="tof_min.*margin_share"):
+    with pytest.raises(ConfigError, match=r"tof_min.*margin_share"):
         load_preset(both)

@@ -304,7 +304,7 @@ def test_validation_errors():
         PlantConfig(integrator="leapfrog")
     with pytest.raises(ValidationError, match="arm_speed_limit"):  # 3 for a 4-joint arm
         Plant(PlantConfig(arm_speed_limit=(0.1, 0.1, 0.1)))
-    with pytest.raises(ValidationError, match="payload_mass.*rated payload"):
+    with pytest.raises(ValidationError, match=r"payload_mass.*rated payload"):
         Plant(PlantConfig(payload_mass=1500.0))  # the shipped machine is rated 1000 kg
     plant = Plant(PlantConfig(settle_time=0.0))
     plant.reset()

@@ -320,19 +320,21 @@ def test_loads_are_affine_in_the_arm_wrench(params, inputs, other) -> None:
 @settings(max_examples=100, deadline=None)
 @given(params=MACHINE_PARAMS, inputs=LOAD_INPUTS, d2=st.floats(0.0, 1.0))
 def test_axle_sums_do_not_depend_on_the_split(params, inputs, d2) -> None:
-    """D (eq. 57) only moves load between the diagonals: the front and rear axle sums
-    and the left and right side sums are the same for any D; the left-right difference
-    of the front axle is D / (1 − D) times the rear one's."""
+    """D (eqs. 57, T1) only moves load between the diagonals: the front and rear axle
+    sums and the roll moment w_f (FL − FR) + w_r (RL − RR) are the same for any D; the
+    front axle's share of that moment is D, the rear's 1 − D."""
     orientation, xi, xi_dot, wrench = inputs
     st_ = _state(orientation, xi, xi_dot)
     a = wheel_loads(Machine(**params), st_, wrench).total
     b = wheel_loads(Machine(**{**params, "d_split": d2}), st_, wrench).total
     m = Machine(**params)
+    w_f, w_r = params["w_front"], params["w"]
     scale = (m.m_bc + 4 * m.m_w) * m.g + np.abs(wrench).max()
     np.testing.assert_allclose([a[0] + a[1], a[2] + a[3]], [b[0] + b[1], b[2] + b[3]],
                                atol=1e-9 * scale)
-    np.testing.assert_allclose((a[0] - a[1]) + (a[3] - a[2]), (b[0] - b[1]) + (b[3] - b[2]),
-                               atol=1e-9 * scale)
+    np.testing.assert_allclose(w_f * (a[0] - a[1]) + w_r * (a[3] - a[2]),
+                               w_f * (b[0] - b[1]) + w_r * (b[3] - b[2]),
+                               atol=1e-9 * scale * max(w_f, w_r))
     d1 = params["d_split"]
-    np.testing.assert_allclose((a[0] - a[1]) * (1.0 - d1), (a[3] - a[2]) * d1,
-                               atol=1e-9 * scale)
+    np.testing.assert_allclose(w_f * (a[0] - a[1]) * (1.0 - d1), w_r * (a[3] - a[2]) * d1,
+                               atol=1e-9 * scale * max(w_f, w_r))

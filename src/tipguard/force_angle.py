@@ -501,9 +501,10 @@ def _machine_mass_system(machine: Machine) -> tuple[float, FloatArray, FloatArra
 
 @functools.lru_cache(maxsize=64)
 def _nominal_beta(m_bc: float, m_w: float, l1: float, l2: float, w: float, z_c: float,
-                  r_w: float, g: float) -> float:
-    """β of the machine at rest on level ground, arm wrench zero [N·m]."""
-    contacts = np.array([[l2, w, -z_c], [l2, -w, -z_c], [-l1, -w, -z_c], [-l1, w, -z_c]])
+                  r_w: float, g: float, w_f: float) -> float:
+    """β of the machine at rest on level ground, arm wrench zero [N·m] (rear half-track
+    w, front w_f)."""
+    contacts = np.array([[l2, w_f, -z_c], [l2, -w_f, -z_c], [-l1, -w, -z_c], [-l1, w, -z_c]])
     m_total = m_bc + 4.0 * m_w
     com = m_w * (contacts + np.array([0.0, 0.0, r_w])).sum(axis=0) / m_total
     force = np.array([0.0, 0.0, -m_total * g])
@@ -515,7 +516,7 @@ def nominal_beta_for_machine(machine: Machine) -> float:
     """β_nom of eq. 21 for the machine: at rest, level, arm wrench zero [N·m]."""
     return _nominal_beta(float(machine.m_bc), float(machine.m_w), float(machine.l1),
                          float(machine.l2), float(machine.w), float(machine.z_c),
-                         float(machine.r_w), float(machine.g))
+                         float(machine.r_w), float(machine.g), float(machine.w_front))
 
 
 def machine_net_wrench(machine: Machine, state: ChassisState,
@@ -648,7 +649,8 @@ def _single_wrench(wrench: Any) -> list[float] | None:
 
 def _contacts_list(machine: Machine) -> list[list[float]]:
     l1, l2, w, zc = float(machine.l1), float(machine.l2), float(machine.w), -float(machine.z_c)
-    return [[l2, w, zc], [l2, -w, zc], [-l1, -w, zc], [-l1, w, zc]]
+    w_f = float(machine.w_front)
+    return [[l2, w_f, zc], [l2, -w_f, zc], [-l1, -w, zc], [-l1, w, zc]]
 
 
 def _machine_net_wrench_scalar(machine: Machine, state: ChassisState,

@@ -1,9 +1,10 @@
 """Chassis parameters of a four-wheeled mobile manipulator (Petrović & Mattila 2022).
 
 ``Machine`` holds the symbols of the paper's Table 1 and eqs. 57-63 in snake_case. The
-frames are those of DESIGN.md §2: {B_C} at the chassis COM, x forward, y left, z up
-along the ground normal; contact points FL (l2, w), FR (l2, -w), RR (-l1, -w),
-RL (-l1, w), all at z = -z_c.
+frames are those of docs/CONVENTIONS.md: {B_C} at the chassis COM, x forward, y left, z up
+along the ground normal; contact points FL (l2, w_f), FR (l2, -w_f), RR (-l1, -w_r),
+RL (-l1, w_r), all at z = -z_c. The paper's chassis is symmetric (w_f = w_r = w); front
+and rear tracks may differ here (``w_front``, eq. T1 of ``load_constants``).
 
 Inertia convention: ``inertia`` is the 3×3 tensor about the chassis COM as it appears in
 the Euler equation I·ω̇ + ω × I·ω, so its off-diagonal entries are the tensor entries
@@ -118,7 +119,8 @@ class Machine:
         m_bc: Chassis mass m_BC [kg] (> 0).
         l1: Chassis COM to rear axle, along x [m] (> 0).
         l2: Chassis COM to front axle, along x [m] (> 0).
-        w: Chassis COM to each wheel, along y [m] (> 0).
+        w: Chassis COM to each wheel along y [m] (> 0): the rear half-track w_r, and the
+            front one too unless ``w_front`` is given.
         m_w: Mass of each wheel m_w [kg] (> 0).
         r_w: Wheel radius R_w [m] (> 0).
         z_c: Chassis COM height above the ground z_C [m] (> 0).
@@ -130,9 +132,12 @@ class Machine:
             read-only float ndarray; must be symmetric positive definite. Required (no
             default: a wrong inertia silently changes terms 10-11); ``Machine.table1``
             defaults it to the authors' diag(100, 1200, 1000).
-        d_split: D of eq. 57, the front axle's share of the lateral load difference,
-            in [0, 1]. D = 0.5 is a rigid chassis on four equal vertical springs.
+        d_split: D of eq. 57, the front axle's share of the roll moment taken by the
+            lateral load differences, in [0, 1]; None (default): a rigid chassis on four
+            equal vertical springs, D = w_f² / (w_f² + w_r²) (0.5 when the tracks are
+            equal; eq. T2 of ``load_constants``).
         g: Gravity acceleration [m/s²] (> 0).
+        w_front: Front half-track w_f [m] (> 0); None: w_f = w.
 
     Equality and hashing use the parameter values, so a ``Machine`` can key a cache.
     """
@@ -148,8 +153,9 @@ class Machine:
     y_ca: float
     z_ca: float
     inertia: Any
-    d_split: float = 0.5
+    d_split: float | None = None
     g: float = 9.8066
+    w_front: float | None = None
 
     def __post_init__(self) -> None:
         for name, unit in _POSITIVE_FIELDS.items():
@@ -161,6 +167,14 @@ class Machine:
         for name in _FINITE_FIELDS:
             x = _check_real(name, getattr(self, name), "finite real [m]")
             object.__setattr__(self, name, x)
+        if self.w_front is None:
+            object.__setattr__(self, "w_front", self.w)
+        w_f = _check_real("w_front", self.w_front, "finite > 0 m")
+        if w_f <= 0.0:
+            raise ValidationError("Machine.w_front", self.w_front, "finite > 0 m")
+        object.__setattr__(self, "w_front", w_f)
+        if self.d_split is None:
+            object.__setattr__(self, "d_split", w_f**2 / (w_f**2 + self.w**2))
         d = _check_real("d_split", self.d_split, "in [0, 1]")
         if not 0.0 <= d <= 1.0:
             raise ValidationError("Machine.d_split", self.d_split, "in [0, 1]")
@@ -182,7 +196,7 @@ class Machine:
             self.m_bc, self.l1, self.l2, self.w, self.m_w, self.r_w, self.z_c,
             self.x_ca, self.y_ca, self.z_ca,
             tuple(float(v) for v in np.asarray(self.inertia).ravel()),
-            self.d_split, self.g,
+            self.d_split, self.g, self.w_front,
         )  # fmt: skip
 
     def __eq__(self, other: object) -> bool:
@@ -200,7 +214,8 @@ class Machine:
         """The paper's Table 1 chassis (DESIGN.md §4).
 
         m_BC = 2200 kg, l1 = l2 = 1.15 m, w = 0.875 m, m_w = 60 kg, R_w = 0.35 m,
-        z_C = 0.45 m, arm mount (0.5, 0, 0.25) m, g = 9.8066 m/s², D = 0.5.
+        z_C = 0.45 m, arm mount (0.5, 0, 0.25) m, g = 9.8066 m/s², D = 0.5 (equal springs,
+        equal tracks).
 
         Args:
             inertia: Chassis inertia about the COM [kg·m²]. Default: the authors'
@@ -211,7 +226,8 @@ class Machine:
         """
         params: dict[str, Any] = dict(
             m_bc=2200.0, l1=1.15, l2=1.15, w=0.875, m_w=60.0, r_w=0.35, z_c=0.45,
-            x_ca=0.5, y_ca=0.0, z_ca=0.25, inertia=inertia, d_split=0.5, g=9.8066,
+            x_ca=0.5, y_ca=0.0, z_ca=0.25, inertia=inertia, d_split=None, g=9.8066,
+            w_front=None,
         )  # fmt: skip
         unknown = set(changes) - set(params)
         if unknown:
@@ -255,15 +271,20 @@ class Machine:
         return self.g * (self.total_mass + m) / 4.0
 
     @property
+    def w_rear(self) -> float:
+        """Rear half-track w_r = ``w`` [m]."""
+        return self.w
+
+    @property
     def p_wheels_in_chassis(self) -> FloatArray:
         """Tyre contact points in {B_C}, rows FL, FR, RR, RL, at z = -z_c [m] (4, 3)."""
-        zc = -self.z_c
+        zc, w_f, w_r = -self.z_c, float(self.w_front), self.w  # type: ignore[arg-type]
         return np.array(
             [
-                [self.l2, self.w, zc],
-                [self.l2, -self.w, zc],
-                [-self.l1, -self.w, zc],
-                [-self.l1, self.w, zc],
+                [self.l2, w_f, zc],
+                [self.l2, -w_f, zc],
+                [-self.l1, -w_r, zc],
+                [-self.l1, w_r, zc],
             ]
         )
 
@@ -274,12 +295,28 @@ class Machine:
 
     @cached_property
     def load_constants(self) -> LoadConstants:
-        """Constants of the load formula (computed once per machine, cached)."""
+        """Constants of the load formula (computed once per machine, cached).
+
+        The map A of eq. 58 for tracks 2 w_f (front) and 2 w_r (rear). With F, R the axle
+        sums and b1, b2, b3 the moments and the sum of eqs. 59-61 (about the ground point
+        under the COM), equilibrium gives F + R = b3, l2 F − l1 R = −b2 and
+        w_f (FL − FR) + w_r (RL − RR) = b1; the front axle takes D of b1 (eq. 57):
+
+            FL, FR = F/2 ± D b1 / (2 w_f),   RL, RR = R/2 ± (1 − D) b1 / (2 w_r)     (T1)
+
+        The wheel weights stand symmetric about x within each axle, so eqs. 59-61 keep
+        their form. A rigid chassis on four equal vertical springs deflects planarly,
+        N_i = a + b x_i + c y_i, so FL − FR = 2 c w_f and RL − RR = 2 c w_r, and
+
+            D = w_f² / (w_f² + w_r²)                                              (T2)
+
+        (the default of ``d_split``; 0.5 for equal tracks, eq. 57 of the paper).
+        """
         m, zc = self.m_bc, self.z_c
         big_l = self.l1 + self.l2
-        d, w = self.d_split, self.w
+        d, w_f, w_r = float(self.d_split), float(self.w_front), self.w  # type: ignore[arg-type]
         rows = (
-            (d / (2 * w), -d / (2 * w), -(1 - d) / (2 * w), (1 - d) / (2 * w)),
+            (d / (2 * w_f), -d / (2 * w_f), -(1 - d) / (2 * w_r), (1 - d) / (2 * w_r)),
             (-1 / (2 * big_l), -1 / (2 * big_l), 1 / (2 * big_l), 1 / (2 * big_l)),
             (
                 self.l1 / (2 * big_l),

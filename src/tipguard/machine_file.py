@@ -24,7 +24,7 @@ ratings (docs/MACHINES.md)::
     joint_accel = [0.5, 0.4, 0.4, 0.6]     # [rad/s² or m/s²]
 
 Every key is optional except ``model``: a name left out is the one of the naming contract
-(docs/ARCHITECTURE.md), so a model written to that contract needs no machine file at all
+(docs/CONVENTIONS.md), so a model written to that contract needs no machine file at all
 (:func:`describe` of the model path gives the same description). Each wheel body's
 parent is its steering body (hinge joint about the chassis z) and that one's parent
 the suspension body (the suspension slide joint), whose parent is the chassis; the spin

@@ -129,7 +129,7 @@ def quat_to_matrix(quat: FloatArray) -> FloatArray:
 @dataclass(frozen=True, eq=False)
 class ChassisParameters(Machine):
     """Chassis parameters as read from the MJCF: a ``Machine`` (its fields and validation;
-    ``d_split`` is not in the model and stays 0.5, see :meth:`machine`) plus where they
+    ``d_split`` is not in the model: the equal-spring split, see :meth:`machine`) plus where they
     were read from.
 
     The ``Machine`` fields as read: m_bc = body ``chassis`` alone [kg]; m_w = one corner,
@@ -148,8 +148,9 @@ class ChassisParameters(Machine):
     susp_qpos: FloatArray = field(default_factory=lambda: np.zeros(4))
     suspension: str = "static"
 
-    def machine(self, d_split: float = 0.5) -> Machine:
-        """The plain ``Machine`` of these parameters with D = ``d_split`` (eq. 57)."""
+    def machine(self, d_split: float | None = None) -> Machine:
+        """The plain ``Machine`` of these parameters with D = ``d_split`` (eq. 57; None:
+        the equal-spring split w_f² / (w_f² + w_r²), 0.5 for equal tracks)."""
         values = {f.name: getattr(self, f.name) for f in fields(Machine)}
         return Machine(**{**values, "d_split": d_split})
 
@@ -202,8 +203,8 @@ def chassis_parameters(
       COM in chassis-body axes (I·ω convention: off-diagonals are tensor entries).
     - wheel contact points: centres of bodies ``wheel_w`` in {B_C} (the susp slide set to
       ``susp_qpos``), giving FL (l2, w), FR (l2, −w), RR (−l1, −w), RL (−l1, w)
-      (DESIGN.md §2); the four centres must be symmetric and level (Assumption 8) or
-      ValidationError is raised.
+      (w_f front, w_r = w rear: the tracks may differ); each axle must be symmetric about
+      x and the four centres level (Assumption 8) or ValidationError is raised.
     - m_w = subtree mass of ``susp_w`` (susp + steer + wheel), equal at every corner.
     - r_w = radius (size[0]) of geom ``tyre_w``, equal at every corner.
     - z_c = −(wheel centre z in {B_C}) + r_w: the COM height over the plane the tyres
@@ -260,8 +261,7 @@ def chassis_parameters(
     fl, fr, rr, rl = centres
     checks = {
         "FL/FR x": (fl[0], fr[0]), "RR/RL x": (rr[0], rl[0]),
-        "FL/RL y": (fl[1], rl[1]), "FR/RR y": (fr[1], rr[1]),
-        "left/right |y|": (fl[1], -fr[1]),
+        "front left/right |y|": (fl[1], -fr[1]), "rear left/right |y|": (rl[1], -rr[1]),
     }
     for label, (a, b) in checks.items():
         if abs(a - b) > SYMMETRY_TOL_M:
@@ -284,7 +284,8 @@ def chassis_parameters(
         m_bc=m_bc,
         l1=float(-0.5 * (rr[0] + rl[0])),
         l2=float(0.5 * (fl[0] + fr[0])),
-        w=float(0.25 * (fl[1] - fr[1] - rr[1] + rl[1])),
+        w=float(0.5 * (rl[1] - rr[1])),
+        w_front=float(0.5 * (fl[1] - fr[1])),
         m_w=float(np.mean(masses)),
         r_w=r_w,
         z_c=float(-np.mean(centres[:, 2]) + r_w),
@@ -303,17 +304,18 @@ def chassis_parameters(
 def machine_from_model(
     path: str | Path | None = None,
     *,
-    d_split: float = 0.5,
+    d_split: float | None = None,
     suspension: Suspension = "static",
 ) -> Machine:
     """The ``Machine`` (chassis parameters of eqs. 59-111) read from the robot MJCF.
 
     See :func:`chassis_parameters` for what is read and how. ``d_split`` is D of
-    eq. 57 (0.5 = four equal vertical springs, DESIGN.md §2).
+    eq. 57; None: four equal vertical springs, w_f² / (w_f² + w_r²) (eq. T2 of
+    ``Machine.load_constants``; 0.5 for equal tracks).
 
     Args:
         path: Robot MJCF; None = the shipped ``tipguard_machine.xml``.
-        d_split: D ∈ [0, 1] of eq. 57.
+        d_split: D ∈ [0, 1] of eq. 57, or None (equal springs).
         suspension: z_c at the static spring equilibrium ("static", default) or at
             qpos0 ("qpos0").
     """

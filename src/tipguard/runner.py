@@ -393,10 +393,9 @@ def _contacts_xy(supervisor: Any, plant: Any) -> np.ndarray:
             machine = machine_from_model(default_model_path())
         except Exception:  # geometry is only used for the CoP plot
             machine = None
-    if machine is not None and all(hasattr(machine, a) for a in ("l1", "l2", "w")):
-        l1, l2, w = float(machine.l1), float(machine.l2), float(machine.w)
-    else:
-        l1, l2, w = 1.15, 1.15, 0.875
+    if machine is not None and hasattr(machine, "p_wheels_in_chassis"):
+        return np.asarray(machine.p_wheels_in_chassis, dtype=float)[:, :2].copy()
+    l1, l2, w = 1.15, 1.15, 0.875
     return np.array([[l2, w], [l2, -w], [-l1, -w], [-l1, w]])
 
 
