@@ -20,6 +20,7 @@ COMMANDS: dict[str, str] = {
     "tune": "Sweep safety margins over scenarios and variants; recommend a margin.",
     "validate": "Reproduce the paper's validation: analytic loads vs the MuJoCo plant.",
     "campaign": "Randomised reliability campaign with model mismatch, noise and faults.",
+    "machine": "Show a machine: mass, chassis, arm, static loads, margins, tilt table.",
 }
 
 

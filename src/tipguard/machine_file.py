@@ -23,6 +23,9 @@ ratings (docs/MACHINES.md)::
     joint_speed = [0.4, 0.2, 0.2, 0.3]     # per arm joint [rad/s or m/s]
     joint_accel = [0.5, 0.4, 0.4, 0.6]     # [rad/s² or m/s²]
 
+    [posture]
+    arm_q0 = [0.0, 0.35, -1.2, 0.0]        # the arm at reset [rad or m], per joint
+
 Every key is optional except ``model``: a name left out is the one of the naming contract
 (docs/CONVENTIONS.md), so a model written to that contract needs no machine file at all
 (:func:`describe` of the model path gives the same description). Each wheel body's
@@ -67,7 +70,10 @@ _TABLES: dict[str, tuple[str, ...]] = {
     "names": ("chassis", "wheels", "suspension", "arm_root", "arm_joints", "tool"),
     "rating": ("payload_kg",),
     "limits": ("twist", "twist_accel", "joint_speed", "joint_accel"),
+    "posture": ("arm_q0",),
 }
+#: the contract arm's posture at reset (slew, lift, tilt, extend) [rad, m]
+CONTRACT_ARM_Q0: tuple[float, ...] = (0.0, 0.35, -1.2, 0.0)
 
 
 @dataclass(frozen=True)
@@ -91,6 +97,8 @@ class MachineDescription:
             the shipped machine's for the contract arm, else
             :data:`DEFAULT_JOINT_SPEED` per joint.
         joint_accel: Arm joint acceleration limits [rad/s² or m/s²] (defaults alike).
+        arm_q0: The arm posture at reset and of the machine report [rad or m]; not
+            stated: :data:`CONTRACT_ARM_Q0` for the contract arm, zeros for another.
     """
 
     model: Path
@@ -106,6 +114,7 @@ class MachineDescription:
     twist_accel_limit: tuple[float, ...] = DEFAULT_TWIST_ACCEL_LIMIT
     joint_speed: tuple[float, ...] = ()
     joint_accel: tuple[float, ...] = ()
+    arm_q0: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         n = len(self.arm_joints)
@@ -116,6 +125,8 @@ class MachineDescription:
         if not self.joint_accel:
             object.__setattr__(self, "joint_accel", CONTRACT_JOINT_ACCEL if contract
                                else (DEFAULT_JOINT_ACCEL,) * n)
+        if not self.arm_q0:
+            object.__setattr__(self, "arm_q0", CONTRACT_ARM_Q0 if contract else (0.0,) * n)
 
     @property
     def payload_limit_kg(self) -> float:
@@ -197,7 +208,8 @@ def load_machine_file(path: str | Path) -> MachineDescription:
         raise _err(path, "model", model_text, "an existing MJCF (.xml) or URDF (.urdf) file",
                    f"resolved to {model}")
     kwargs: dict[str, Any] = {"model": model, "source": path}
-    names, rating, limits = (doc.get(t, {}) for t in ("names", "rating", "limits"))
+    names, rating, limits, posture = (doc.get(t, {}) for t in
+                                      ("names", "rating", "limits", "posture"))
     for key in ("chassis", "arm_root", "tool"):
         if key in names:
             kwargs[key] = _name(path, f"names.{key}", names[key])
@@ -218,6 +230,13 @@ def load_machine_file(path: str | Path) -> MachineDescription:
                               ("joint_accel", "joint_accel", n_arm, 100.0)):
         if key in limits:
             kwargs[field] = _positive(path, f"limits.{key}", limits[key], n, hi)
+    if "arm_q0" in posture:
+        q0 = posture["arm_q0"]
+        if not isinstance(q0, list) or len(q0) != n_arm or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and abs(v) <= 10.0
+                for v in q0):
+            raise _err(path, "posture.arm_q0", q0, f"a list of {n_arm} numbers in [-10, 10]")
+        kwargs["arm_q0"] = tuple(float(v) for v in q0)
     return MachineDescription(**kwargs)
 
 

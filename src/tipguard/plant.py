@@ -54,8 +54,6 @@ from tipguard.wheel_control import (
 FloatArray = NDArray[np.float64]
 
 WHEELS: tuple[str, str, str, str] = ("fl", "fr", "rr", "rl")
-#: the arm posture at reset of the contract arm (slew, lift, tilt, extend) [rad, m]
-CONTRACT_ARM_Q0: tuple[float, ...] = (0.0, 0.35, -1.2, 0.0)
 SCENES: dict[str, str] = {
     "flat": "scene_flat.xml",
     "slope": "scene_slope.xml",
@@ -133,7 +131,8 @@ class PlantConfig:
             (default 1.5 s). The machine is placed at its static spring deflection and
             its own ride height, so it is at rest from the start.
         arm_q0: Initial arm joint positions, in the machine's joint order [rad, m];
-            None: (0, 0.35, −1.2, 0) for the contract arm, zeros for another.
+            None: the machine file's ``posture.arm_q0`` ((0, 0.35, −1.2, 0) for the
+            contract arm).
         arm_speed_limit: Hydraulic speed limits |q̇| [rad/s, m/s]; None: the machine
             file's ``joint_speed``.
         arm_accel_limit: Limits on the change of the commanded arm velocity [rad/s², m/s²];
@@ -456,8 +455,7 @@ class Plant:
             else "the format's bound"
         self._payload_allowed = f"0 to {self.payload_limit:g} kg ({what})"
         _real("payload_mass", cfg.payload_mass, 0.0, self.payload_limit, self._payload_allowed)
-        q0 = cfg.arm_q0 if cfg.arm_q0 is not None else (
-            CONTRACT_ARM_Q0 if n == len(CONTRACT_ARM_Q0) else (0.0,) * n)
+        q0 = cfg.arm_q0 if cfg.arm_q0 is not None else desc.arm_q0
         self._arm_q0 = np.asarray(_vector("arm_q0", q0, n, -10.0, 10.0,
                                           f"{n} values, one per arm joint"))
         out = []
