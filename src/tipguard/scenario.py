@@ -521,7 +521,10 @@ def parse_scenario(doc: Mapping[str, Any], path: Any = "<scenario>") -> Scenario
     if r.has("model"):
         model_text = r.string("model")
         model = Path(model_text).expanduser()
-        if not model.is_absolute():
+        shipped = Path(__file__).resolve().parent / "models" / f"{model_text}.toml"
+        if _NAME_RE.match(model_text) and shipped.is_file():  # a shipped machine's name
+            model = shipped
+        elif not model.is_absolute():
             model = (base / model).resolve()
         if not model.is_file():
             raise r.error("model", model_text, "an existing MJCF, URDF or machine file",
