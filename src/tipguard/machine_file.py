@@ -240,21 +240,35 @@ def load_machine_file(path: str | Path) -> MachineDescription:
     return MachineDescription(**kwargs)
 
 
+def models_dir() -> Path:
+    """The folder of the shipped machines (``tipguard/models``)."""
+    return Path(__file__).resolve().parent / "models"
+
+
+def shipped_machines() -> list[str]:
+    """Names of the shipped machines (their machine files' stems)."""
+    return sorted(p.stem for p in models_dir().glob("*.toml"))
+
+
 def describe(path: str | Path | None = None) -> MachineDescription:
-    """The description of a machine file (``.toml``) or of a robot model: a model with a
-    machine file of the same stem next to it is described by that file, any other model
-    by the naming contract. None = the shipped machine.
+    """The description of a machine file (``.toml``), of a shipped machine by name
+    (:func:`shipped_machines`) or of a robot model: a model with a machine file of the
+    same stem next to it is described by that file, any other model by the naming
+    contract. None = the shipped reference machine.
 
     Raises:
         ConfigError: a bad machine file, a missing model.
     """
     if path is None:
-        path = Path(__file__).resolve().parent / "models" / "tipguard_machine.toml"
+        path = models_dir() / "tipguard_machine.toml"
     p = Path(path)
+    if not p.suffix and str(path) in shipped_machines():
+        p = models_dir() / f"{path}.toml"
     if p.suffix.lower() == ".toml":
         return load_machine_file(p)
     if not p.is_file():
-        raise _err(p, "model", str(p), "an existing MJCF, URDF or machine (.toml) file")
+        raise _err(p, "model", str(p), "an existing MJCF, URDF or machine (.toml) file, or "
+                   f"a shipped machine: {', '.join(shipped_machines())}")
     sibling = p.with_suffix(".toml")
     if sibling.is_file():
         desc = load_machine_file(sibling)

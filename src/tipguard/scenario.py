@@ -45,7 +45,13 @@ import numpy as np
 
 from tipguard.contract_model import contract_spec
 from tipguard.errors import ConfigError
-from tipguard.machine_file import FORMAT_PAYLOAD_BOUND_KG, MachineDescription, describe
+from tipguard.machine_file import (
+    FORMAT_PAYLOAD_BOUND_KG,
+    MachineDescription,
+    describe,
+    models_dir,
+    shipped_machines,
+)
 
 ARM_JOINTS: tuple[str, ...] = ("slew", "lift", "tilt", "extend")
 SCENES: tuple[str, ...] = ("flat", "slope", "kerb", "low_friction")
@@ -521,9 +527,8 @@ def parse_scenario(doc: Mapping[str, Any], path: Any = "<scenario>") -> Scenario
     if r.has("model"):
         model_text = r.string("model")
         model = Path(model_text).expanduser()
-        shipped = Path(__file__).resolve().parent / "models" / f"{model_text}.toml"
-        if _NAME_RE.match(model_text) and shipped.is_file():  # a shipped machine's name
-            model = shipped
+        if model_text in shipped_machines():  # a shipped machine's name
+            model = models_dir() / f"{model_text}.toml"
         elif not model.is_absolute():
             model = (base / model).resolve()
         if not model.is_file():
