@@ -123,3 +123,22 @@ def test_newtons_over_a_relative_base_replace_it_and_both_in_one_file_is_an_erro
                     '900.0]\n')
     with pytest.raises(ConfigError, match=r"tof_min.*margin_share"):
         load_preset(both)
+
+
+def test_itom_margins_scale_with_the_restoring_moment() -> None:
+    """itom_gradient's shipped margins: 3000 / 8000 N·m on the reference machine, the same
+    shares of 4 W̄ min(w_f, w_r, l1, l2) (eq. S2) on a machine a sixth of its size."""
+    from tipguard.arm import ArmModel
+    from tipguard.control.itom_gradient import ItomGradient, restoring_moment
+    from tipguard.model import machine_from_model
+
+    _, cfg = load_preset("itom_gradient")
+    ref = ControllerContext(machine_from_model(), ArmModel.from_model())
+    lo, hi = ItomGradient(cfg, ref).targets()
+    np.testing.assert_allclose(lo, 3000.0, atol=2.0)
+    np.testing.assert_allclose(hi, 8000.0, atol=2.0)
+    small = _context(0.15)
+    lo_s, _ = ItomGradient(cfg, small).targets()
+    expected = cfg.itom_min_share * 4.0 * static_wheel_load(small) * 0.875
+    np.testing.assert_allclose(lo_s, expected, rtol=1e-12)
+    assert restoring_moment(small) < 0.2 * restoring_moment(ref)

@@ -13,7 +13,6 @@ from hypothesis import strategies as st
 
 from tipguard.errors import ConfigError
 from tipguard.scenario import (
-    ARM_JOINTS,
     available_scenarios,
     find_scenario,
     load_scenario,
@@ -58,7 +57,7 @@ def test_all_required_scenarios_ship_and_validate() -> None:
         assert s.name == name
         assert s.stands_for and s.description
         assert s.timeline, name
-        assert len(s.arm_q0) == len(ARM_JOINTS)
+        assert len(s.arm_q0) == len(s.arm_joints)
         # something must move, or the scenario tests nothing
         assert any(any(e.twist) or any(e.arm_qd) for e in s.timeline), name
 

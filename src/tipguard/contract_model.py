@@ -141,6 +141,28 @@ def contract_spec(desc: MachineDescription) -> Any:
     return spec
 
 
+def arm_joint_kinds(desc: MachineDescription) -> tuple[str, ...]:
+    """"hinge" (revolute) or "slide" (prismatic) for each arm joint of ``desc``, in order.
+
+    Raises:
+        ConfigError: an arm joint missing or of another kind.
+    """
+    mujoco = _mj()
+    try:
+        spec = mujoco.MjSpec.from_file(str(desc.model))
+    except Exception as exc:
+        raise _fail(desc, "model", str(desc.model), "a model MuJoCo can read") from exc
+    kinds = {mujoco.mjtJoint.mjJNT_HINGE: "hinge", mujoco.mjtJoint.mjJNT_SLIDE: "slide"}
+    out = []
+    for i, name in enumerate(desc.arm_joints):
+        joint = spec.joint(name)
+        if joint is None or joint.type not in kinds:
+            raise _fail(desc, f"names.arm_joints[{i}]", name,
+                        "a revolute (hinge) or prismatic (slide) joint of the model")
+        out.append(kinds[joint.type])
+    return tuple(out)
+
+
 def contract_model_path(desc: MachineDescription, folder: str | Path) -> Path:
     """An MJCF file of ``desc`` with the contract's names: the model itself when it
     follows the contract already, else :func:`contract_spec` written to ``folder``."""

@@ -189,10 +189,10 @@ def format_report(r: MachineReport) -> str:
         f"arm mount    ({c['x_ca']:.3f}, {c['y_ca']:.3f}, {c['z_ca']:.3f}) m",
         "rated payload " + ("not declared" if r.rated_payload_kg is None
                             else f"{r.rated_payload_kg:g} kg"),
-        "arm joints   name        range                 speed     accel",
+        "arm joints   name           range                 speed     accel",
     ]
     for j in r.joints:
-        lines.append(f"             {j.name:<11} [{j.q_min:+.3f}, {j.q_max:+.3f}]  "
+        lines.append(f"             {j.name:<14} [{j.q_min:+.3f}, {j.q_max:+.3f}]  "
                      f"{j.speed:8.3f}  {j.accel:8.3f}")
     loads = "  ".join(f"{n} {v:.0f}" for n, v in zip(WHEEL_NAMES, r.static_loads_n,
                                                       strict=True))

@@ -405,16 +405,17 @@ def set_chassis_motion(
     data.qacc[va + 3:va + 6] = wd
 
 
-def mount_wrench_from_mujoco(model: Any, data: Any) -> FloatArray:
+def mount_wrench_from_mujoco(model: Any, data: Any, arm_root: str = "slew") -> FloatArray:
     """^BM F measured in MuJoCo: the arm's wrench on the chassis at site ``arm_mount``,
     chassis axes (f, m) [N, N·m] (6,).
 
-    From ``cfrc_int`` of body ``slew`` (the wrench its parent exerts on it: torque then
+    From ``cfrc_int`` of the arm root body (``slew`` in the contract; the wrench its
+    parent exerts on it: torque then
     force, world axes, about ``subtree_com`` of the tree root): moment moved to the mount
     (m_M = m_ref + (p_ref − p_M) × f), rotated into chassis axes, negated. Requires
     ``cfrc_int`` to be current (``mujoco.mj_rnePostConstraint`` after forward/inverse).
     """
-    slew = _id(model, "body", "slew")
+    slew = _id(model, "body", arm_root)
     chassis = _id(model, "body", "chassis")
     site = _id(model, "site", "arm_mount")
     torque = np.array(data.cfrc_int[slew, :3])

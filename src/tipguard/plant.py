@@ -431,7 +431,7 @@ class Plant:
         self._world_friction0 = m.geom_friction[self._world_geoms, 0].copy()
         self.geometry = self._wheel_geometry()
         self._rng = np.random.default_rng(cfg.seed)
-        self._refs = _Refs()
+        self._refs = _Refs(arm_qd=np.zeros(self.n_arm), arm_q=np.zeros(self.n_arm))
         self._payload_declared = 0.0
         self._payload_planned = 0.0
         self._renderers: dict[tuple[int, int], Any] = {}
@@ -612,7 +612,7 @@ class Plant:
         d.qpos[self._susp_qadr] = static_suspension_qpos(m, float(np.linalg.norm(m.opt.gravity)))
         d.qpos[0:3] = self._ground_rot @ np.array([0.0, 0.0, self._ride_height()])
         d.qpos[3:7] = _quat(rot)
-        self._refs = _Refs(arm_q=q0.copy())
+        self._refs = _Refs(arm_q=q0.copy(), arm_qd=np.zeros(q0.size))
         self._refs.drive_q = d.qpos[self._drive_qadr].copy()
         self._refs.steer = d.qpos[self._steer_qadr].copy()
         self.wheel_command = None
@@ -866,7 +866,7 @@ class Plant:
         else:
             acc = self._accel_mean[0:3].copy()
             alpha = self._accel_mean[3:6].copy()
-            arm_qdd = self._accel_mean[6:10].copy()
+            arm_qdd = self._accel_mean[6:].copy()
         arm_q = d.qpos[self._arm_qadr].copy()
         cfg = self.config
         if cfg.attitude_noise > 0:

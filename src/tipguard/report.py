@@ -32,6 +32,11 @@ if TYPE_CHECKING:
 
 WHEELS: tuple[str, ...] = ("FL", "FR", "RR", "RL")
 WHEEL_COLOURS: tuple[str, ...] = ("tab:blue", "tab:orange", "tab:red", "tab:green")
+#: the contract arm's joints, for a run whose log does not name its arm
+ARM_JOINT_LABELS: tuple[str, ...] = ("slew", "lift", "tilt", "extend")
+#: plot labels of the contract arm's joint rates
+CONTRACT_RATE_LABELS: dict[str, str] = {"slew": "slew [rad/s]", "lift": "lift [rad/s]",
+                                        "tilt": "tilt [rad/s]", "extend": "extend [m/s]"}
 
 
 def prepare_offscreen_gl() -> str:
@@ -194,8 +199,9 @@ def plot_commands(result: RunResult, path: Path) -> Path:
     plt = _plt()
     log = result.log
     t = log["time"]
-    labels = ["v_x [m/s]", "v_y [m/s]", "ψ̇ [rad/s]", "slew [rad/s]", "lift [rad/s]",
-              "tilt [rad/s]", "extend [m/s]"]
+    joints = tuple(result.meta.get("arm_joints", ARM_JOINT_LABELS))
+    labels = ["v_x [m/s]", "v_y [m/s]", "ψ̇ [rad/s]"] + [
+        CONTRACT_RATE_LABELS.get(j, f"{j} [rad/s, m/s]") for j in joints]
     nom = np.hstack([log["nominal_twist"], log["nominal_arm_qd"]]) if t.size else \
         np.zeros((0, 7))
     sup = np.hstack([log["command_twist"], log["command_arm_qd"]]) if t.size else \
@@ -256,13 +262,14 @@ def write_log_csv(result: RunResult, path: str | Path) -> Path:
     """A flat CSV: one row per step, one column per scalar channel (units in headers)."""
     log = result.log
     names = list(result.meta.get("term_names", []))
+    joints = tuple(result.meta.get("arm_joints", ARM_JOINT_LABELS))
     header: list[str] = ["time_s"]
     columns: list[np.ndarray] = [log["time"]]
     spec: Sequence[tuple[str, Sequence[str], str]] = (
         ("nominal_twist", ("vx", "vy", "psidot"), "nominal"),
         ("command_twist", ("vx", "vy", "psidot"), "command"),
-        ("nominal_arm_qd", ("slew", "lift", "tilt", "extend"), "nominal_qd"),
-        ("command_arm_qd", ("slew", "lift", "tilt", "extend"), "command_qd"),
+        ("nominal_arm_qd", joints, "nominal_qd"),
+        ("command_arm_qd", joints, "command_qd"),
         ("loads", WHEELS, "load_n"),
         ("predicted_loads", WHEELS, "predicted_n"),
         ("cop", ("x", "y"), "cop_m"),

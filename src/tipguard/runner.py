@@ -582,7 +582,8 @@ def _loop(
     two_lifted_since: float | None = None
     meta: dict[str, Any] = {"tipped_time": None, "tip_reason": "", "plant_error": "",
                             "supervisor_error": "",
-                            "dt": dt, "term_names": names, "n_steps_planned": n_steps}
+                            "dt": dt, "term_names": names, "n_steps_planned": n_steps,
+                            "arm_joints": tuple(scenario.arm_joints)}
     frame_every = max(1, round((1.0 / 25.0) / dt))
     bar = None
     if progress:

@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from tipguard.contract_model import contract_spec
+from tipguard.contract_model import arm_joint_kinds, contract_spec
 from tipguard.errors import ConfigError
 from tipguard.machine_file import (
     FORMAT_PAYLOAD_BOUND_KG,
@@ -180,6 +180,7 @@ class Scenario:
     machine: MachineVariant = field(default_factory=MachineVariant)
     terrain: Terrain = field(default_factory=Terrain)
     arm_q0: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    arm_joints: tuple[str, ...] = ARM_JOINTS
     timeline: tuple[TimelineEntry, ...] = ()
     events: tuple[Event, ...] = ()
     task: Task = field(default_factory=Task)
@@ -464,6 +465,55 @@ def _machine_description(r: _Reader, model: Path | None) -> MachineDescription:
     return desc
 
 
+#: bounds of the contract arm's start posture keys [deg or m]
+_CONTRACT_POSTURE_BOUNDS: dict[str, tuple[float, float]] = {
+    "slew": (-360.0, 360.0), "lift": (-90.0, 90.0), "tilt": (-180.0, 180.0),
+    "extend": (0.0, 3.0),
+}
+#: bounds of any other arm's start posture keys: revolute [deg], prismatic [m]
+_POSTURE_BOUNDS: dict[str, tuple[float, float]] = {"hinge": (-360.0, 360.0),
+                                                   "slide": (-5.0, 5.0)}
+
+
+def _arm_posture(r: _Reader, desc: MachineDescription) -> tuple[float, ...]:
+    """The ``[arm]`` table: ``<joint>_deg`` for a revolute joint, ``<joint>_m`` for a
+    prismatic one (the contract arm: ``slew_deg``, ``lift_deg``, ``tilt_deg``,
+    ``extend_m``); a joint left out starts at 0. Returns radians and metres."""
+    kinds = (("hinge", "hinge", "hinge", "slide") if desc.arm_joints == ARM_JOINTS
+             else arm_joint_kinds(desc))
+    q0 = []
+    for name, kind in zip(desc.arm_joints, kinds, strict=True):
+        lo, hi = _CONTRACT_POSTURE_BOUNDS.get(name, _POSTURE_BOUNDS[kind]) \
+            if desc.arm_joints == ARM_JOINTS else _POSTURE_BOUNDS[kind]
+        if kind == "hinge":
+            q0.append(math.radians(r.number(f"{name}_deg", 0.0, lo=lo, hi=hi, unit="deg")))
+        else:
+            q0.append(r.number(f"{name}_m", 0.0, lo=lo, hi=hi, unit="m"))
+    r.finish()
+    return tuple(q0)
+
+
+def _joint_rates(r: _Reader, joints: tuple[str, ...], previous: tuple[float, ...]
+                 ) -> tuple[float, ...]:
+    """``arm_qd`` of a timeline entry: a list of one rate per arm joint in order, or a
+    table ``{joint = rate}`` whose joints left out keep the previous entry's rate
+    [rad/s or m/s]."""
+    value = r.table.get("arm_qd")
+    if not isinstance(value, dict):
+        return r.vector("arm_qd", len(joints), previous, bound=MAX_JOINT_RATE,
+                        unit=f" [rad/s or m/s] ({', '.join(joints)})")
+    r.used.add("arm_qd")
+    out = list(previous)
+    sub = _Reader(r.path, value, f"{r.prefix}.arm_qd")
+    for name in value:
+        if name not in joints:
+            raise sub.error(name, value[name], "an arm joint: " + ", ".join(joints),
+                            "unknown joint")
+        out[joints.index(name)] = sub.number(name, lo=-MAX_JOINT_RATE, hi=MAX_JOINT_RATE,
+                                             unit="rad/s or m/s")
+    return tuple(out)
+
+
 def _check_payload(path: Any, field: str, mass: float, desc: MachineDescription) -> None:
     """A payload above the machine's rating (or the format's bound) is an error."""
     limit = desc.payload_limit_kg
@@ -566,18 +616,12 @@ def parse_scenario(doc: Mapping[str, Any], path: Any = "<scenario>") -> Scenario
         raise r.error(key, getattr(terrain, key), "0 unless scene = 'slope' or 'low_friction'")
     r.finish()
 
-    r = _Reader(path, _table(path, doc, "arm"), "arm")
-    arm_q0 = (
-        math.radians(r.number("slew_deg", 0.0, lo=-360.0, hi=360.0, unit="deg")),
-        math.radians(r.number("lift_deg", 0.0, lo=-90.0, hi=90.0, unit="deg")),
-        math.radians(r.number("tilt_deg", 0.0, lo=-180.0, hi=180.0, unit="deg")),
-        r.number("extend_m", 0.0, lo=0.0, hi=3.0, unit="m"),
-    )
-    r.finish()
+    joints = description.arm_joints
+    arm_q0 = _arm_posture(_Reader(path, _table(path, doc, "arm"), "arm"), description)
 
     timeline: list[TimelineEntry] = []
     prev_twist: tuple[float, ...] = (0.0, 0.0, 0.0)
-    prev_qd: tuple[float, ...] = (0.0,) * len(ARM_JOINTS)
+    prev_qd: tuple[float, ...] = (0.0,) * len(joints)
     for i, entry in enumerate(_array_of_tables(path, doc, "timeline")):
         r = _Reader(path, entry, f"timeline[{i}]")
         t = r.number("t", lo=0.0, hi=duration, unit="s", required=True)
@@ -586,8 +630,7 @@ def parse_scenario(doc: Mapping[str, Any], path: Any = "<scenario>") -> Scenario
         twist = r.vector("twist", 3, prev_twist, bound=MAX_SPEED, unit=" [m/s, m/s, rad/s]")
         if abs(twist[2]) > MAX_YAW_RATE:
             raise r.error("twist", list(twist), f"|psi_dot| <= {MAX_YAW_RATE:g} rad/s")
-        arm_qd = r.vector("arm_qd", len(ARM_JOINTS), prev_qd, bound=MAX_JOINT_RATE,
-                          unit=" [rad/s, m/s] (slew, lift, tilt, extend)")
+        arm_qd = _joint_rates(r, joints, prev_qd)
         ramp = r.boolean("ramp", False)
         if ramp and i == 0:
             raise r.error("ramp", ramp, "false on the first entry (nothing to ramp from)")
@@ -651,6 +694,7 @@ def parse_scenario(doc: Mapping[str, Any], path: Any = "<scenario>") -> Scenario
         name=name, description=description, stands_for=stands_for, duration=duration,
         seed=seed, default_controller=default_controller, control_dt=control_dt,
         settle_time=settle_time, machine=machine, terrain=terrain, arm_q0=arm_q0,
+        arm_joints=tuple(joints),
         timeline=tuple(timeline), events=tuple(events), task=task, criteria=criteria,
         source=Path(path) if isinstance(path, str | Path) else None,
     )

@@ -374,6 +374,23 @@ def _as_tuple(name: str, value: Any, n: int) -> tuple[float, ...]:
     return tuple(float(x) for x in arr)
 
 
+def per_joint(name: str, values: Any, nq: int) -> FloatArray:
+    """A per-arm-joint preset value for an arm of ``nq`` joints: ``nq`` values as they
+    are, or a list of equal values (one value, or the same value repeated, as the shipped
+    presets write them) for every joint.
+
+    Raises:
+        ValidationError: a list of another length whose values differ.
+    """
+    arr = np.asarray(values, dtype=float).reshape(-1)
+    if arr.size == nq:
+        return arr
+    if arr.size >= 1 and np.all(arr == arr[0]):
+        return np.full(nq, float(arr[0]))
+    raise ValidationError(name, tuple(arr.tolist()),
+                          f"{nq} values (one per arm joint) or equal values for every joint")
+
+
 def check_range(name: str, value: Any, lo: float | None = None, hi: float | None = None,
                 *, lo_open: bool = False, unit: str = "") -> None:
     """Raise ``ValidationError`` unless every entry of ``value`` lies in the range."""

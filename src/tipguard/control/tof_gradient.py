@@ -50,6 +50,7 @@ from tipguard.control.base import (
     Cycle,
     _as_tuple,
     check_range,
+    per_joint,
     rotation_from_angles,
 )
 from tipguard.errors import ValidationError
@@ -93,7 +94,8 @@ class GradientConfig(ControllerConfig):
     Attributes:
         preview_time: T_p, posture/heading preview of the arm and yaw velocities [s].
         gain_twist: K on (v_x, v_y, ψ̇) [(m/s)²/N-ish metric].
-        gain_arm: K on the arm joint velocities.
+        gain_arm: K on the arm joint velocities: one per joint, or equal values for an
+            arm of any number of joints (``base.per_joint``).
         selective: direction-selective pass and hull confinement (module docstring).
     """
 
@@ -105,7 +107,8 @@ class GradientConfig(ControllerConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         object.__setattr__(self, "gain_twist", _as_tuple("gain_twist", self.gain_twist, 3))
-        object.__setattr__(self, "gain_arm", _as_tuple("gain_arm", self.gain_arm, 4))
+        n_arm = max(len(np.atleast_1d(np.asarray(self.gain_arm, dtype=float))), 1)
+        object.__setattr__(self, "gain_arm", _as_tuple("gain_arm", self.gain_arm, n_arm))
         check_range("preview_time", self.preview_time, 0.0, 10.0, unit="s")
         check_range("gain_twist", self.gain_twist, 0.0, 1e6)
         check_range("gain_arm", self.gain_arm, 0.0, 1e6)
@@ -117,6 +120,10 @@ class GradientScheme(Controller):
     """σ-gradient on (ξ, q̇) for any measure (subclasses implement ``measure``)."""
 
     config_class: ClassVar[type[ControllerConfig]] = GradientConfig
+
+    def __init__(self, config: ControllerConfig, context: Any) -> None:
+        super().__init__(config, context)
+        self._gains()  # a gain_arm that does not fit the arm fails here, before the run
 
     def targets(self) -> tuple[np.ndarray, np.ndarray]:
         """(minimum, optimum) of the measure per component."""
@@ -152,7 +159,8 @@ class GradientScheme(Controller):
         gains = getattr(self, "_gains_cache", None)
         if gains is None:
             cfg: GradientConfig = self.config  # type: ignore[assignment]
-            gains = np.concatenate([cfg.gain_twist, cfg.gain_arm])
+            gains = np.concatenate([cfg.gain_twist,
+                                    per_joint("gain_arm", cfg.gain_arm, self.context.nq)])
             gains.setflags(write=False)
             self._gains_cache = gains
         return gains
