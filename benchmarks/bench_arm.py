@@ -16,9 +16,9 @@ import numpy as np
 import pinocchio as pin
 from timing import repeat_times
 
-from tipguard.arm import ArmModel
+from tipguard.models import load_arm
 from tipguard.observation import Observation
-from tipguard.orientation import rotation_ground_from_chassis
+from tipguard.physics.orientation import rotation_ground_from_chassis
 
 
 def per_call_us(fun: Callable[[], object], n: int, repeats: int = 7) -> float:
@@ -30,7 +30,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--n", type=int, default=5000)
     n = parser.parse_args().n
-    arm = ArmModel.from_model()
+    arm = load_arm()
     rng = np.random.default_rng(0)
     q = rng.uniform(arm.q_min, arm.q_max)
     qd, qdd = rng.normal(size=4) * 0.2, rng.normal(size=4) * 0.3

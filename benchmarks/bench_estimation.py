@@ -29,14 +29,23 @@ from collections.abc import Callable
 import numpy as np
 from timing import repeat_times
 
-from tipguard.arm import ArmModel
-from tipguard.estimation import PayloadEstimator, PayloadEstimatorConfig, PayloadRegressor
-from tipguard.loads import wheel_loads
-from tipguard.model import machine_from_model
+from tipguard.models import load_arm, load_machine
+from tipguard.models.mjcf import machine_from_model
 from tipguard.observation import Command, Observation
-from tipguard.orientation import rotation_ground_from_chassis
-from tipguard.state import ChassisState
-from tipguard.uncertainty import UncertaintyBounds, margin_breakdown, margin_for_uncertainty
+from tipguard.physics.arm import ArmModel
+from tipguard.physics.loads import wheel_loads
+from tipguard.physics.orientation import rotation_ground_from_chassis
+from tipguard.physics.state import ChassisState
+from tipguard.supervision.estimation import (
+    PayloadEstimator,
+    PayloadEstimatorConfig,
+    PayloadRegressor,
+)
+from tipguard.supervision.uncertainty import (
+    UncertaintyBounds,
+    margin_breakdown,
+    margin_for_uncertainty,
+)
 
 
 def per_call_us(fun: Callable[[], object], n: int, repeats: int = 5) -> float:
@@ -82,7 +91,7 @@ def speed(arm: ArmModel, n: int) -> None:
 def plant_run(arm: ArmModel, moving: bool, seconds: float = 5.0, noisy: bool = False) -> dict:
     """Estimator on the plant; ``noisy``: IMU/encoder noise of the plant, a 2° pitch bias
     and 200 N·m (N) effort noise added here (the plant has no effort noise)."""
-    from tipguard.plant import Plant, PlantConfig
+    from tipguard.simulation.plant import Plant, PlantConfig
 
     true_mass, com, declared = 400.0, (0.05, 0.03, -0.05), 280.0
     noise = dict(attitude_noise=math.radians(0.5), gyro_noise=0.005, accel_noise=0.05,
@@ -185,10 +194,10 @@ def margins(arm: ArmModel) -> None:
 
 
 def closed_loop() -> None:
-    from tipguard.estimation import RobustSupervisor
-    from tipguard.runner import run_scenario
-    from tipguard.scenario import load_scenario
-    from tipguard.supervisor import Supervisor
+    from tipguard.experiments.runner import run_scenario
+    from tipguard.experiments.scenario import load_scenario
+    from tipguard.supervision.robust import RobustSupervisor
+    from tipguard.supervision.supervisor import Supervisor
 
     scen = load_scenario("overreach_pickup")
     events = tuple(dataclasses.replace(ev, declared_mass=0.7 * ev.mass)
@@ -200,7 +209,7 @@ def closed_loop() -> None:
     variants = (("declared only", False, False), ("estimator", True, False),
                 ("sized margins", False, True), ("estimator+margins", True, True))
     for label, use_est, use_margin in variants:
-        sup = Supervisor.from_preset("tof_mpc", control_dt=scen.control_dt)
+        sup = Supervisor.from_preset("tof_mpc", *load_machine(), control_dt=scen.control_dt)
         wrapped = RobustSupervisor(sup, PayloadEstimator(sup.arm) if use_est else None,
                                    uncertainty=bounds if use_margin else None)
         t0 = time.perf_counter()
@@ -231,7 +240,7 @@ def main() -> None:
     parser.add_argument("--n", type=int, default=2000, help="calls per timing repeat")
     parser.add_argument("--closed-loop", action="store_true", help="run the mini campaign")
     args = parser.parse_args()
-    arm = ArmModel.from_model()
+    arm = load_arm()
     speed(arm, args.n)
     accuracy(arm)
     margins(arm)

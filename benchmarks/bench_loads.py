@@ -5,7 +5,8 @@ Run: /work/venv/bin/python benchmarks/bench_loads.py [--n 100000] [--repeats 7]
 Prints medians over ``--repeats`` runs. One "wheel-load evaluation" = one wheel of one
 state, so a batch of n states is 4 n evaluations; states/s are printed as well. The
 batched figure is given twice: totals only (``terms`` computed lazily, not touched) and
-totals + the (n, 4, 11) terms array. If ``tipguard.force_angle`` / ``tipguard.moments``
+totals + the (n, 4, 11) terms array. If ``tipguard.physics.force_angle`` /
+``tipguard.physics.moments``
 are importable, Force-Angle and TOM/ITOM are timed on the same inputs, each also as a
 ratio of its time to ``wheel_loads``'s.
 """
@@ -26,7 +27,7 @@ from tipguard import (
     wheel_load_jacobians,
     wheel_loads,
 )
-from tipguard.cost import sigma_gradients
+from tipguard.physics.cost import sigma_gradients
 
 BEST: dict[str, float] = {}
 
@@ -124,7 +125,7 @@ def main() -> None:
 
     print()
     try:
-        from tipguard.force_angle import force_angle_for_machine
+        from tipguard.physics.force_angle import force_angle_for_machine
     except ImportError as exc:
         print(f"Force-Angle: not available ({exc})")
     else:
@@ -139,7 +140,7 @@ def main() -> None:
         print(f"Force-Angle single state      : {t_fa1 * 1e6:8.2f} µs  "
               f"({t_fa1 / t_one:.2f}× wheel_loads)")  # fmt: skip
     try:
-        from tipguard.moments import tipover_moments
+        from tipguard.physics.moments import tipover_moments
     except ImportError as exc:
         print(f"TOM/ITOM: not available ({exc})")
     else:

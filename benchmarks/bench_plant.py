@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from tipguard.observation import Command
-from tipguard.plant import Plant, PlantConfig
+from tipguard.simulation.plant import Plant, PlantConfig
 
 CASES: list[tuple[str, dict]] = [
     ("flat", {}),

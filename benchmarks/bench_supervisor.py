@@ -28,8 +28,9 @@ import numpy as np
 from tipguard.control import CONTROLLERS
 from tipguard.control.base import rotation_from_angles
 from tipguard.control.testing import make_observation
+from tipguard.models import load_arm
 from tipguard.observation import Command
-from tipguard.supervisor import Supervisor
+from tipguard.supervision.supervisor import Supervisor
 
 
 def nominal_at(t: float) -> Command:
@@ -86,10 +87,9 @@ def main() -> None:
     parser.add_argument("--no-struts", action="store_true",
                         help="observations without strut forces (no load feedback)")
     args = parser.parse_args()
-    from tipguard.arm import ArmModel
-    from tipguard.model import machine_from_model
+    from tipguard.models.mjcf import machine_from_model
 
-    machine, arm = machine_from_model(), ArmModel.from_model()
+    machine, arm = machine_from_model(), load_arm()
     names = [args.only] if args.only else list(CONTROLLERS)
     print(f"Supervisor.step over {args.steps} steps (100 Hz, moving state"
           f"{', no strut forces' if args.no_struts else ', with strut forces'}), times in ms")

@@ -39,7 +39,8 @@ def main(argv: list[str] | None = None) -> int:
         scene="flat", payload_mass=300.0, control_dt=0.01,
         arm_q0=(math.radians(45.0), math.radians(15.0), math.radians(-25.0), 0.0),
     ))
-    supervisor = tipguard.Supervisor.from_preset(args.controller, control_dt=0.01)
+    supervisor = tipguard.Supervisor.from_preset(args.controller, *tipguard.load_machine(),
+                                                 control_dt=0.01)
     observation = plant.reset()
     lightest_true = math.inf
     changed_steps = 0

@@ -1,7 +1,7 @@
 """Independent Newton-Euler solve of the chassis + wheels for the four normal loads.
 
 Written from the rigid-body equations only (not from eqs. 59-111 nor from
-``tipguard.loads``): the chassis (mass m_bc, inertia I about its COM) and four point
+``tipguard.physics.loads``): the chassis (mass m_bc, inertia I about its COM) and four point
 wheels (mass m_w at (l2, ±w_f) and (-l1, ±w_r), height -z_c + r_w, no inertia,
 Assumption 7) form one body; the front and rear tracks may differ. Known
 loads: gravity -g (r31, r32, r33) in {B_C} on every mass, the arm wrench at the mount,

@@ -14,9 +14,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tipguard.arm import ARM_JOINTS, ArmModel, WrenchLinearisation
 from tipguard.errors import ValidationError
-from tipguard.model import (
+from tipguard.models import load_arm
+from tipguard.models.mjcf import (
     default_model_path,
     model_gravity,
     mount_wrench_from_mujoco,
@@ -24,14 +24,15 @@ from tipguard.model import (
     set_mujoco_payload,
 )
 from tipguard.observation import Observation
-from tipguard.orientation import rotation_ground_from_chassis
+from tipguard.physics.arm import ARM_JOINTS, ArmModel, WrenchLinearisation
+from tipguard.physics.orientation import rotation_ground_from_chassis
 
 REL = 1e-6
 
 
 @pytest.fixture(scope="module")
 def arm() -> ArmModel:
-    return ArmModel.from_model()
+    return load_arm()
 
 
 class MjArm:
@@ -280,7 +281,7 @@ def test_linearise_predicts_mujoco(arm: ArmModel, mja: MjArm) -> None:
 
 def test_pinocchio_xml_is_explicit() -> None:
     """The XML handed to pinocchio carries explicit inertials and no geoms."""
-    from tipguard.arm import arm_mjcf_for_pinocchio
+    from tipguard.models.arm import arm_mjcf_for_pinocchio
 
     xml = arm_mjcf_for_pinocchio(default_model_path())
     assert "<geom" not in xml and "freejoint" in xml

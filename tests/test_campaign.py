@@ -10,7 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tipguard.campaign import (
+from tipguard.errors import ValidationError
+from tipguard.experiments.campaign import (
     HAZARDOUS_SCENARIOS,
     QUICK_DURATIONS,
     STANDING_MIN_LOAD_N,
@@ -29,8 +30,7 @@ from tipguard.campaign import (
     summarise_campaign,
     write_json,
 )
-from tipguard.errors import ValidationError
-from tipguard.scenario import load_scenario
+from tipguard.experiments.scenario import load_scenario
 
 
 # --------------------------------------------------------------------------- statistics
@@ -183,7 +183,7 @@ def test_completion_before_the_first_lift_off_and_the_reference() -> None:
     reference completion; per scenario too. A record without the field counts with its
     completion when it did not lift, and leaves the mean unknown when it did (a chunk
     written before the field existed)."""
-    from tipguard.campaign import format_table
+    from tipguard.experiments.campaign import format_table
 
     cfg = CampaignConfig(controllers=("tof_mpc",), variants=4)
     recs = []
@@ -227,7 +227,7 @@ def test_the_passthrough_reference_margin_is_the_supervised_presets_lowest(tmp_p
     a margin no load reaches keeps the whole run, one above every load keeps nothing."""
     import dataclasses
 
-    from tipguard.campaign import campaign_jobs, preset_snapshot, run_variant
+    from tipguard.experiments.campaign import campaign_jobs, preset_snapshot, run_variant
 
     low = tmp_path / "low.toml"
     low.write_text('controller = "tof_mpc"\nbase = "tof_mpc"\n'
@@ -332,7 +332,7 @@ def test_ci_sized_campaign(tmp_path) -> None:
     4 min on 2 cores). The campaign counts (>= 90 % hazardous: 29/30 measured; the
     --quick slices cut 3 of those lifts off) and the JSON has the specified shape; the
     figures are printed (the goal, zero lift-off, is reported, not asserted)."""
-    from tipguard.campaign import format_table
+    from tipguard.experiments.campaign import format_table
 
     cfg = CampaignConfig(controllers=("tof_mpc",), variants=30)
     summary = run_campaign(cfg, workers=2)
@@ -442,7 +442,7 @@ def test_conditioning_once_per_variant_gives_the_per_job_draws() -> None:
     """``conditioned_variants`` (one pass per variant, parallel) gives the draws each job
     would condition for itself (variant 22 static, 33 idle, 34 kept), and its jobs carry
     them with no redraw key."""
-    from tipguard.campaign import conditioned_variants
+    from tipguard.experiments.campaign import conditioned_variants
 
     cfg = CampaignConfig(variants=13, first_variant=22)
     done = conditioned_variants(cfg, workers=2)
@@ -474,7 +474,7 @@ def test_jobs_carry_the_redraw_key_unless_static_draws_are_kept() -> None:
 
 def test_held_before_a_lift_off() -> None:
     """``held_at_lift``: every command of the 0.5 s before the lift-off was zero."""
-    from tipguard.campaign import held_before
+    from tipguard.experiments.campaign import held_before
 
     t = np.round(np.arange(300) * 0.01, 9)
     twist = np.zeros((300, 3))

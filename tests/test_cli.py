@@ -11,7 +11,7 @@ import pytest
 
 from snippets import tiny_scenario
 from tipguard.cli import main
-from tipguard.commands.tune import aggregate, parse_sweep, recommend
+from tipguard.cli.commands.tune import aggregate, parse_sweep, recommend
 from tipguard.errors import ValidationError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,7 +88,7 @@ def test_run_writes_summary_and_pictures(setup, tmp_path: Path) -> None:
 def test_run_repeatable_keeps_the_preset_it_ran(setup, tmp_path: Path) -> None:
     """``run --repeatable`` with tof_mpc: the preset with the solver's iteration budget
     is written next to the report, and the summary names it."""
-    from tipguard.commands.compare import repeatable_overrides
+    from tipguard.cli.commands.compare import repeatable_overrides
     from tipguard.control.presets import ITERATION_BUDGET, load_preset
 
     sc, pre = setup
@@ -224,7 +224,7 @@ def test_readme_main_command(tmp_path: Path) -> None:
 
 
 def test_compare_table_layout() -> None:
-    from tipguard.report import compare_table
+    from tipguard.experiments.report import compare_table
 
     rec = {"scenario": "s", "controller": "c", "lifted": True, "tipped": False,
            "min_load_n": 1823.4, "completion": 0.945, "p99_step_ms": 2.345}

@@ -14,7 +14,7 @@ import dataclasses
 
 import pytest
 
-from tipguard.runner import run_scenario
+from tipguard.experiments.runner import run_scenario
 
 
 @pytest.mark.slow
@@ -41,7 +41,7 @@ def test_load_feedback_prevents_the_lift_off_of_a_kerb_warp(tmp_path) -> None:
     real time and repeatable alike; 965 N when written) —
     both read from the plant's contact forces. Repeatable (the solver on its iteration
     budget alone, ``CampaignConfig.repeatable``): the same runs on any machine."""
-    from tipguard.campaign import CampaignConfig, campaign_jobs, run_variant
+    from tipguard.experiments.campaign import CampaignConfig, campaign_jobs, run_variant
 
     cfg = CampaignConfig(variants=1, first_variant=16, controllers=("tof_mpc",),
                          repeatable=True)
@@ -71,7 +71,7 @@ def test_the_robust_preset_holds_a_log_heavier_than_announced():
     alone): with the shipped CPU deadline, 1 of 35 repeats of the robust run latched at
     rest on a deadline-cut iterate (session 10), so this is the control law's margin, not
     the machine's speed."""
-    from tipguard.campaign import CampaignConfig, campaign_jobs, run_variant
+    from tipguard.experiments.campaign import CampaignConfig, campaign_jobs, run_variant
 
     cfg = CampaignConfig(variants=1, first_variant=255,
                          controllers=("tof_mpc", "tof_mpc_robust"), repeatable=True)

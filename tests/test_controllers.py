@@ -15,6 +15,7 @@ from tipguard.control.itom_gradient import ItomGradient, ItomGradientConfig
 from tipguard.control.passthrough import Passthrough, PassthroughConfig
 from tipguard.control.testing import make_observation
 from tipguard.control.tof_gradient import TofGradient, TofGradientConfig, smoothstep
+from tipguard.models import load_arm
 from tipguard.observation import Command
 
 SAFE_Q = np.array([0.0, 0.3, -0.5, 0.0])
@@ -25,10 +26,9 @@ MARGINS = {"tof_min": (1000.0,) * 4, "tof_opt": (2000.0,) * 4}
 
 @pytest.fixture(scope="module")
 def models():
-    from tipguard.arm import ArmModel
-    from tipguard.model import machine_from_model
+    from tipguard.models.mjcf import machine_from_model
 
-    return machine_from_model(), ArmModel.from_model()
+    return machine_from_model(), load_arm()
 
 
 def context(models) -> ControllerContext:

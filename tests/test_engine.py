@@ -10,8 +10,13 @@ from pathlib import Path
 import pytest
 
 from snippets import tiny_scenario
-from tipguard.engine import RunJob, broadcast_overrides, run_many, write_preset_with_overrides
 from tipguard.errors import ConfigError, ValidationError
+from tipguard.experiments.engine import (
+    RunJob,
+    broadcast_overrides,
+    run_many,
+    write_preset_with_overrides,
+)
 
 SCENARIO = tiny_scenario(0.4, arm_motion=False)
 

@@ -12,26 +12,27 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from tipguard.arm import ArmModel
 from tipguard.errors import ValidationError
-from tipguard.estimation import (
+from tipguard.models import load_arm
+from tipguard.observation import Command, Observation
+from tipguard.physics.arm import ArmModel
+from tipguard.physics.orientation import rotation_ground_from_chassis
+from tipguard.supervision.estimation import (
     PayloadEstimator,
     PayloadEstimatorConfig,
     PayloadRegressor,
-    RobustSupervisor,
     corrected_observation,
     cube_inertia_params,
     payload_parameter_map,
 )
-from tipguard.observation import Command, Observation
-from tipguard.orientation import rotation_ground_from_chassis
+from tipguard.supervision.robust import RobustSupervisor
 
 NO_DAMPING = (0.0, 0.0, 0.0, 0.0)
 
 
 @pytest.fixture(scope="module")
 def arm() -> ArmModel:
-    return ArmModel.from_model()
+    return load_arm()
 
 
 @pytest.fixture(scope="module")
@@ -108,11 +109,11 @@ def test_parameter_map_matches_pinocchio_placement():
 
 
 def test_regressor_snapshot_restores_arm_payload():
-    arm = ArmModel.from_model()
+    arm = load_arm()
     arm.set_payload(123.0)
     PayloadRegressor(arm)
     assert arm.payload_mass == 123.0
-    assert arm.total_mass == pytest.approx(ArmModel.from_model().total_mass + 123.0)
+    assert arm.total_mass == pytest.approx(load_arm().total_mass + 123.0)
 
 
 # ---------------------------------------------------------------------- synthetic data
@@ -261,7 +262,7 @@ def test_config_validation():
 # ---------------------------------------------------------------------- MuJoCo plant
 def run_plant(true_mass: float, com: tuple[float, float, float], declared: float,
               seconds: float, moving: bool, estimator: PayloadEstimator) -> list:
-    from tipguard.plant import Plant, PlantConfig
+    from tipguard.simulation.plant import Plant, PlantConfig
 
     plant = Plant(PlantConfig(arm_q0=(0.0, 0.8, -1.0, 0.3), payload_mass=true_mass,
                               payload_com=com))
@@ -450,7 +451,7 @@ def test_plant_with_imu_bias_and_noise(arm):
     within 1 %, bias recovered within 0.2°."""
     import dataclasses
 
-    from tipguard.plant import Plant, PlantConfig
+    from tipguard.simulation.plant import Plant, PlantConfig
 
     com = (0.05, 0.03, -0.05)
     plant = Plant(PlantConfig(arm_q0=(0.0, 0.8, -1.0, 0.3), payload_mass=400.0,
@@ -474,12 +475,12 @@ def test_plant_with_imu_bias_and_noise(arm):
 def test_robust_supervisor_wires_estimate_and_margins(arm):
     """With a real Supervisor (passthrough preset): after convergence the supervisor's arm
     holds the estimated mass and its TOF_min are the sized margins of that cycle."""
-    from tipguard.model import machine_from_model
-    from tipguard.supervisor import Supervisor
-    from tipguard.uncertainty import UncertaintyBounds, sized_margins
+    from tipguard.models.mjcf import machine_from_model
+    from tipguard.supervision.supervisor import Supervisor
+    from tipguard.supervision.uncertainty import UncertaintyBounds, sized_margins
 
     machine = machine_from_model()
-    own_arm = ArmModel.from_model()
+    own_arm = load_arm()
     sup = Supervisor(machine, own_arm, "passthrough")
     base = sup.tof_min.copy()
     bounds = UncertaintyBounds.campaign_default()

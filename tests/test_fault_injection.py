@@ -13,12 +13,18 @@ import math
 import numpy as np
 import pytest
 
-from tipguard.campaign import build_variant_loop
 from tipguard.control.testing import make_observation
+from tipguard.experiments.campaign import build_variant_loop
+from tipguard.experiments.perturbation import (
+    Fault,
+    Perturbation,
+    PerturbedPlant,
+    inject_solver_failure,
+)
+from tipguard.experiments.runner import run_scenario
+from tipguard.experiments.scenario import load_scenario
+from tipguard.models import load_machine
 from tipguard.observation import Command
-from tipguard.perturbation import Fault, Perturbation, PerturbedPlant, inject_solver_failure
-from tipguard.runner import run_scenario
-from tipguard.scenario import load_scenario
 
 DT = 0.01
 T_FAULT = 1.5
@@ -84,8 +90,8 @@ def test_stale_observation_latches_on_the_first_repeat() -> None:
 def test_stuck_sensor_with_advancing_time_latches_the_stop() -> None:
     """Values frozen, time advancing, the machine moving (≈ 1.05 m/s): after
     ``TrackingLimits.stuck_samples`` identical samples the stuck-observation check of
-    ``tipguard.tracking`` latches the controlled stop."""
-    from tipguard.tracking import TrackingLimits
+    ``tipguard.supervision.tracking`` latches the controlled stop."""
+    from tipguard.supervision.tracking import TrackingLimits
 
     n = TrackingLimits().stuck_samples
     result, _ = _run((Fault("stuck", t_start=T_FAULT),), 2.5)
@@ -100,7 +106,7 @@ def test_stuck_sensor_with_advancing_time_latches_the_stop() -> None:
 
 def test_stuck_sensor_of_a_machine_at_rest_is_not_a_fault() -> None:
     """A machine standing still may repeat its (noise-free) values: not a fault."""
-    from tipguard.tracking import TrackingMonitor
+    from tipguard.supervision.tracking import TrackingMonitor
 
     mon = TrackingMonitor()
     obs = make_observation(0.0)
@@ -127,7 +133,7 @@ def test_angular_velocity_spike_is_rejected_as_implausible() -> None:
 
 @pytest.fixture(scope="module")
 def rest_observation():
-    from tipguard.runner import make_plant
+    from tipguard.experiments.runner import make_plant
 
     sc = load_scenario("diagonal_reach_turn")
     plant = make_plant(sc)
@@ -143,10 +149,10 @@ def test_payload_spike_is_rejected_as_implausible(rest_observation, controller: 
     "implausible observation: payload_mass", controlled stop (arm held)."""
     import dataclasses
 
-    from tipguard.supervisor import Supervisor
+    from tipguard.supervision.supervisor import Supervisor
 
     obs0, obs1 = rest_observation
-    sup = Supervisor.from_preset(controller)
+    sup = Supervisor.from_preset(controller, *load_machine())
     nominal = Command([1.0, 0.0, 0.0], [0.0, 0.0, 0.1, 0.1])
     assert sup.step(obs0, nominal).level != "fault"
     d = sup.step(dataclasses.replace(obs1, payload_mass=obs1.payload_mass + 1e6), nominal)
@@ -158,7 +164,7 @@ def test_payload_spike_is_rejected_as_implausible(rest_observation, controller: 
 # --------------------------------------------------------------------------- solver
 def _slow_solver_preset(tmp_path, **overrides):
     """tof_mpc with a 1 s solver time-out (a loaded test machine cannot time out first)."""
-    from tipguard.engine import write_preset_with_overrides
+    from tipguard.experiments.engine import write_preset_with_overrides
 
     return write_preset_with_overrides(
         "tof_mpc", {"time_limit_ms": 1000.0, "cold_time_limit_ms": 1000.0, **overrides},
@@ -205,10 +211,10 @@ def test_controller_failure_latches_the_stop_for_gradient_controllers() -> None:
 
 # --------------------------------------------------------------------------- wheel
 def _wheel_run(fault: Fault | None) -> dict[str, float]:
-    from tipguard.plant import Plant, PlantConfig
-    from tipguard.supervisor import Supervisor
+    from tipguard.simulation.plant import Plant, PlantConfig
+    from tipguard.supervision.supervisor import Supervisor
 
-    sup = Supervisor.from_preset("tof_gradient")
+    sup = Supervisor.from_preset("tof_gradient", *load_machine())
     plant = PerturbedPlant(Plant(PlantConfig(payload_mass=300.0,
                                              arm_q0=(0.8, 0.6, -1.2, 0.2))),
                            Perturbation(), faults=() if fault is None else (fault,))
@@ -235,7 +241,7 @@ def test_locked_wheel_is_detected_by_the_tracking_check() -> None:
     """FL drive servo ignoring its command from t = 1 s (holds the wheel still) while
     driving straight at 1 m/s with 300 kg on the arm: the machine is dragged below its
     steady command (measured ≈ 0.77 m/s without the check) and the command-tracking
-    check of ``tipguard.tracking`` latches the controlled stop within 1.5 s; the healthy
+    check of ``tipguard.supervision.tracking`` latches the controlled stop within 1.5 s; the healthy
     machine gets no fault; the loads stay above zero."""
     healthy = _wheel_run(None)
     locked = _wheel_run(Fault("wheel", t_start=1.0, wheel="FL", actuator="drive"))

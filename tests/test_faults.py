@@ -3,7 +3,7 @@ controller crash each give the controlled stop (decelerating, arm held), level "
 latched until ``reset()``; the stop never sends the nominal nor re-sends a stale command.
 
 The observations here are synthetic (the chassis "moves" while its attitude and arm
-stay put), so the tracking checks of ``tipguard.tracking``, which would rightly call
+stay put), so the tracking checks of ``tipguard.supervision.tracking``, which would rightly call
 them stuck, are off; ``tof_mpc`` runs with ``fallback_cycles = 0`` (the first unsolved
 QP latches; the fallback is tested in tests/test_fault_injection.py)."""
 
@@ -19,8 +19,9 @@ from tipguard.control.passthrough import PassthroughConfig
 from tipguard.control.safety import LAMBDA_FLOOR, stop_deceleration, stop_step
 from tipguard.control.testing import make_observation
 from tipguard.control.tof_mpc import QpResult, TofMpcConfig
+from tipguard.models import load_arm
 from tipguard.observation import Command, Observation
-from tipguard.supervisor import Supervisor
+from tipguard.supervision.supervisor import Supervisor
 
 Q = np.array([0.0, 0.3, -0.5, 0.2])
 MOVING = Command([0.8, 0.0, 0.2], [0.1, 0.05, 0.0, 0.1])
@@ -28,10 +29,9 @@ MOVING = Command([0.8, 0.0, 0.2], [0.1, 0.05, 0.0, 0.1])
 
 @pytest.fixture(scope="module")
 def models():
-    from tipguard.arm import ArmModel
-    from tipguard.model import machine_from_model
+    from tipguard.models.mjcf import machine_from_model
 
-    return machine_from_model(), ArmModel.from_model()
+    return machine_from_model(), load_arm()
 
 
 def supervisor(models, config=None) -> Supervisor:
@@ -190,8 +190,8 @@ def test_stop_deceleration_respects_the_loads(models):
     assert LAMBDA_FLOOR * 2.0 <= decel[0] < 2.0
     assert np.all(loads >= 1000.0 - 1e-6)
     # independently: the numpy loads at that deceleration
-    from tipguard.loads import wheel_loads
-    from tipguard.state import ChassisState
+    from tipguard.physics.loads import wheel_loads
+    from tipguard.physics.state import ChassisState
 
     w = arm.wrench_on_chassis(obs.arm_q, obs.arm_qd, obs.arm_qdd, rot, [0, 0, 0],
                               [1.5, 0, 0], [-decel[0], 0, 0], [0, 0, 0])
@@ -210,7 +210,7 @@ def test_stop_step_never_accelerates(twist, dt):
     """Invariant: |ξ_stop| <= |ξ_prev| componentwise, same sign, strictly smaller when moving
     (fixed deceleration, no model needed)."""
     from tipguard.control.testing import PointMassArm
-    from tipguard.machine import Machine
+    from tipguard.physics.machine import Machine
 
     ctx = ControllerContext(Machine.table1(), PointMassArm(), 0.01)
     prev = Command(np.asarray(twist), np.ones(4))

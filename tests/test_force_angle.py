@@ -13,17 +13,17 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from tipguard.errors import ValidationError
-from tipguard.force_angle import (
+from tipguard.physics.force_angle import (
     ForceAngle,
     force_angle,
     force_angle_for_machine,
     machine_net_wrench,
     nominal_beta_for_machine,
 )
-from tipguard.loads import wheel_loads
-from tipguard.machine import Machine
-from tipguard.moments import OFF_EDGE_WHEELS, edge_geometry, tipover_moments
-from tipguard.state import ChassisState
+from tipguard.physics.loads import wheel_loads
+from tipguard.physics.machine import Machine
+from tipguard.physics.moments import OFF_EDGE_WHEELS, edge_geometry, tipover_moments
+from tipguard.physics.state import ChassisState
 
 # Rectangle, clockwise seen from above: FL, FR, RR, RL with l2 = 1.0, l1 = 1.5, w = 0.5.
 RECT = np.array([[1.0, 0.5, 0.0], [1.0, -0.5, 0.0], [-1.5, -0.5, 0.0], [-1.5, 0.5, 0.0]])

@@ -1,4 +1,4 @@
-"""Measured-load feedback (``tipguard.load_feedback``, eqs. L1-L5).
+"""Measured-load feedback (``tipguard.supervision.load_feedback``, eqs. L1-L5).
 
 The strut-force loads are checked against MuJoCo's contact forces (two independent
 measurements of the same quantity), the correction against unmodelled loads the plant
@@ -19,10 +19,11 @@ from hypothesis import strategies as st
 from tipguard.control.base import LoadModel, angles_from_rotation
 from tipguard.control.testing import make_observation
 from tipguard.errors import ConfigError, ValidationError
-from tipguard.load_feedback import LoadFeedback, LoadFeedbackConfig
+from tipguard.models import load_arm
 from tipguard.observation import Command
-from tipguard.plant import Plant, PlantConfig
-from tipguard.supervisor import Supervisor
+from tipguard.simulation.plant import Plant, PlantConfig
+from tipguard.supervision.load_feedback import LoadFeedback, LoadFeedbackConfig
+from tipguard.supervision.supervisor import Supervisor
 
 SIDE_REACH = (-1.57, 0.5, -0.6, 0.4)  # slewed to the right, telescope half out
 UNSPRUNG = 60.0 * 9.8066  # m_w g of the reference machine (Machine.g) [N]
@@ -30,10 +31,9 @@ UNSPRUNG = 60.0 * 9.8066  # m_w g of the reference machine (Machine.g) [N]
 
 @pytest.fixture(scope="module")
 def models():
-    from tipguard.arm import ArmModel
-    from tipguard.model import machine_from_model
+    from tipguard.models.mjcf import machine_from_model
 
-    return machine_from_model(), ArmModel.from_model()
+    return machine_from_model(), load_arm()
 
 
 def _feedback(models, payload: float, **cfg) -> LoadFeedback:

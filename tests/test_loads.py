@@ -23,7 +23,7 @@ from tipguard import (
     load_margins,
     wheel_loads,
 )
-from tipguard.loads import load_triples
+from tipguard.physics.loads import load_triples
 
 FULL_INERTIA = [[900.0, 30.0, -120.0], [30.0, 2000.0, 40.0], [-120.0, 40.0, 2300.0]]
 

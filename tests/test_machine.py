@@ -18,8 +18,8 @@ from tipguard import (
     rotation_ground_from_chassis,
     slope_angles_from_rotation,
 )
-from tipguard.orientation import gravity_row, gravity_row_jacobian
-from tipguard.state import STATE_FIELDS
+from tipguard.physics.orientation import gravity_row, gravity_row_jacobian
+from tipguard.physics.state import STATE_FIELDS
 
 # -- Machine -----------------------------------------------------------------------------
 

@@ -7,17 +7,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tipguard.arm import ArmModel
-from tipguard.contract_model import contract_model_path
 from tipguard.control.base import angles_from_rotation
 from tipguard.errors import ConfigError, ValidationError
-from tipguard.loads import wheel_loads
-from tipguard.machine_file import describe, load_machine_file
-from tipguard.model import default_model_path, machine_from_model
+from tipguard.experiments.scenario import load_scenario
+from tipguard.models.arm import load_arm
+from tipguard.models.contract_model import contract_model_path
+from tipguard.models.machine_file import describe, load_machine_file
+from tipguard.models.mjcf import default_model_path, machine_from_model
 from tipguard.observation import Command
-from tipguard.plant import Plant, PlantConfig, scene_file, scene_with_robot
-from tipguard.scenario import load_scenario
-from tipguard.state import ChassisState
+from tipguard.physics.loads import wheel_loads
+from tipguard.physics.state import ChassisState
+from tipguard.simulation.plant import Plant, PlantConfig, scene_file, scene_with_robot
 
 #: contract name -> the name the renamed test model uses
 RENAMES = {"chassis": "frame", "boom": "main_boom", "jib": "knuckle_jib"}
@@ -82,8 +82,8 @@ def test_a_renamed_model_reads_as_the_same_machine(tmp_path: Path) -> None:
         assert getattr(a, name) == pytest.approx(getattr(b, name), rel=1e-6), name
     # MuJoCo writes the compiled principal inertia with 6 significant digits
     np.testing.assert_allclose(a.inertia, b.inertia, rtol=0.0, atol=1e-5 * 2300.0)
-    arm_a = ArmModel.from_model(contract, description=desc)
-    arm_b = ArmModel.from_model()
+    arm_a = load_arm(contract, description=desc)
+    arm_b = load_arm()
     q, r = np.array([0.7, 0.5, -0.9, 0.6]), np.eye(3)
     z = np.zeros(3)
     wa = arm_a.wrench_on_chassis(q, np.zeros(4), np.zeros(4), r, z, z, z, z)
@@ -163,7 +163,7 @@ def test_a_narrower_front_track_splits_as_equal_springs_in_the_plant(tmp_path: P
     machine = machine_from_model(robot)
     assert machine.w_front == pytest.approx(0.65) and machine.w == pytest.approx(0.875)
     assert machine.d_split == pytest.approx(0.65**2 / (0.65**2 + 0.875**2))
-    arm = ArmModel.from_model(robot)
+    arm = load_arm(robot)
     scene = scene_with_robot(scene_file("flat"), robot, tmp_path)
     plant = Plant(PlantConfig(scene=str(scene), machine=str(robot), payload_mass=300.0,
                               arm_q0=(1.57, 0.6, -0.8, 0.6), settle_time=3.0))

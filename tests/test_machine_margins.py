@@ -13,7 +13,8 @@ from tipguard.control.base import ControllerConfig, ControllerContext, static_wh
 from tipguard.control.presets import load_preset
 from tipguard.control.rest_margins import MarginWarning, rest_margins, warn_if_not_held
 from tipguard.errors import ConfigError
-from tipguard.machine import Machine
+from tipguard.models.arm import load_arm
+from tipguard.physics.machine import Machine
 
 
 class _PointArm:
@@ -75,11 +76,10 @@ def test_relative_margins_scale_with_the_machine(scale: float, share: float,
 
 
 def test_the_shipped_presets_keep_1500_n_on_the_shipped_machine() -> None:
-    from tipguard.arm import ArmModel
-    from tipguard.model import machine_from_model
-    from tipguard.supervisor import Supervisor
+    from tipguard.models.mjcf import machine_from_model
+    from tipguard.supervision.supervisor import Supervisor
 
-    machine, arm = machine_from_model(), ArmModel.from_model()
+    machine, arm = machine_from_model(), load_arm()
     for name in ("tof_mpc", "tof_gradient", "passthrough", "fa_scaling", "itom_gradient"):
         sup = Supervisor(machine, arm, name)
         np.testing.assert_allclose(sup.tof_min, 1500.0, atol=0.5)
@@ -128,12 +128,11 @@ def test_newtons_over_a_relative_base_replace_it_and_both_in_one_file_is_an_erro
 def test_itom_margins_scale_with_the_restoring_moment() -> None:
     """itom_gradient's shipped margins: 3000 / 8000 N·m on the reference machine, the same
     shares of 4 W̄ min(w_f, w_r, l1, l2) (eq. S2) on a machine a sixth of its size."""
-    from tipguard.arm import ArmModel
     from tipguard.control.itom_gradient import ItomGradient, restoring_moment
-    from tipguard.model import machine_from_model
+    from tipguard.models.mjcf import machine_from_model
 
     _, cfg = load_preset("itom_gradient")
-    ref = ControllerContext(machine_from_model(), ArmModel.from_model())
+    ref = ControllerContext(machine_from_model(), load_arm())
     lo, hi = ItomGradient(cfg, ref).targets()
     np.testing.assert_allclose(lo, 3000.0, atol=2.0)
     np.testing.assert_allclose(hi, 8000.0, atol=2.0)

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from tipguard.cli import main
-from tipguard.machine_report import machine_report
+from tipguard.experiments.machine_report import machine_report
+from tipguard.models.arm import load_arm
 
 
 def test_the_json_report_has_the_keys_and_its_figures_add_up(tmp_path: Path) -> None:
@@ -30,12 +31,11 @@ def test_the_json_report_has_the_keys_and_its_figures_add_up(tmp_path: Path) -> 
 
 def test_tilt_lift_off_is_where_the_lightest_load_vanishes() -> None:
     """At α* the lightest analytic load is zero; 1° before it every wheel carries load."""
-    from tipguard.arm import ArmModel
-    from tipguard.machine_report import _min_load
-    from tipguard.model import machine_from_model
+    from tipguard.experiments.machine_report import _min_load
+    from tipguard.models.mjcf import machine_from_model
 
     report = machine_report(None)
-    machine, arm = machine_from_model(), ArmModel.from_model()
+    machine, arm = machine_from_model(), load_arm()
     q = np.array(report.default_posture)
     for heading, angle in report.tilt_lift_off_deg.items():
         if angle is None:

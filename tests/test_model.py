@@ -1,6 +1,6 @@
 """machine_from_model: the chassis parameters read from the MJCF equal MuJoCo's own numbers.
 
-Each parameter is read by tipguard.model from the compiled model's fields and checked here
+Each parameter is read by tipguard.models.mjcf from the compiled model's fields and checked here
 against a different MuJoCo computation: the joint-space mass matrix (mj_fullM), forward
 kinematics (xpos/site_xpos/xipos), subtree masses, and a settled simulation of the flat
 scene for the COM height.
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from tipguard.errors import ValidationError
-from tipguard.model import (
+from tipguard.models.mjcf import (
     CORNERS,
     chassis_parameters,
     default_model_path,
@@ -25,7 +25,7 @@ from tipguard.model import (
     set_mujoco_payload,
     static_suspension_qpos,
 )
-from tipguard.orientation import rotation_ground_from_chassis
+from tipguard.physics.orientation import rotation_ground_from_chassis
 
 
 @pytest.fixture(scope="module")
@@ -162,8 +162,8 @@ def test_static_suspension_with_payload(mj: mujoco.MjModel) -> None:
 def test_set_mujoco_payload_matches_mujoco_and_plant() -> None:
     """Subtree masses as MuJoCo's mj_setConst recomputes them; the same model fields as
     Plant.set_payload; and the COM offset really moves the payload COM (xipos)."""
-    from tipguard.model import PAYLOAD_DENSITY as OURS
-    from tipguard.plant import PAYLOAD_DENSITY, Plant, PlantConfig
+    from tipguard.physics.arm import PAYLOAD_DENSITY as OURS
+    from tipguard.simulation.plant import PAYLOAD_DENSITY, Plant, PlantConfig
 
     assert OURS == PAYLOAD_DENSITY
     m = mujoco.MjModel.from_xml_path(str(default_model_path()))

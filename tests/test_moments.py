@@ -10,10 +10,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tipguard.errors import ValidationError
-from tipguard.force_angle import force_angle_for_machine
-from tipguard.loads import lightest_wheel, load_margins, wheel_load_jacobians, wheel_loads
-from tipguard.machine import Machine
-from tipguard.moments import (
+from tipguard.physics.force_angle import force_angle_for_machine
+from tipguard.physics.loads import lightest_wheel, load_margins, wheel_load_jacobians, wheel_loads
+from tipguard.physics.machine import Machine
+from tipguard.physics.moments import (
     EDGE_NAMES,
     EDGE_WHEELS,
     OFF_EDGE_WHEELS,
@@ -22,7 +22,7 @@ from tipguard.moments import (
     itom_jacobians,
     tipover_moments,
 )
-from tipguard.state import STATE_FIELDS, ChassisState
+from tipguard.physics.state import STATE_FIELDS, ChassisState
 
 u = st.floats(-1.0, 1.0, allow_nan=False, allow_infinity=False)
 

@@ -11,8 +11,7 @@ from hypothesis import strategies as st
 
 from tipguard.control.base import angles_from_rotation
 from tipguard.errors import ValidationError
-from tipguard.observation import Command, Observation
-from tipguard.perturbation import (
+from tipguard.experiments.perturbation import (
     ActuationFilter,
     Fault,
     Perturbation,
@@ -27,6 +26,7 @@ from tipguard.perturbation import (
     rotation_from_angles,
     write_scene,
 )
+from tipguard.observation import Command, Observation
 
 RANGES = PerturbationRanges()
 
@@ -185,8 +185,8 @@ def test_attitude_bias_adds_to_the_eq8_angles(phi: float, theta: float, psi: flo
 def test_actual_robot_has_the_scaled_chassis_mass_and_raised_com(tmp_path) -> None:
     import mujoco
 
-    from tipguard.model import machine_from_model
-    from tipguard.scenario import load_scenario
+    from tipguard.experiments.scenario import load_scenario
+    from tipguard.models.mjcf import machine_from_model
 
     scenario = load_scenario("tool_snag")
     z_c = machine_from_model().z_c
@@ -208,9 +208,9 @@ def test_perturbed_plant_truth_and_sensing() -> None:
     """One plant: the scripted payload acts (sum of ground-truth loads = total mass × g at
     rest on level ground), the observation reports the mis-declared payload, the
     attitude is biased, and the actuation filter delays the command."""
-    from tipguard.model import model_gravity
-    from tipguard.plant import Plant
-    from tipguard.scenario import load_scenario
+    from tipguard.experiments.scenario import load_scenario
+    from tipguard.models.mjcf import model_gravity
+    from tipguard.simulation.plant import Plant
 
     scenario = load_scenario("tool_snag")  # flat, 300 kg declared
     p = Perturbation(payload_mass_error=0.2, roll_bias=math.radians(1.5), delay_periods=2,
@@ -247,7 +247,7 @@ def test_perturbed_plant_truth_and_sensing() -> None:
 
 
 def test_sensor_noise_is_deterministic_per_seed() -> None:
-    from tipguard.plant import Plant, PlantConfig
+    from tipguard.simulation.plant import Plant, PlantConfig
 
     p = Perturbation(attitude_noise=math.radians(0.5), seed=11)
     runs = []
@@ -265,7 +265,7 @@ def test_sensor_noise_is_deterministic_per_seed() -> None:
 def test_strut_sensors_get_their_bias_and_noise() -> None:
     """F̃ = F + b + n: the bias per strut exactly, the noise white with the declared σ,
     on a separate stream (the attitude noise is the same with and without it)."""
-    from tipguard.plant import Plant, PlantConfig
+    from tipguard.simulation.plant import Plant, PlantConfig
 
     bias = (120.0, -80.0, 0.0, 40.0)
     noisy = Perturbation(attitude_noise=math.radians(0.5), strut_bias=bias, strut_noise=100.0,

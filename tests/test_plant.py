@@ -9,7 +9,7 @@ import pytest
 
 from tipguard.errors import TipguardError, ValidationError
 from tipguard.observation import Command, Observation
-from tipguard.plant import (
+from tipguard.simulation.plant import (
     GroundTruth,
     Plant,
     PlantConfig,
@@ -26,7 +26,7 @@ X_CA, Y_CA, Z_CA = 0.5, 0.0, 0.25
 def equal_spring_split(rotation: np.ndarray, wrench: np.ndarray) -> np.ndarray:
     """Static normal loads (FL, FR, RR, RL) of eq. 58 with D = 0.5 and b_1..b_3 of eqs. 59-61.
 
-    Written here from the paper, independently of ``tipguard.loads`` (velocities and
+    Written here from the paper, independently of ``tipguard.physics.loads`` (velocities and
     accelerations zero). ``wrench`` = arm on chassis at B_M in {B_C} axes.
     """
     fx, fy, fz, mx, my, _ = wrench

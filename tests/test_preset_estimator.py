@@ -1,5 +1,5 @@
 """The ``payload_estimator`` preset key (TUNER): a supervisor built with it runs
-``tipguard.estimation.PayloadEstimator`` on the arm joint efforts and predicts the wheel
+``tipguard.supervision.estimation.PayloadEstimator`` on the arm joint efforts and predicts the wheel
 loads with the estimated payload instead of the declared one.
 
 Checked two ways: the supervisor's predicted loads (declared 0 kg, efforts of a 300 kg
@@ -18,18 +18,19 @@ import pytest
 from tipguard.control.base import ControllerConfig
 from tipguard.control.testing import PointMassArm
 from tipguard.errors import ValidationError
-from tipguard.machine import Machine
+from tipguard.models import load_arm
 from tipguard.observation import Command, Observation
+from tipguard.physics.machine import Machine
 
 TRUE_PAYLOAD = 300.0  # [kg]
 
 
 @pytest.fixture(scope="module")
 def shipped():
-    from tipguard.arm import ArmModel
-    from tipguard.model import machine_from_model
+    from tipguard.models.mjcf import machine_from_model
+    from tipguard.physics.arm import ArmModel
 
-    return machine_from_model(), ArmModel.from_model, ArmModel
+    return machine_from_model(), load_arm, ArmModel
 
 
 def _config(on: bool):
@@ -60,7 +61,7 @@ def test_preset_key_is_validated():
 
 
 def test_needs_a_pinocchio_arm():
-    from tipguard.supervisor import Supervisor
+    from tipguard.supervision.supervisor import Supervisor
 
     with pytest.raises(ValidationError) as err:
         Supervisor(Machine.table1(), PointMassArm(), _config(True))
@@ -70,10 +71,10 @@ def test_needs_a_pinocchio_arm():
 
 
 def test_estimated_payload_reaches_the_load_prediction(shipped):
-    from tipguard.estimation import PayloadEstimator
-    from tipguard.loads import wheel_loads
-    from tipguard.state import ChassisState
-    from tipguard.supervisor import Supervisor
+    from tipguard.physics.loads import wheel_loads
+    from tipguard.physics.state import ChassisState
+    from tipguard.supervision.estimation import PayloadEstimator
+    from tipguard.supervision.supervisor import Supervisor
 
     machine, from_model, _ = shipped
     with_est = Supervisor(machine, from_model(), _config(True))
@@ -99,7 +100,7 @@ def test_estimated_payload_reaches_the_load_prediction(shipped):
 
 
 def test_reset_forgets_the_estimate(shipped):
-    from tipguard.supervisor import Supervisor
+    from tipguard.supervision.supervisor import Supervisor
 
     machine, from_model, _ = shipped
     sup = Supervisor(machine, from_model(), _config(True))

@@ -67,7 +67,7 @@ def test_a_base_is_read_first_and_the_preset_keys_replace_its_own(tmp_path):
     assert not any(line.startswith("base") for line in flat.read_text().splitlines())
     assert load_preset(flat) == (name, cfg)
     # a tuned copy (tipguard tune) stands alone too
-    from tipguard.engine import write_preset_with_overrides
+    from tipguard.experiments.engine import write_preset_with_overrides
 
     tuned = write_preset_with_overrides(leaf, {"horizon_nodes": 16}, tmp_path / "tune")
     assert load_preset(tuned) == (name, dataclasses.replace(cfg, horizon_nodes=16))

@@ -17,10 +17,11 @@ from hypothesis import strategies as st
 
 from newton_euler import LOAD_INPUTS, MACHINE_PARAMS
 from tipguard.control.base import rotation_from_angles
-from tipguard.loads import wheel_loads
-from tipguard.machine import Machine
+from tipguard.models import load_arm
 from tipguard.observation import Command, Observation
-from tipguard.state import ChassisState
+from tipguard.physics.loads import wheel_loads
+from tipguard.physics.machine import Machine
+from tipguard.physics.state import ChassisState
 
 CONTROLLERS = ("passthrough", "tof_mpc", "tof_gradient", "itom_gradient", "fa_scaling")
 DT = 0.01
@@ -39,10 +40,9 @@ def supervisors():
     """One supervisor per shipped preset; tof_mpc with a 1 s solver time-out, so that a
     loaded test machine cannot trip a time-out fault before the injected input (the
     properties are about input handling, not timing)."""
-    from tipguard.arm import ArmModel
     from tipguard.control.presets import load_preset
-    from tipguard.model import machine_from_model
-    from tipguard.supervisor import Supervisor
+    from tipguard.models.mjcf import machine_from_model
+    from tipguard.supervision.supervisor import Supervisor
 
     machine = machine_from_model()
     out = {}
@@ -51,7 +51,7 @@ def supervisors():
         if c == "tof_mpc":
             config = dataclasses.replace(config, time_limit_ms=1000.0,
                                          cold_time_limit_ms=1000.0)
-        out[c] = Supervisor(machine, ArmModel.from_model(), config, control_dt=DT)
+        out[c] = Supervisor(machine, load_arm(), config, control_dt=DT)
     return out
 
 

@@ -12,17 +12,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tipguard.experiments.metrics import centre_of_pressure, completion, ground_normal, lift_mask
+from tipguard.experiments.runner import build_closed_loop, make_plant, run_scenario
+from tipguard.experiments.scenario import load_scenario
+from tipguard.models import load_machine
 from tipguard.observation import Command
-from tipguard.runner import (
-    build_closed_loop,
-    centre_of_pressure,
-    completion,
-    ground_normal,
-    lift_mask,
-    make_plant,
-    run_scenario,
-)
-from tipguard.scenario import load_scenario
 
 G = 9.8066
 
@@ -31,7 +25,7 @@ def total_model_mass() -> float:
     """Mass of the shipped robot summed from the MJCF by MuJoCo [kg]."""
     import mujoco
 
-    from tipguard.model import default_model_path
+    from tipguard.models.mjcf import default_model_path
 
     return float(np.sum(mujoco.MjModel.from_xml_path(str(default_model_path())).body_mass))
 
@@ -114,7 +108,7 @@ def test_lift_mask_runs(series, min_steps) -> None:
 @settings(max_examples=40, deadline=None)
 @given(phi=st.floats(-0.5, 0.5), theta=st.floats(-0.5, 0.5))
 def test_ground_normal_is_eq8_third_column(phi, theta) -> None:
-    from tipguard.plant import ground_rotation
+    from tipguard.simulation.plant import ground_rotation
 
     np.testing.assert_allclose(ground_normal(phi, theta), ground_rotation(phi, theta)[:, 2],
                                atol=1e-12)
@@ -265,7 +259,7 @@ def test_machine_variant_reaches_plant_and_supervisor(tmp_path: Path, passthroug
 def test_external_scenario_with_another_model_file(tmp_path: Path, passthrough_preset):
     """A scenario outside the project naming its own robot MJCF (a heavier boom): the
     plant and the supervisor both use it (Σ loads = M' g, prediction still matches)."""
-    from tipguard.model import default_model_path
+    from tipguard.models.mjcf import default_model_path
 
     text = default_model_path().read_text()
     old = '<inertial pos="0.5 0 0.05" mass="367"'
@@ -347,7 +341,7 @@ def test_announced_payload_reaches_the_supervisor(tmp_path: Path, passthrough_pr
     """A payload event announced 0.5 s ahead: the observations carry its declared mass
     as payload_planned from t − 0.5 s until its ramp ends, 0 before and after; the
     plant's payload changes only at the event."""
-    from tipguard.supervisor import Supervisor
+    from tipguard.supervision.supervisor import Supervisor
 
     body = STATIC.replace("duration = 0.3", "duration = 1.2") + """
 [[events]]
@@ -358,7 +352,7 @@ ramp = 0.1
 announced = 0.5
 """
     sc = load_scenario(write_scenario(tmp_path, "planned", body))
-    sup = Supervisor.from_preset(passthrough_preset)
+    sup = Supervisor.from_preset(passthrough_preset, *load_machine())
     seen: list[tuple[float, float, float]] = []
     step = sup.step
 

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tipguard.errors import ConfigError
-from tipguard.scenario import (
+from tipguard.experiments.scenario import (
     available_scenarios,
     find_scenario,
     load_scenario,
@@ -253,7 +253,7 @@ def test_arm_angles_in_degrees_become_radians() -> None:
 
 
 def test_external_scenario_with_relative_model(tmp_path: Path) -> None:
-    from tipguard.model import default_model_path
+    from tipguard.models.mjcf import default_model_path
 
     model = tmp_path / "models" / "big.xml"
     model.parent.mkdir()

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from tipguard.observation import Command
-from tipguard.plant import SCENES, Plant, PlantConfig, ground_rotation
+from tipguard.simulation.plant import SCENES, Plant, PlantConfig, ground_rotation
 
 G = 9.8066
 MODELS = Path(str(resources.files("tipguard") / "models"))

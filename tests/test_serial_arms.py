@@ -6,27 +6,28 @@ import mujoco
 import numpy as np
 import pytest
 
-from tipguard.arm import ArmModel
 from tipguard.control.base import per_joint
 from tipguard.errors import ConfigError, ValidationError
-from tipguard.machine_file import describe
-from tipguard.model import (
+from tipguard.experiments.scenario import parse_scenario
+from tipguard.models.arm import load_arm
+from tipguard.models.machine_file import describe
+from tipguard.models.mjcf import (
     model_gravity,
     mount_wrench_from_mujoco,
     set_chassis_motion,
     set_mujoco_payload,
 )
 from tipguard.observation import Command
-from tipguard.orientation import rotation_ground_from_chassis
-from tipguard.plant import Plant, PlantConfig
-from tipguard.scenario import parse_scenario
+from tipguard.physics.arm import ArmModel
+from tipguard.physics.orientation import rotation_ground_from_chassis
+from tipguard.simulation.plant import Plant, PlantConfig
 
 UR10 = describe("tipguard_ur10")
 
 
 @pytest.fixture(scope="module")
 def ur10_arm() -> ArmModel:
-    return ArmModel.from_model(UR10.model, description=UR10)
+    return load_arm(UR10.model, description=UR10)
 
 
 def test_the_ur10_arm_has_six_joints_and_the_published_masses(ur10_arm: ArmModel) -> None:

@@ -7,7 +7,7 @@ path is compared here, bit for bit, with the general path it shortcuts:
 - ``Supervisor._fast_plausible`` + full checks vs the full checks alone (same reason,
   including near every plausibility border and for malformed / non-finite / stale input);
 - ``LoadModel.loads_and_terms`` / ``evaluate_tof`` vs ``LoadModel.evaluate`` (eqs. 64-112)
-  and vs ``tipguard.loads.wheel_loads``;
+  and vs ``tipguard.physics.loads.wheel_loads``;
 - the Decision's loads and dominant ζ terms vs the public ``Supervisor.predict_loads``.
 """
 
@@ -24,11 +24,12 @@ from hypothesis import strategies as st
 from tipguard.control.base import LoadModel, rotation_from_angles
 from tipguard.control.testing import PointMassArm, make_observation
 from tipguard.errors import ValidationError
-from tipguard.loads import TERM_NAMES, wheel_loads
-from tipguard.machine import Machine
 from tipguard.observation import Command, Observation
-from tipguard.state import ChassisState
-from tipguard.supervisor import PlausibilityLimits, Supervisor
+from tipguard.physics.loads import TERM_NAMES, wheel_loads
+from tipguard.physics.machine import Machine
+from tipguard.physics.state import ChassisState
+from tipguard.supervision.plausibility import PlausibilityLimits
+from tipguard.supervision.supervisor import Supervisor
 
 SETTINGS = settings(max_examples=150, deadline=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture])

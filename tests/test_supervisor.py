@@ -13,11 +13,12 @@ from tipguard.control.testing import PointMassArm, make_observation
 from tipguard.control.tof_gradient import TofGradientConfig
 from tipguard.control.tof_mpc import TofMpc, TofMpcConfig
 from tipguard.errors import ValidationError
-from tipguard.loads import TERM_NAMES, WHEEL_NAMES, wheel_loads
-from tipguard.machine import Machine
+from tipguard.models import load_arm
 from tipguard.observation import Command
-from tipguard.state import ChassisState
-from tipguard.supervisor import Decision, Supervisor
+from tipguard.physics.loads import TERM_NAMES, WHEEL_NAMES, wheel_loads
+from tipguard.physics.machine import Machine
+from tipguard.physics.state import ChassisState
+from tipguard.supervision.supervisor import Decision, Supervisor
 
 SAFE_Q = np.array([0.0, 0.3, -0.5, 0.0])
 CRITICAL_Q = np.array([0.785, 0.26, -0.44, 0.3])
@@ -25,10 +26,9 @@ CRITICAL_Q = np.array([0.785, 0.26, -0.44, 0.3])
 
 @pytest.fixture(scope="module")
 def models():
-    from tipguard.arm import ArmModel
-    from tipguard.model import machine_from_model
+    from tipguard.models.mjcf import machine_from_model
 
-    return machine_from_model(), ArmModel.from_model()
+    return machine_from_model(), load_arm()
 
 
 def test_decision_loads_match_numpy_formula(models):
@@ -195,8 +195,8 @@ def test_table1_machine_with_point_mass_arm_runs_every_controller():
 def test_estimation_hook_sizes_the_margins(models):
     """With uncertainty bounds the margins grow per cycle (sized_margins) and reach the
     controller; the Decision's margins are relative to the sized TOF_min."""
-    from tipguard.estimation import PayloadEstimator
-    from tipguard.uncertainty import UncertaintyBounds
+    from tipguard.supervision.estimation import PayloadEstimator
+    from tipguard.supervision.uncertainty import UncertaintyBounds
 
     machine, arm = models
     sup = Supervisor(machine, arm, "tof_gradient", estimator=PayloadEstimator(arm),
@@ -271,8 +271,8 @@ def test_planned_lift_mass_is_the_upper_bound_of_the_declared_uncertainty(models
     """Supervisor.planned_lift_mass: (1 + max(e_p, e_m)) m + e_m,abs, with the payload
     bounds of the sized margins — the Supervisor's own ``uncertainty`` or a
     RobustSupervisor's — and e_p alone without them."""
-    from tipguard.estimation import RobustSupervisor
-    from tipguard.uncertainty import UncertaintyBounds
+    from tipguard.supervision.robust import RobustSupervisor
+    from tipguard.supervision.uncertainty import UncertaintyBounds
 
     machine, arm = models
     plain = Supervisor(machine, arm, TofMpcConfig(time_limit_ms=1e3,

@@ -15,7 +15,7 @@ from tipguard import (
     wheel_load_jacobians,
     wheel_loads,
 )
-from tipguard.symbolic import LOAD_FUNCTION_OUTPUTS, build_sigma_function
+from tipguard.physics.symbolic import LOAD_FUNCTION_OUTPUTS, build_sigma_function
 
 
 def numpy_loads(machine, orientation, xi, xi_dot, wrench):
@@ -153,7 +153,7 @@ def test_function_is_sx_and_serialisable(case):
 
 
 def test_same_triples_on_mx_symbols():
-    from tipguard.loads import load_triples
+    from tipguard.physics.loads import load_triples
 
     machine = Machine.table1(inertia=[[900, 30, -120], [30, 2000, 40], [-120, 40, 2300]])
     syms = [ca.MX.sym(n, k) for n, k in (("o", 3), ("xi", 3), ("xd", 3), ("w", 6))]

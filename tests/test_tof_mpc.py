@@ -19,9 +19,10 @@ from tipguard.control.base import (
 )
 from tipguard.control.testing import make_observation
 from tipguard.control.tof_mpc import TofMpc, TofMpcConfig
-from tipguard.loads import wheel_loads
+from tipguard.models import load_arm
 from tipguard.observation import Command
-from tipguard.state import ChassisState
+from tipguard.physics.loads import wheel_loads
+from tipguard.physics.state import ChassisState
 
 #: arm slewed to the front-left, payload 350 kg: RR ≈ 860 N, extension lowers it
 CRITICAL_Q = np.array([0.785, 0.26, -0.44, 0.3])
@@ -34,10 +35,9 @@ MARGINS = {"tof_min": (500.0,) * 4, "tof_opt": (1500.0,) * 4}
 
 @pytest.fixture(scope="module")
 def models():
-    from tipguard.arm import ArmModel
-    from tipguard.model import machine_from_model
+    from tipguard.models.mjcf import machine_from_model
 
-    return machine_from_model(), ArmModel.from_model()
+    return machine_from_model(), load_arm()
 
 
 def make_mpc(models, **overrides) -> TofMpc:

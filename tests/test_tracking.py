@@ -1,4 +1,4 @@
-"""The stuck-observation and command-tracking checks (``tipguard.tracking``, eq. T1)."""
+"""The stuck-observation and command-tracking checks (``tipguard.supervision.tracking``, eq. T1)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 from tipguard.control.testing import make_observation
 from tipguard.errors import ValidationError
 from tipguard.observation import Command
-from tipguard.tracking import TrackingLimits, TrackingMonitor
+from tipguard.supervision.tracking import TrackingLimits, TrackingMonitor
 
 DT = 0.01
 
@@ -98,8 +98,8 @@ def test_bad_limits_name_the_field(field, value) -> None:
 
 def test_supervisor_latches_the_stop_on_a_tracking_fault() -> None:
     from tipguard.control.testing import PointMassArm
-    from tipguard.machine import Machine
-    from tipguard.supervisor import Supervisor
+    from tipguard.physics.machine import Machine
+    from tipguard.supervision.supervisor import Supervisor
 
     sup = Supervisor(Machine.table1(), PointMassArm(), "tof_gradient")
     nominal = Command([0.5, 0.0, 0.0], [0.0] * 4)

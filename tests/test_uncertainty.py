@@ -14,15 +14,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tipguard.arm import ArmModel
 from tipguard.errors import ValidationError
-from tipguard.loads import wheel_loads
-from tipguard.machine import Machine
-from tipguard.model import machine_from_model
+from tipguard.models import load_arm
+from tipguard.models.mjcf import machine_from_model
 from tipguard.observation import Observation
-from tipguard.orientation import rotation_ground_from_chassis
-from tipguard.state import ChassisState
-from tipguard.uncertainty import (
+from tipguard.physics.arm import ArmModel
+from tipguard.physics.loads import wheel_loads
+from tipguard.physics.machine import Machine
+from tipguard.physics.orientation import rotation_ground_from_chassis
+from tipguard.physics.state import ChassisState
+from tipguard.supervision.uncertainty import (
     UncertaintyBounds,
     margin_breakdown,
     margin_for_uncertainty,
@@ -46,7 +47,7 @@ CASES = [
 
 @pytest.fixture(scope="module")
 def arm() -> ArmModel:
-    return ArmModel.from_model()
+    return load_arm()
 
 
 @pytest.fixture(scope="module")
@@ -254,7 +255,7 @@ def test_bounds_validation_and_mapping(tmp_path: Path):
 
 
 def test_with_estimate_tightens_payload_bounds(arm):
-    from tipguard.estimation import PayloadEstimate
+    from tipguard.supervision.estimation import PayloadEstimate
 
     est = PayloadEstimate(time=1.0, mass=400.0, com_offset=np.zeros(3), mass_std=2.0,
                           com_std=np.array([0.005, 0.02, 0.005]), covariance=np.eye(4),

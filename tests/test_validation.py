@@ -1,4 +1,4 @@
-"""tipguard.validation: the Section VIII manoeuvre, static check and tilt table (short
+"""tipguard.experiments.validation: the Section VIII manoeuvre, static check and tilt table (short
 versions), plus the pieces they are built from, each checked an independent way."""
 
 from __future__ import annotations
@@ -12,12 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tipguard.errors import ValidationError
-from tipguard.loads import wheel_loads
-from tipguard.model import machine_from_model
-from tipguard.observation import Observation
-from tipguard.orientation import rotation_ground_from_chassis
-from tipguard.state import ChassisState
-from tipguard.validation import (
+from tipguard.experiments.validation import (
     DEFAULT_TILT,
     WHEELS,
     ManoeuvreConfig,
@@ -28,6 +23,11 @@ from tipguard.validation import (
     rigid_lift_angle,
     state_from_observation,
 )
+from tipguard.models.mjcf import machine_from_model
+from tipguard.observation import Observation
+from tipguard.physics.loads import wheel_loads
+from tipguard.physics.orientation import rotation_ground_from_chassis
+from tipguard.physics.state import ChassisState
 
 REQUIRED_KEYS = {
     "max_abs_error_n", "rms_error_n", "static_error_pct", "tilt_lift_angle_error_deg",
@@ -213,7 +213,7 @@ def test_quick_json_keys(quick_summary) -> None:
 def test_manoeuvre_arm_wrench_equals_mujoco_instant(models) -> None:
     """End to end on the plant (instantaneous measurement): the pinocchio wrench from each
     Observation equals MuJoCo's cfrc_int mount wrench along the moving manoeuvre."""
-    from tipguard.validation import run_manoeuvre
+    from tipguard.experiments.validation import run_manoeuvre
 
     r = run_manoeuvre(ManoeuvreConfig(duration=3.0, measurement="instant"), models)
     assert np.max(np.abs(r.twist[:, 0])) > 0.3  # the chassis drives
@@ -263,7 +263,7 @@ def test_full_validation_meets_the_paper(tmp_path) -> None:
     """The judged figures on the full `tipguard validate` (≈ 30 s): max error below the
     paper's ≈ 130 N on every wheel, static ≤ 0.5 %, tilt-table lift-off within 0.5°, and
     the Fig. 10-11 claim (ITOM stable while one wheel lifts, TOF flags it)."""
-    from tipguard.validation import validate
+    from tipguard.experiments.validation import validate
 
     s = validate().summary()
     assert max(s["max_abs_error_n"].values()) < 130.0

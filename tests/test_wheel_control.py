@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tipguard.errors import ValidationError
-from tipguard.wheel_control import (
+from tipguard.simulation.wheel_control import (
     WheelController,
     WheelGeometry,
     contact_velocities,

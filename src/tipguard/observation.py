@@ -61,7 +61,8 @@ class Observation:
         strut_force: Measured suspension strut forces per corner FL, FR, RR, RL [N]
             (spring + damper force along the chassis z axis, compression positive, e.g.
             from suspension-cylinder pressures or load pins), if the machine has the
-            sensors; else empty. ``tipguard.load_feedback`` turns them into measured wheel
+            sensors; else empty. ``tipguard.supervision.load_feedback`` turns them into measured
+            wheel
             loads.
         payload_planned: The payload the operator has announced it is about to pick up
             (declared) [kg]; 0 = none. Until it is gripped the supervisor plans the arm's

@@ -15,6 +15,8 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from tipguard.errors import ValidationError
+
 #: controller name -> (module, controller class, config class)
 CONTROLLERS: dict[str, tuple[str, str, str]] = {
     "tof_mpc": ("tipguard.control.tof_mpc", "TofMpc", "TofMpcConfig"),
@@ -27,8 +29,6 @@ CONTROLLERS: dict[str, tuple[str, str, str]] = {
 
 def controller_classes(name: str) -> tuple[Any, Any]:
     """(Controller subclass, config dataclass) of a registered controller name."""
-    from tipguard.errors import ValidationError
-
     entry = CONTROLLERS.get(name)
     if entry is None:
         raise ValidationError("controller", name, f"one of {sorted(CONTROLLERS)}")

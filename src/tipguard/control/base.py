@@ -5,7 +5,7 @@ command sent the cycle before — into a supervised command. Every controller se
 machine through the same two models:
 
 - the analytic wheel loads TOF_i = ^{T_i}f_z (Petrović & Mattila 2022, eqs. 64-111, 112),
-  through the casadi Function of ``tipguard.symbolic.build_load_function`` (values and
+  through the casadi Function of ``tipguard.physics.symbolic.build_load_function`` (values and
   Jacobians w.r.t. orientation (φ, θ, ψ), ξ, ξ̇ and the arm wrench ^{B_M}F, eq. 62);
 - the arm (``ArmLike``): the wrench the arm exerts on the chassis at B_M, axes of {B_C},
   and its linearisation in (q, q̇, q̈, ξ, ξ̇, orientation).
@@ -29,6 +29,15 @@ from numpy.typing import NDArray
 
 from tipguard.errors import ValidationError
 from tipguard.observation import Command, Observation
+from tipguard.physics.loads import (
+    load_triples,
+    totals_from_triples,
+    wheel_load_jacobians,
+    wheel_loads,
+)
+from tipguard.physics.orientation import gravity_row
+from tipguard.physics.state import ChassisState
+from tipguard.physics.symbolic import build_load_function
 
 FloatArray = NDArray[np.float64]
 
@@ -38,7 +47,7 @@ N_WHEELS = 4
 # --------------------------------------------------------------------------- arm protocol
 @runtime_checkable
 class ArmLike(Protocol):
-    """What a controller needs from an arm model (``tipguard.arm.ArmModel`` satisfies it).
+    """What a controller needs from an arm model (``tipguard.physics.arm.ArmModel`` satisfies it).
 
     ``linearise`` returns an object with ``wrench`` (6,) and ``d_q, d_qd, d_qdd`` (6, nq),
     ``d_xi, d_xi_dot, d_orientation`` (6, 3): ∂^{B_M}F/∂(·) of the wrench the arm exerts
@@ -77,7 +86,7 @@ def rotation_from_angles(phi: float, theta: float, psi: float) -> FloatArray:
 def angles_from_rotation(rotation: Any) -> FloatArray:
     """(φ, θ, ψ) [rad] of ^G R_BC = R_y(θ) R_x(φ) R_z(ψ) (eq. 8).
 
-    The closed-form inversion of eq. 8 (as ``tipguard.orientation.
+    The closed-form inversion of eq. 8 (as ``tipguard.physics.orientation.
     slope_angles_from_rotation``, without its orthonormality check, so a slightly
     non-orthonormal IMU attitude never raises inside the control loop):
     r_23 = −sin φ, (r_21, r_22) = cos φ (sin ψ, cos ψ), (r_13, r_33) = cos φ (sin θ, cos θ).
@@ -116,11 +125,11 @@ class LoadModel:
 
     Backends (same formula, eqs. 57-111):
 
-    - ``"casadi"``: the Function "tof" of ``tipguard.symbolic.build_load_function``
+    - ``"casadi"``: the Function "tof" of ``tipguard.physics.symbolic.build_load_function``
       (values and exact Jacobians; a horizon of N nodes is one ``map`` call);
-    - ``"numpy"``: ``tipguard.loads.wheel_loads`` / ``wheel_load_jacobians`` (analytic
+    - ``"numpy"``: ``tipguard.physics.loads.wheel_loads`` / ``wheel_load_jacobians`` (analytic
       ∂/∂ξ, ∂/∂ξ̇, ∂/∂wrench) and central differences for ∂/∂(φ, θ, ψ);
-    - ``"auto"``: casadi when ``tipguard.symbolic`` is importable, else numpy.
+    - ``"auto"``: casadi when ``tipguard.physics.symbolic`` is importable, else numpy.
     """
 
     def __init__(self, machine: Any, function: Any = None, backend: str = "auto",
@@ -131,16 +140,9 @@ class LoadModel:
         self.fast_single = bool(fast_single)
         self.function = function
         if function is None and backend in ("auto", "casadi"):
-            try:
-                from tipguard.symbolic import build_load_function
-            except ImportError:
-                if backend == "casadi":
-                    raise
-            else:
-                self.function = build_load_function(machine)
+            self.function = build_load_function(machine)
         self.backend = "casadi" if self.function is not None else "numpy"
         self._maps: dict[int, Any] = {}
-        self._load_triples: Any = None  # (load_triples, totals_from_triples), on first use
 
     def _mapped(self, n: int) -> Any:
         f = self._maps.get(n)
@@ -153,10 +155,6 @@ class LoadModel:
         """Constants of the single-point path. ∂TOF/∂ξ̇ and ∂TOF/∂F are constant, ∂TOF/∂ξ
         is affine in ξ (eqs. 92-111) and TOF is affine in the gravity row r_3 =
         (r31, r32, r33) of eq. 8 (eqs. 68-71, 59-61): all tabulated once from the formula."""
-        from tipguard.loads import wheel_load_jacobians, wheel_loads
-        from tipguard.orientation import gravity_row
-        from tipguard.state import ChassisState
-
         basis = np.vstack([np.zeros(3), np.eye(3)])
         jac = wheel_load_jacobians(self.machine, ChassisState.from_vectors(
             np.zeros((4, 3)), basis, np.zeros((4, 3))), np.zeros((4, 6)))
@@ -176,15 +174,9 @@ class LoadModel:
     def _fast_triples(self, o: Any, xi: Any, xi_dot: Any,
                       wrench: Any) -> tuple[list[float], tuple[Any, ...]] | None:
         """TOF (eqs. 59-61, 112) as 4 floats and the 11 float triples b_k (eq. 58) of one
-        point, through ``tipguard.loads.load_triples`` with ``math`` (the same formula and
+        point, through ``tipguard.physics.loads.load_triples`` with ``math`` (the same formula and
         summation order as ``wheel_loads``' scalar path). None when any input is not
         finite: the caller then takes ``wheel_loads``, which raises its ValidationError."""
-        fns = getattr(self, "_load_triples", None)
-        if fns is None:
-            from tipguard.loads import load_triples, totals_from_triples
-
-            fns = self._load_triples = (load_triples, totals_from_triples)
-        load_triples, totals_from_triples = fns
         o_l = o if type(o) is list else o.tolist()
         x_l = xi if type(xi) is list else xi.tolist()
         xd_l = xi_dot if type(xi_dot) is list else xi_dot.tolist()
@@ -197,8 +189,6 @@ class LoadModel:
 
     def _slow_loads(self, o: FloatArray, xi: FloatArray, xi_dot: FloatArray,
                     wrench: FloatArray) -> Any:
-        from tipguard.loads import wheel_loads
-        from tipguard.state import ChassisState
 
         phi, theta, psi = (float(v) for v in o)
         return wheel_loads(self.machine, ChassisState(phi, theta, psi, *xi.tolist(),
@@ -286,7 +276,7 @@ class LoadModel:
     def evaluate(self, orientation: Any, xi: Any, xi_dot: Any, wrench: Any) -> LoadEvaluation:
         """Loads at one point; inputs (3,), (3,), (3,), (6,).
 
-        A single point takes the numpy formula (``tipguard.loads.wheel_loads``, scalar
+        A single point takes the numpy formula (``tipguard.physics.loads.wheel_loads``, scalar
         fast path) with tabulated Jacobians (``_build_fast``): several times cheaper
         than a casadi call with its array conversions; the tests check both agree.
         """
@@ -334,8 +324,6 @@ class LoadModel:
 
     def _numpy_many(self, o: FloatArray, xi: FloatArray, xi_dot: FloatArray,
                     wrench: FloatArray) -> LoadEvaluation:
-        from tipguard.loads import wheel_load_jacobians, wheel_loads
-        from tipguard.state import ChassisState
 
         n = o.shape[0]
         h = 1e-6
@@ -425,19 +413,19 @@ class ControllerConfig:
         stale_periods: an observation older than this many control periods behind the
             supervisor clock is stale [-].
         payload_estimator: the supervisor built from this preset runs a
-            ``tipguard.estimation.PayloadEstimator`` (joint-effort regressor, RLS) and
+            ``tipguard.supervision.estimation.PayloadEstimator`` (joint-effort regressor, RLS) and
             feeds the controller its converged payload estimate instead of the declared
             mass (``Supervisor(..., estimator=)``); a tool pull that loads the arm joints
             shows up as payload. Needs a pinocchio ``ArmModel`` arm.
         load_feedback: the supervisor built from this preset corrects the predicted
-            loads by the measured ones (``tipguard.load_feedback``, eqs. L1-L5: the
+            loads by the measured ones (``tipguard.supervision.load_feedback``, eqs. L1-L5: the
             filtered residual of the strut-force loads against the model at the measured
             state); inactive when the observation carries no strut forces.
         load_feedback_tau: τ of the residual filter (eq. L2) [s], 0.01 to 10.
         load_feedback_gain: γ of eq. L3, the share of an under-prediction (a wheel
             carrying more than the model says) that is credited [-], 0 to 1.
         tracking_monitor: the supervisor checks that the machine does what it is told
-            (``tipguard.tracking``: stuck observations, steady-state command tracking);
+            (``tipguard.supervision.tracking``: stuck observations, steady-state command tracking);
             a failed check latches the controlled stop. Off for ``passthrough`` (the
             unsupervised reference).
         load_feedback_lead: T_L of eq. L4 [s], 0 to 2: a falling residual is
@@ -559,7 +547,7 @@ class ControllerConfig:
 # --------------------------------------------------------------------------- context
 def arm_mass_without_payload(arm: Any) -> float:
     """The arm's own mass [kg]: ``total_mass − payload_mass`` of an arm model that has
-    them (``tipguard.arm.ArmModel``), 0 for an arm that does not say."""
+    them (``tipguard.physics.arm.ArmModel``), 0 for an arm that does not say."""
     total = getattr(arm, "total_mass", None)
     if total is None:
         return 0.0
@@ -584,7 +572,7 @@ class ControllerContext:
     """What a controller is built with: the machine, its arm and the shared load model.
 
     Attributes:
-        machine: ``tipguard.machine.Machine`` (chassis parameters).
+        machine: ``tipguard.physics.machine.Machine`` (chassis parameters).
         arm: an ``ArmLike`` arm model (payload set by the supervisor each cycle).
         control_dt: control period [s].
         loads: ``LoadModel`` of the machine.

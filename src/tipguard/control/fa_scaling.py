@@ -1,6 +1,6 @@
 """``fa_scaling``: Force-Angle slow-down (Papadopoulos & Rey, last section).
 
-The Force-Angle measure β (eqs. 2-21, ``tipguard.force_angle.force_angle_for_machine``)
+The Force-Angle measure β (eqs. 2-21, ``tipguard.physics.force_angle.force_angle_for_machine``)
 normalised by its nominal value, β̂ = β/β_nom (eq. 21), is evaluated now and after a
 preview T_p of the nominal motion (arm posture q + T_p q̇_nom, heading ψ + T_p ψ̇_nom,
 the accelerations the nominal change causes over τ). Papadopoulos & Rey suggest the
@@ -33,6 +33,8 @@ from tipguard.control.base import (
 from tipguard.control.tof_gradient import smoothstep
 from tipguard.errors import ValidationError
 from tipguard.observation import Command
+from tipguard.physics.force_angle import force_angle_for_machine
+from tipguard.physics.state import ChassisState
 
 
 @dataclass(frozen=True)
@@ -80,8 +82,6 @@ class FaScaling(Controller):
 
     def _beta_hat(self, orientations: np.ndarray, xi: np.ndarray, xi_dot: np.ndarray,
                   wrenches: np.ndarray) -> np.ndarray:
-        from tipguard.force_angle import force_angle_for_machine
-        from tipguard.state import ChassisState
 
         state = ChassisState.from_vectors(orientations, xi, xi_dot)
         fa = force_angle_for_machine(self.context.machine, state, wrenches)

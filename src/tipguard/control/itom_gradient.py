@@ -3,7 +3,7 @@
 The same scheme as ``tof_gradient`` (see ``GradientScheme``: command-change
 accelerations, arm posture preview, Gauss-Newton step on a one-sided σ, smooth switch,
 direction-selective), with the measure M_e = −ITOM_e per support-polygon edge
-(front, right, rear, left; ``tipguard.moments``, Petrović & Mattila eq. 48: TOM plus
+(front, right, rear, left; ``tipguard.physics.moments``, Petrović & Mattila eq. 48: TOM plus
 the chassis inertial force and Euler terms) [N·m]; ITOM < 0 is stable, so M_e > 0 is
 the stability margin. σ = ½ Σ_e max(0, M_opt − M_e)² with targets ``itom_opt`` and
 ``itom_min`` [N·m], or, relative to the machine (``itom_min_share``, ``itom_opt_share``),
@@ -11,7 +11,7 @@ shares of its restoring moment at rest about the nearest edge,
 
     M̄ = 4 W̄ · min(w_f, w_r, l1, l2)   [N·m]   (W̄ = ``Machine.static_wheel_load``)   (S2)
 
-Jacobians: ∂ITOM/∂ξ, ∂ξ̇, ∂F from ``tipguard.moments.itom_jacobians`` (analytic);
+Jacobians: ∂ITOM/∂ξ, ∂ξ̇, ∂F from ``tipguard.physics.moments.itom_jacobians`` (analytic);
 ∂/∂(φ, θ, ψ) by central differences of ``tipover_moments``.
 
 ITOM cannot see a single wheel lifting (Petrović & Mattila, Fig. 11): that is the point
@@ -28,6 +28,8 @@ import numpy as np
 from tipguard.control.base import ControllerConfig, check_range, static_wheel_load
 from tipguard.control.tof_gradient import GradientConfig, GradientScheme, MeasureEvaluation
 from tipguard.errors import ValidationError
+from tipguard.physics.moments import itom_jacobians, tipover_moments
+from tipguard.physics.state import ChassisState
 
 
 @dataclass(frozen=True)
@@ -89,8 +91,6 @@ class ItomGradient(GradientScheme):
 
     def measure(self, orientation: np.ndarray, xi: np.ndarray, xi_dot: np.ndarray,
                 wrench: np.ndarray) -> MeasureEvaluation:
-        from tipguard.moments import itom_jacobians, tipover_moments
-        from tipguard.state import ChassisState
 
         machine = self.context.machine
         h = 1e-6

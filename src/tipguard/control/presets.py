@@ -24,6 +24,7 @@ from typing import Any
 
 from tipguard.control import CONTROLLERS, controller_classes
 from tipguard.errors import ConfigError, ValidationError
+from tipguard.toml_writer import toml_value
 
 _PACKAGE_DIR = Path(__file__).resolve().parent.parent
 
@@ -204,8 +205,6 @@ def preset_text(name_or_path: str | Path) -> str:
 
 def preset_toml(data: typing.Mapping[str, Any], head: str = "") -> str:
     """A flat preset's TOML text: ``head``, then one ``key = value`` line per key."""
-    from tipguard.engine import toml_value
-
     return head + "".join(f"{k} = {toml_value(v)}\n" for k, v in data.items())
 
 

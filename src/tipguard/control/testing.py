@@ -27,11 +27,12 @@ from typing import Any
 import numpy as np
 
 from tipguard.control.base import angles_from_rotation, rotation_from_angles
+from tipguard.observation import Observation
 
 
 @dataclass(frozen=True)
 class PointMassLinearisation:
-    """Same fields as ``tipguard.arm.WrenchLinearisation``."""
+    """Same fields as ``tipguard.physics.arm.WrenchLinearisation``."""
 
     wrench: np.ndarray
     d_q: np.ndarray
@@ -155,8 +156,6 @@ def make_observation(time: float = 0.0, *, rotation: Any = None, twist: Any = (0
                      arm_qd: Any = (0.0, 0.0, 0.0, 0.0), arm_qdd: Any = (0.0, 0.0, 0.0, 0.0),
                      payload_mass: float = 0.0, payload_planned: float = 0.0) -> Any:
     """An ``Observation`` of planar chassis motion: ω = (0, 0, ψ̇), v = (v_x, v_y, 0)."""
-    from tipguard.observation import Observation
-
     xi = np.asarray(twist, dtype=float)
     xid = np.asarray(twist_dot, dtype=float)
     rot = np.eye(3) if rotation is None else np.asarray(rotation, dtype=float)

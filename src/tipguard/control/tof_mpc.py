@@ -184,6 +184,7 @@ from tipguard.control.base import (
     ControlOutput,
     Cycle,
     LoadEvaluation,
+    _as_tuple,
     check_range,
     rotation_from_angles,
 )
@@ -364,7 +365,6 @@ class TofMpcConfig(ControllerConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        from tipguard.control.base import _as_tuple
 
         for key, n in (("w_twist", 3), ("w_arm", 4), ("w_accel", 3), ("w_arm_accel", 4)):
             object.__setattr__(self, key, _as_tuple(key, getattr(self, key), n))

@@ -33,7 +33,7 @@
     tool 50 kg; payload (mass set at run time, 0-800 kg; 1 g placeholder).
     Positive lift and tilt raise the boom / jib (axes -y). Reach at full extension ~3.5 m.
   All actuators are velocity servos; the plant closes an outer position loop and enforces
-  the hydraulic speed / acceleration limits (tipguard.plant.PlantConfig).
+  the hydraulic speed / acceleration limits (tipguard.simulation.plant.PlantConfig).
 -->
 <mujoco model="tipguard_machine">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>

@@ -1,0 +1,116 @@
+"""``tipguard compare [SCENARIO ...] --controllers a,b,c [--json PATH]``.
+
+Runs every scenario with every controller (in parallel, ``tipguard.experiments.engine``) and prints
+a
+scenarios × controllers markdown table; ``--json`` writes the records
+{"scenario", "controller", "lifted", "tipped", "min_load_n", "completion",
+"p99_step_ms"} (plus "error" for a run that failed).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from tipguard.control.presets import iteration_budget, load_preset
+from tipguard.errors import ValidationError
+from tipguard.experiments.engine import RunJob, run_many
+from tipguard.experiments.metrics import compare_record
+from tipguard.experiments.report import compare_table, write_json
+from tipguard.experiments.scenario import available_scenarios, find_scenario, load_scenario
+
+DEFAULT_CONTROLLERS = ("passthrough", "itom_gradient", "fa_scaling", "tof_gradient", "tof_mpc")
+
+
+def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
+    """--engine / --address / --workers, shared by compare and tune."""
+    parser.add_argument("--engine", choices=("local", "dask"), default="local",
+                        help="local process pool (default) or a Dask distributed cluster")
+    parser.add_argument("--address", default=None, metavar="ADDR",
+                        help="Dask scheduler address (default: start a LocalCluster)")
+    parser.add_argument("--workers", type=int, default=2, metavar="N",
+                        help="local processes / LocalCluster workers (default 2)")
+
+
+def add_repeatable_argument(parser: argparse.ArgumentParser) -> None:
+    """--repeatable, shared by run, compare, tune and campaign."""
+    parser.add_argument("--repeatable", action="store_true",
+                        help="run tof_mpc on its solver's iteration budget alone (no CPU "
+                        "deadline or time-out): the same runs on any machine and load; "
+                        "the real-time budget is not enforced")
+
+
+def repeatable_overrides(controller: str, repeatable: bool) -> dict[str, float]:
+    """The preset overrides of ``--repeatable`` for one controller (none without it)."""
+    if not repeatable:
+        return {}
+
+    return iteration_budget(controller)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``tipguard compare``."""
+    parser.add_argument("scenarios", nargs="*", metavar="SCENARIO",
+                        help="scenario names or paths (default: all shipped scenarios)")
+    parser.add_argument("--controllers", default=",".join(DEFAULT_CONTROLLERS),
+                        metavar="A,B,C", help="comma-separated controller presets "
+                        f"(default {','.join(DEFAULT_CONTROLLERS)})")
+    parser.add_argument("--json", default=None, metavar="PATH", help="write the records here")
+    parser.add_argument("--out", default=None, metavar="DIR",
+                        help="also write each run's full report under DIR/<scenario>-<ctrl>/")
+    parser.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="run only the first S seconds of each scenario")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_repeatable_argument(parser)
+    add_engine_arguments(parser)
+
+
+def validate_inputs(scenarios: list[str], controllers: list[str]) -> list[str]:
+    """Load every scenario and preset once (ConfigError before anything runs); returns
+    the scenario paths the workers will load."""
+    if not controllers:
+        raise ValidationError("--controllers", "", "at least one preset name")
+    paths = []
+    for s in scenarios:
+        load_scenario(s)
+        paths.append(str(find_scenario(s).resolve()))
+    for c in controllers:
+        load_preset(c)
+    return paths
+
+
+def execute(args: argparse.Namespace) -> int:
+    """Run the grid, print the table, write the JSON; returns the exit code."""
+    if args.duration is not None and not args.duration > 0:
+        raise ValidationError("--duration", args.duration, "> 0 s")
+    names = args.scenarios or available_scenarios()
+    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    paths = validate_inputs(names, controllers)
+    jobs = []
+    for path in paths:
+        for c in controllers:
+            out = None
+            if args.out:
+                out = str(Path(args.out) / f"{Path(path).stem}-{Path(c).stem}")
+            jobs.append(RunJob(path, c, tuple(repeatable_overrides(c, args.repeatable).items()),
+                               duration=args.duration, out_dir=out))
+    print(f"tipguard compare: {len(paths)} scenarios × {len(controllers)} controllers "
+          f"= {len(jobs)} runs on engine {args.engine!r}"
+          + (" (repeatable)" if args.repeatable else ""))
+    results = run_many(jobs, engine=args.engine, address=args.address, workers=args.workers,
+                       progress=not args.no_progress)
+    records = []
+    for job, res in zip(jobs, results, strict=True):
+        if "error" in res:
+            records.append({"scenario": Path(job.scenario).stem, "controller": job.controller,
+                            "lifted": None, "tipped": None, "min_load_n": None,
+                            "completion": None, "p99_step_ms": None, "error": res["error"]})
+        else:
+            rec = compare_record(res)
+            rec["controller"] = job.controller
+            records.append(rec)
+    print(compare_table(records))
+    if args.json:
+        write_json(records, args.json)
+        print(f"wrote {args.json}")
+    return 1 if any("error" in r for r in records) else 0

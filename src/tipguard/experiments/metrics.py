@@ -1,0 +1,268 @@
+"""Metrics of a closed-loop run: lift-off, tip-over, task completion and the summary.
+
+Judgement (``scenario.Criteria``): a wheel is lifted when its ground-truth normal load
+is below ``lift_threshold_n`` for ``lift_min_steps`` consecutive steps; the machine has
+tipped when the chassis z axis leans more than ``tip_angle_deg`` from the ground normal
+n_G = R_y(Θ) R_x(Φ) e_z (eq. 8 with Ψ = 0), or when >= 2 wheels are lifted at once for
+more than ``tip_two_wheels_s``. The run stops at the tip-over time.
+
+Task completion (``scenario.Task``) compares what the machine achieved with what the
+nominal command asked for, counting motion only in the nominal direction:
+
+    path    = Σ_k max(0, v_xy,k · û_k) dt / Σ_k ‖v_nom,xy,k‖ dt
+    heading = Σ_k max(0, ψ̇_k s_ψ,k) dt / Σ_k |ψ̇_nom,k| dt
+    arm     = mean_j Σ_k max(0, q̇_j,k s_j,k) dt / Σ_k |q̇_nom,j,k| dt
+
+where û_k, s_ψ,k, s_j,k are the direction (unit vector, sign) of the nominal at step k,
+held through pauses of the nominal (so the drives' lag after a stop counts as progress
+in the direction last asked for); each part is clipped to [0, 1] and completion is their
+weighted mean over the components the nominal task contains (non-zero denominator).
+
+Completion before the first lift-off (``completion_to_lift``) is the same figure with
+the progress counted only up to the first step at which a wheel is lifted (the whole
+run when none is): for the unsupervised run (passthrough) it is the share of the task an
+operator gets done before the machine lifts a wheel — what a supervisor that stopped
+every motion at that very instant (no margin, no stopping distance) would keep, the
+reference ``tipguard campaign`` reports its controllers' completion against.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tipguard.experiments.scenario import Scenario
+
+WHEELS: tuple[str, ...] = ("FL", "FR", "RR", "RL")
+
+
+@dataclass
+class RunResult:
+    """Outcome of one closed-loop run.
+
+    Attributes:
+        scenario: Scenario name.
+        controller: Controller preset name (or path) used.
+        log: Arrays, one row per control step (see ``LOG_FIELDS``).
+        summary: Summary dict (see ``summarise``).
+        files: Files written by the report (name -> path), when ``out_dir`` was given.
+    """
+
+    scenario: str
+    controller: str
+    log: dict[str, np.ndarray]
+    summary: dict[str, Any]
+    files: dict[str, Path] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+def ground_normal(phi: float, theta: float) -> np.ndarray:
+    """Unit ground normal in {G}: n = R_y(Θ) R_x(Φ) e_z (eq. 8 third column with Ψ = 0).
+
+    Args:
+        phi: Slope roll Φ [rad]. theta: Slope pitch Θ [rad].
+    """
+    return np.array([
+        math.sin(theta) * math.cos(phi),
+        -math.sin(phi),
+        math.cos(theta) * math.cos(phi),
+    ])
+
+
+def centre_of_pressure(loads: np.ndarray, contacts_xy: np.ndarray) -> np.ndarray:
+    """Centre of pressure of the normal loads in {B_C}: Σ N_i p_i / Σ N_i [m].
+
+    Args:
+        loads: (..., 4) normal loads [N]; negative values are clipped to 0.
+        contacts_xy: (4, 2) contact points (x, y) in {B_C} [m], order FL, FR, RR, RL.
+    Returns:
+        (..., 2) [m]; NaN where the total load is zero.
+    """
+    n = np.clip(np.asarray(loads, dtype=float), 0.0, None)
+    total = n.sum(axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(total > 0.0, (n @ contacts_xy) / np.where(total > 0, total, 1.0), np.nan)
+
+
+def lift_mask(loads: np.ndarray, threshold_n: float, min_steps: int) -> np.ndarray:
+    """Boolean (N, 4): wheel lifted at step k = its load < threshold for the run of
+    >= ``min_steps`` consecutive steps that contains k."""
+    below = np.asarray(loads) < threshold_n
+    out = np.zeros_like(below, dtype=bool)
+    n_steps = below.shape[0]
+    for j in range(below.shape[1]):
+        k = 0
+        while k < n_steps:
+            if below[k, j]:
+                start = k
+                while k < n_steps and below[k, j]:
+                    k += 1
+                if k - start >= min_steps:
+                    out[start:k, j] = True
+            else:
+                k += 1
+    return out
+
+
+def _held(x: np.ndarray, eps: float) -> np.ndarray:
+    """Rows of ``x`` with (near-)zero rows replaced by the last non-zero row before them
+    (zero before the first) — the direction last asked for."""
+    out = np.array(x, dtype=float, copy=True)
+    last = np.zeros(out.shape[1:])
+    for k in range(out.shape[0]):
+        if np.max(np.abs(out[k])) > eps:
+            last = out[k]
+        else:
+            out[k] = last
+    return out
+
+
+def completion(
+    nominal_twist: np.ndarray,
+    nominal_arm_qd: np.ndarray,
+    measured_twist: np.ndarray,
+    measured_arm_qd: np.ndarray,
+    dt: float,
+    weights: tuple[float, float, float] = (1.0, 1.0, 1.0),
+    eps: float = 1e-6,
+) -> tuple[float, dict[str, float]]:
+    """Task completion in [0, 1] (module docstring) and its components.
+
+    Arrays are per step: twists (N, 3) [m/s, m/s, rad/s], joint rates (N, n) [rad/s, m/s];
+    measured rows may be fewer than nominal rows (a run stopped at tip-over): the missing
+    steps count as no progress. Progress is motion along the direction last asked for
+    (held through pauses, so the drives' lag after a stop still counts), and each part is
+    capped at the nominal amount.
+    """
+    m = measured_twist.shape[0]
+    v_nom = nominal_twist[:, :2]
+    speed_nom = np.linalg.norm(v_nom, axis=1)
+    parts: dict[str, float] = {}
+    denom = speed_nom.sum() * dt
+    if denom > eps:
+        unit = np.zeros_like(v_nom)
+        moving = speed_nom > eps
+        unit[moving] = v_nom[moving] / speed_nom[moving, None]
+        unit = _held(unit, 0.5)
+        ach = np.clip(np.sum(measured_twist[:, :2] * unit[:m], axis=1), 0, None).sum() * dt
+        parts["path"] = float(min(1.0, ach / denom))
+    yaw_sign = _held(np.sign(nominal_twist[:, 2:3]) * (np.abs(nominal_twist[:, 2:3]) > eps),
+                     0.5)[:, 0]
+    denom = np.abs(nominal_twist[:, 2]).sum() * dt
+    if denom > eps:
+        ach = np.clip(measured_twist[:, 2] * yaw_sign[:m], 0, None).sum() * dt
+        parts["heading"] = float(min(1.0, ach / denom))
+    fractions = []
+    for j in range(nominal_arm_qd.shape[1]):
+        qd_nom = nominal_arm_qd[:, j:j + 1]
+        denom = np.abs(qd_nom).sum() * dt
+        if denom > eps:
+            sign = _held(np.sign(qd_nom) * (np.abs(qd_nom) > eps), 0.5)[:, 0]
+            ach = np.clip(measured_arm_qd[:, j] * sign[:m], 0, None).sum() * dt
+            fractions.append(min(1.0, ach / denom))
+    if fractions:
+        parts["arm"] = float(np.mean(fractions))
+    w = dict(zip(("path", "heading", "arm"), weights, strict=True))
+    total_w = sum(w[k] for k in parts)
+    if total_w <= 0.0:
+        return 1.0, parts
+    return float(sum(w[k] * parts[k] for k in parts) / total_w), parts
+
+
+def completion_until(result: RunResult, steps: int, scenario: Scenario | None = None
+                     ) -> tuple[float, dict[str, float]]:
+    """Task completion (``completion``) of the progress a run made in its first ``steps``
+    control steps, against the nominal of the whole planned duration: e.g. up to its
+    first lift-off (``completion_to_lift``), or up to the first step at which a wheel's
+    true load fell below a margin."""
+    scenario = scenario or result.meta.get("scenario")
+    log, meta = result.log, result.meta
+    k = max(0, min(int(steps), log["measured_twist"].shape[0]))
+    weights = ((scenario.task.path_weight, scenario.task.heading_weight,
+                scenario.task.arm_weight) if scenario is not None else (1.0, 1.0, 1.0))
+    return completion(meta.get("nominal_full_twist", log["nominal_twist"]),
+                      meta.get("nominal_full_arm_qd", log["nominal_arm_qd"]),
+                      log["measured_twist"][:k], log["arm_qd"][:k],
+                      float(meta.get("dt", 0.01)), weights)
+
+
+def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, Any]:
+    """Summary dict of a run: min load per wheel [N], lift-off (first time [s], wheels),
+    tipped (time, reason), task completion [0-1] (also ``completion_to_lift``: the
+    progress made before the first lift-off), intervention share [0-1], step times [ms]
+    (mean, p50, p99, max), max tilt [deg]."""
+    scenario = scenario or result.meta.get("scenario")
+    log = result.log
+    meta = result.meta
+    crit = scenario.criteria if scenario is not None else None
+    thr = crit.lift_threshold_n if crit else 1.0
+    min_steps = crit.lift_min_steps if crit else 2
+    loads = log["loads"]
+    n = loads.shape[0]
+    dt = float(meta.get("dt", 0.01))
+    lifted = lift_mask(loads, thr, min_steps) if n else np.zeros((0, 4), bool)
+    any_lift = lifted.any(axis=1)
+    first_lift = round(float(log["time"][np.argmax(any_lift)]), 6) if any_lift.any() else None
+    lift_wheel_time = {
+        w: (round(float(log["time"][np.argmax(lifted[:, j])]), 6) if lifted[:, j].any()
+            else None)
+        for j, w in enumerate(WHEELS)
+    }
+    comp, parts = completion_until(result, n, scenario)
+    # the progress made before the first lift-off (module docstring); the whole run if none
+    comp_lift, _ = completion_until(result, int(np.argmax(any_lift)) if any_lift.any() else n,
+                                    scenario)
+    step = log["step_ms"]
+    finite_pred = log["predicted_loads"][np.isfinite(log["predicted_loads"]).all(axis=1)] \
+        if n else np.zeros((0, 4))
+    err = None
+    if finite_pred.shape[0] == n and n:
+        err = float(np.max(np.abs(log["predicted_loads"] - loads)))
+    return {
+        "scenario": result.scenario,
+        "controller": result.controller,
+        "duration_s": float(n * dt),
+        "planned_duration_s": float(meta.get("n_steps_planned", n) * dt),
+        "steps": int(n),
+        "min_load_n": float(loads.min()) if n else float("nan"),
+        "min_load_per_wheel_n": {w: float(loads[:, j].min()) if n else float("nan")
+                                 for j, w in enumerate(WHEELS)},
+        "lifted": bool(any_lift.any()),
+        "lift_off_time_s": first_lift,
+        "lift_off_time_per_wheel_s": lift_wheel_time,
+        "lifted_time_s": float(any_lift.sum() * dt),
+        "tipped": meta.get("tipped_time") is not None,
+        "tip_time_s": meta.get("tipped_time"),
+        "tip_reason": meta.get("tip_reason", ""),
+        "max_tilt_deg": float(np.max(log["tilt_deg"])) if n else float("nan"),
+        "completion": comp,
+        "completion_parts": parts,
+        "completion_to_lift": comp_lift,
+        "intervention_share": float(np.mean(log["changed"])) if n else 0.0,
+        "faults": int(np.sum(log["fault"])) if n else 0,
+        "step_ms_mean": float(np.mean(step)) if n else float("nan"),
+        "step_ms_p50": float(np.percentile(step, 50)) if n else float("nan"),
+        "p99_step_ms": float(np.percentile(step, 99)) if n else float("nan"),
+        "step_ms_max": float(np.max(step)) if n else float("nan"),
+        "max_prediction_error_n": err,
+        "plant_error": meta.get("plant_error", ""),
+        "first_fault": meta.get("first_fault", ""),
+        "supervisor_error": meta.get("supervisor_error", ""),
+    }
+
+
+def compare_record(summary: Mapping[str, Any]) -> dict[str, Any]:
+    """The compare JSON record {scenario, controller, lifted, tipped, min_load_n,
+    completion, p99_step_ms} of a summary, plus "error" when the run was cut short by a
+    plant divergence or a supervisor exception (the numbers then cover the run so far)."""
+    record = {k: summary[k] for k in ("scenario", "controller", "lifted", "tipped",
+                                      "min_load_n", "completion", "p99_step_ms")}
+    error = summary.get("supervisor_error") or summary.get("plant_error")
+    if error:
+        record["error"] = error
+    return record

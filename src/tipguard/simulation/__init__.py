@@ -1,0 +1,1 @@
+"""The MuJoCo plant the supervisor is judged on: simulation, wheel control, rendering."""
