@@ -75,6 +75,11 @@ class PointMassArm:
     def total_mass(self) -> float:
         return self.mass + self.payload
 
+    @property
+    def payload_mass(self) -> float:
+        """Current payload [kg]."""
+        return self.payload
+
     def _boom(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         s, a, rho = q[0], q[1] + q[2], self.length0 + q[3]
