@@ -141,3 +141,19 @@ def test_itom_margins_scale_with_the_restoring_moment() -> None:
     expected = cfg.itom_min_share * 4.0 * static_wheel_load(small) * 0.875
     np.testing.assert_allclose(lo_s, expected, rtol=1e-12)
     assert restoring_moment(small) < 0.2 * restoring_moment(ref)
+
+
+def test_the_command_line_warns_before_a_run_whose_margin_is_not_held(tmp_path,
+                                                                      capsys) -> None:
+    """1500 N in newtons on the 0.56 t compact machine (rest loads ≈ 0.8-1.4 kN)."""
+    from tipguard.cli import main
+
+    preset = tmp_path / "newtons.toml"
+    preset.write_text('base = "tof_mpc"\ntof_min = [1500.0, 1500.0, 1500.0, 1500.0]\n'
+                      'tof_opt = [3000.0, 3000.0, 3000.0, 3000.0]\n')
+    code = main(["run", "compact_side_slope_slew", "--controller", str(preset),
+                 "--duration", "0.05", "--no-progress", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 0
+    assert "tipguard: warning:" in err and "cannot be held at rest" in err
+    assert "TOF_min 1500 N" in err

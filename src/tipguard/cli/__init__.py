@@ -14,7 +14,10 @@ import argparse
 import importlib
 import os
 import sys
+import warnings
+from typing import Any
 
+from tipguard.control.rest_margins import MarginWarning
 from tipguard.errors import TipguardError
 from tipguard.simulation.rendering import prepare_offscreen_gl
 
@@ -47,8 +50,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _show_warning(message: Any, category: type[Warning], filename: str, lineno: int,
+                  file: Any = None, line: str | None = None) -> None:
+    """A ``MarginWarning`` as one line ``tipguard: warning: ...`` on stderr; any other
+    warning as Python shows it."""
+    if issubclass(category, MarginWarning):
+        print(f"tipguard: warning: {message}", file=sys.stderr if file is None else file)
+        return
+    _PYTHON_SHOWWARNING(message, category, filename, lineno, file, line)
+
+
+_PYTHON_SHOWWARNING = warnings.showwarning
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
+    warnings.showwarning = _show_warning
     argv = sys.argv[1:] if argv is None else list(argv)
     if "--video" in argv:
         prepare_offscreen_gl()
