@@ -206,11 +206,11 @@ def test_completion_before_the_first_lift_off_and_the_reference() -> None:
                                         "completion_to_lift_mean": pytest.approx(0.55),
                                         "completion_to_margin_mean": None}
     table = format_table(s)
-    assert "to lift" in table and "completes 0.500 of the task before its first" in table
-    assert "completes 0.250 of the task before a wheel's true load" in table
+    assert "to lift" in table and "completes 50.0 % of the task before its first" in table
+    assert "completes 25.0 % of the task before a wheel's true load" in table
     rows = {line.split()[0]: line.split()[1:] for line in table.splitlines()[-2:]}
-    assert rows == {"a": ["2", "0.300", "0.150", "0.350"],
-                    "b": ["2", "0.700", "0.350", "0.550"]}
+    assert rows == {"a": ["2", "30.0", "15.0", "35.0"],
+                    "b": ["2", "70.0", "35.0", "55.0"]}
     recs[0] = {k: x for k, x in recs[0].items() if k != "completion_to_lift"}
     old = summarise_campaign(recs, cfg)
     assert old["reference_completion"] is None

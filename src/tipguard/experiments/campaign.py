@@ -839,6 +839,22 @@ def load_records(paths: Sequence[str | Path]) -> list[dict[str, Any]]:
     return records
 
 
+#: What the columns of :func:`format_table` mean, printed under it.
+COLUMN_NOTES: tuple[str, ...] = (
+    "  lifted / tipped / errors: runs with a wheel lifted / tipped over / cut short",
+    f"  held: of the lifted runs, those whose command was zero for {HELD_WINDOW_S:g} s "
+    "before the lift-off (nothing the supervisor slows could have caused it)",
+    "  ub95: one-sided 95 % upper bound on the failure rate (Clopper-Pearson)",
+    "  compl. %: mean task completion; to lift %: the same counted up to the first "
+    "lift-off",
+    "  consumed: mean share of TOF_min used, (TOF_min - lowest load) / TOF_min "
+    "(1 = a wheel at 0 N)",
+    "  min N: the lowest ground-truth wheel load of all runs [N]",
+    "  by scenario: reference = passthrough's completion up to its first lift-off; "
+    "at margin = up to a true load's first fall below TOF_min",
+)
+
+
 def format_table(summary: Mapping[str, Any]) -> str:
     """A plain-text table of the per-controller figures."""
     lines = [
@@ -848,9 +864,8 @@ def format_table(summary: Mapping[str, Any]) -> str:
         f"{summary.get('redrawn_variants', 0)} variants redrawn "
         f"({summary.get('redraws_static', 0)} draws that cannot stand at rest, "
         f"{summary.get('redraws_idle', 0)} lifted while idle); "
-        f"held = lifted with every command zero for {HELD_WINDOW_S:g} s before",
         f"{'controller':<22}{'lifted':>7}{'held':>6}{'tipped':>7}{'errors':>7}{'ub95':>8}"
-        f"{'compl.':>8}{'to lift':>9}{'consumed':>10}{'min N':>9}",
+        f"{'compl. %':>9}{'to lift %':>10}{'consumed':>10}{'min N':>9}",
     ]
     for label, r in summary["results"].items():
         comp = r["completion_mean"]
@@ -861,21 +876,22 @@ def format_table(summary: Mapping[str, Any]) -> str:
             f"{label:<22}{r['lifted']:>7}{r.get('lifted_while_held', 0):>6}"
             f"{r['tipped']:>7}{r['errors']:>7}"
             f"{(ub if ub is not None else math.nan):>8.3f}"
-            f"{(comp if comp is not None else math.nan):>8.3f}"
-            f"{_or_nan(r.get('completion_to_lift_mean')):>9.3f}"
+            f"{100 * (comp if comp is not None else math.nan):>9.1f}"
+            f"{100 * _or_nan(r.get('completion_to_lift_mean')):>10.1f}"
             f"{(cons if cons is not None else math.nan):>10.3f}"
             f"{(mn if mn is not None else math.nan):>9.0f}")
+    lines += COLUMN_NOTES
     ref = summary.get("reference_completion")
     if ref is not None:
         lines.append(
-            f"to lift = completion before the first lift-off; {REFERENCE} completes "
-            f"{ref:.3f} of the task before its first lift-off: what stopping every motion "
-            "at that very instant would keep")
+            f"{REFERENCE} completes {100 * ref:.1f} % of the task before its first "
+            "lift-off: what stopping every motion at that very instant would keep")
     at_margin = summary.get("margin_reference_completion")
     if at_margin is not None:
         lines.append(
-            f"{REFERENCE} completes {at_margin:.3f} of the task before a wheel's true load "
-            "first falls below its TOF_min: what stopping every motion there would keep")
+            f"{REFERENCE} completes {100 * at_margin:.1f} % of the task before a wheel's "
+            "true load first falls below its TOF_min: what stopping every motion there "
+            "would keep")
     lines += _scenario_completion_lines(summary["results"])
     return "\n".join(lines)
 
@@ -888,18 +904,19 @@ def _scenario_completion_lines(results: Mapping[str, Any]) -> list[str]:
     if len(scenarios) < 2:
         return []
     labels = [label for label in results if label != REFERENCE]
-    head = f"{'completion by scenario':<24}{'runs':>5}{'reference':>11}{'at margin':>11}"
+    head = f"{'completion [%] by scenario':<27}{'runs':>2}{'reference':>11}{'at margin':>11}"
     head += "".join(f"{label:>{max(len(label) + 2, 9)}}" for label in labels)
     lines = [head]
     for name in scenarios:
         ref = results.get(REFERENCE, {}).get("per_scenario", {}).get(name, {})
         runs = max(int(r.get("per_scenario", {}).get(name, {}).get("runs", 0))
                    for r in results.values())
-        row = (f"{name:<24}{runs:>5}{_or_nan(ref.get('completion_to_lift_mean')):>11.3f}"
-               f"{_or_nan(ref.get('completion_to_margin_mean')):>11.3f}")
+        row = (f"{name:<24}{runs:>5}"
+               f"{100 * _or_nan(ref.get('completion_to_lift_mean')):>11.1f}"
+               f"{100 * _or_nan(ref.get('completion_to_margin_mean')):>11.1f}")
         for label in labels:
             value = results[label].get("per_scenario", {}).get(name, {}).get("completion_mean")
-            row += f"{_or_nan(value):>{max(len(label) + 2, 9)}.3f}"
+            row += f"{100 * _or_nan(value):>{max(len(label) + 2, 9)}.1f}"
         lines.append(row)
     return lines
 

@@ -164,7 +164,7 @@ def run_many(
         engine: ``"local"`` (process pool) or ``"dask"`` (distributed).
         address: Dask scheduler address (``"tcp://host:8786"``); None = a LocalCluster.
         workers: Local processes / LocalCluster workers (>= 1).
-        progress: Show a tqdm bar over finished jobs.
+        progress: Show a tqdm bar over finished jobs (on a terminal only).
 
     Raises:
         ValidationError: unknown engine, workers < 1, address without dask.
@@ -192,7 +192,7 @@ def _bar(n: int, progress: bool) -> Any:
     if not progress:
         return None
 
-    return tqdm(total=n, unit="run", desc="runs")
+    return tqdm(total=n, unit="run", desc="runs", disable=None)  # None: off unless a terminal
 
 
 def _run_local(jobs: Sequence[Callable[[], Any]], workers: int, bar: Any) -> list[Any]:

@@ -37,8 +37,9 @@ from typing import Any
 import numpy as np
 
 from tipguard.experiments.scenario import Scenario
+from tipguard.physics.loads import TERM_NAMES, WHEEL_NAMES
 
-WHEELS: tuple[str, ...] = ("FL", "FR", "RR", "RL")
+WHEELS: tuple[str, ...] = WHEEL_NAMES
 
 
 @dataclass
@@ -191,11 +192,40 @@ def completion_until(result: RunResult, steps: int, scenario: Scenario | None = 
                       float(meta.get("dt", 0.01)), weights)
 
 
+def limiting_moment(log: Mapping[str, np.ndarray]) -> dict[str, Any]:
+    """The run's limiting wheel and what pulled it down.
+
+    The limiting wheel is the one with the lowest ground-truth load of the run; at the step
+    of that lowest load, its dominant term is its most negative load term ζ_k (eqs. 64-111,
+    from the supervisor's breakdown of its limiting wheel: None when the supervisor was
+    limited by another wheel at that step or reported no breakdown).
+
+    Returns:
+        ``limiting_wheel`` (name), ``limiting_time_s`` [s], ``dominant_term`` (a
+        TERM_NAMES entry or None), ``dominant_term_n`` [N] (or None).
+    """
+    loads = np.asarray(log["loads"], dtype=float)
+    if loads.size == 0:
+        return {"limiting_wheel": None, "limiting_time_s": None, "dominant_term": None,
+                "dominant_term_n": None}
+    k, j = np.unravel_index(int(np.argmin(loads)), loads.shape)
+    term, value = None, None
+    terms = np.asarray(log["terms"], dtype=float)
+    if int(log["limiting_wheel"][k]) == j and np.isfinite(terms[k]).all():
+        i = int(np.argmin(terms[k]))
+        term, value = TERM_NAMES[i], float(terms[k, i])
+    return {"limiting_wheel": WHEELS[j], "limiting_time_s": round(float(log["time"][k]), 6),
+            "dominant_term": term, "dominant_term_n": value}
+
+
 def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, Any]:
-    """Summary dict of a run: min load per wheel [N], lift-off (first time [s], wheels),
-    tipped (time, reason), task completion [0-1] (also ``completion_to_lift``: the
-    progress made before the first lift-off), intervention share [0-1], step times [ms]
-    (mean, p50, p99, max), max tilt [deg]."""
+    """Summary dict of a run: min load per wheel [N], the limiting wheel and its dominant
+    term (:func:`limiting_moment`), lift-off (first time [s], wheels), tipped (time,
+    reason), task completion [0-1] (also ``completion_to_lift``: the progress made before
+    the first lift-off), intervention share [0-1] (the share of the steps whose command
+    differs from the nominal), step times [ms] (mean, p50, p99, max), max tilt [deg], and
+    the largest prediction error max_k,i |TOF_i,k − N_i,k| [N] (model against the plant's
+    ground truth, over every wheel and step)."""
     scenario = scenario or result.meta.get("scenario")
     log = result.log
     meta = result.meta
@@ -232,6 +262,7 @@ def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, 
         "min_load_n": float(loads.min()) if n else float("nan"),
         "min_load_per_wheel_n": {w: float(loads[:, j].min()) if n else float("nan")
                                  for j, w in enumerate(WHEELS)},
+        **limiting_moment(log),
         "lifted": bool(any_lift.any()),
         "lift_off_time_s": first_lift,
         "lift_off_time_per_wheel_s": lift_wheel_time,

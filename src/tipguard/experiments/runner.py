@@ -316,7 +316,7 @@ def run_scenario(
             when it is first imported: on a machine without a display, set
             ``MUJOCO_GL=egl`` (or call :func:`tipguard.simulation.rendering.prepare_offscreen_gl`)
             before importing tipguard's simulator.
-        progress: Show a tqdm progress bar.
+        progress: Show a tqdm progress bar (on a terminal only).
         duration: Run only the first ``duration`` [s] (a slice, e.g. for tests).
         plant_factory: Builds the plant from the scenario (default ``make_plant``).
         supervisor: A ready supervisor (default ``Supervisor.from_preset``).
@@ -405,7 +405,8 @@ def _loop(
     bar = None
     if progress:
 
-        bar = tqdm(total=n_steps, desc=f"{scenario.name}", unit="step", leave=False)
+        bar = tqdm(total=n_steps, desc=f"{scenario.name}", unit="step", leave=False,
+                   disable=None)  # None: no bar unless the output is a terminal
     try:
         for k in range(n_steps):
             t = round(k * dt, 9)

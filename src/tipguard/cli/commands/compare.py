@@ -16,7 +16,7 @@ from tipguard.control.presets import iteration_budget, load_preset
 from tipguard.errors import ValidationError
 from tipguard.experiments.engine import RunJob, run_many
 from tipguard.experiments.metrics import compare_record
-from tipguard.experiments.report import compare_table, write_json
+from tipguard.experiments.report import compare_table, plural, write_json
 from tipguard.experiments.scenario import available_scenarios, find_scenario, load_scenario
 
 DEFAULT_CONTROLLERS = ("passthrough", "itom_gradient", "fa_scaling", "tof_gradient", "tof_mpc")
@@ -94,9 +94,10 @@ def execute(args: argparse.Namespace) -> int:
                 out = str(Path(args.out) / f"{Path(path).stem}-{Path(c).stem}")
             jobs.append(RunJob(path, c, tuple(repeatable_overrides(c, args.repeatable).items()),
                                duration=args.duration, out_dir=out))
-    print(f"tipguard compare: {len(paths)} scenarios × {len(controllers)} controllers "
-          f"= {len(jobs)} runs on engine {args.engine!r}"
-          + (" (repeatable)" if args.repeatable else ""))
+    print(f"tipguard compare: {plural(len(paths), 'scenario')} × "
+          f"{plural(len(controllers), 'controller')} = {plural(len(jobs), 'run')} on engine "
+          f"{args.engine!r}" + (" (repeatable)" if args.repeatable else "")
+          + (f", each the first {args.duration:g} s" if args.duration is not None else ""))
     results = run_many(jobs, engine=args.engine, address=args.address, workers=args.workers,
                        progress=not args.no_progress)
     records = []

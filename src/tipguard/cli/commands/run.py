@@ -58,23 +58,24 @@ def execute(args: argparse.Namespace) -> int:
     load_preset(controller)
     label = Path(str(controller)).stem
     out = Path(args.out) if args.out else Path("tipguard-out") / f"{scenario.name}-{label}"
-    print(f"tipguard run: scenario {scenario.name!r} ({scenario.duration:g} s) with "
-          f"controller {label!r}")
-    print(f"  {scenario.stands_for}")
+    length = (f"the first {args.duration:g} s of {scenario.duration:g} s"
+              if args.duration is not None and args.duration < scenario.duration
+              else f"{scenario.duration:g} s")
+    print(f"tipguard run: scenario {scenario.name!r} ({length}) with controller {label!r}")
+    print(f"  the hazard it scripts, for an operator alone: {scenario.stands_for}")
     budget = repeatable_overrides(controller, args.repeatable)
     if args.repeatable:
         print("  repeatable: " + (", ".join(f"{k} = {v:g}" for k, v in budget.items())
                                   or "nothing to change for this controller"))
     if budget:  # the preset run goes with the report (its summary names it)
-
         controller = write_preset_with_overrides(controller, budget, out)
     result = run_scenario(scenario, controller, out_dir=out, video=args.video,
                           progress=not args.no_progress, duration=args.duration)
     s = result.summary
     verdict = ("TIPPED" if s["tipped"] else "wheel lifted" if s["lifted"]
                else "no lift-off")
-    print(f"\n{scenario.name} / {label}: {verdict}; min load {s['min_load_n']:.0f} N; "
-          f"completion {100 * s['completion']:.0f} %")
+    print(f"\n{scenario.name} supervised by {label}: {verdict}; lowest wheel load "
+          f"{s['min_load_n']:.0f} N; task completion {100 * s['completion']:.0f} %")
     print(summary_table(s))
     if s.get("video"):
         print(s["video"])

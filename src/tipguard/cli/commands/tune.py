@@ -11,8 +11,12 @@ smallest value for which no run lifts a wheel (and none tips).
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import difflib
 import math
+import re
 import tempfile
+import tomllib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -23,9 +27,11 @@ from tipguard.cli.commands.compare import (
     repeatable_overrides,
     validate_inputs,
 )
+from tipguard.control.presets import find_preset, load_preset
 from tipguard.errors import ValidationError
 from tipguard.experiments.engine import RunJob, run_many, write_preset_with_overrides
-from tipguard.experiments.report import markdown_table, write_json
+from tipguard.experiments.plots import plot_tradeoff
+from tipguard.experiments.report import markdown_table, plural, write_json
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -33,7 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenarios", nargs="+", metavar="SCENARIO",
                         help="scenario names or paths")
     parser.add_argument("--param", required=True, metavar="NAME=START:STOP:STEP",
-                        help="preset field and its sweep, e.g. margin_n=0:3000:500")
+                        help="preset field and its sweep, e.g. tof_min=500:3000:500 (the "
+                             "per-wheel margin [N])")
     parser.add_argument("--controller", "-c", default="tof_mpc", metavar="PRESET",
                         help="controller preset to tune (default tof_mpc)")
     parser.add_argument("--variants", type=int, default=0, metavar="N",
@@ -100,45 +107,84 @@ def recommend(rows: Sequence[dict[str, Any]], param: str) -> dict[str, Any] | No
     return min(safe, key=lambda r: r[param]) if safe else None
 
 
-def plot_tradeoff(rows: Sequence[dict[str, Any]], param: str, path: Path,
-                  best: dict[str, Any] | None) -> Path:
-    """Safety (lifted share, min load) vs productivity (completion) over the sweep."""
-    import matplotlib
+def check_param(controller: str, param: str, text: str) -> None:
+    """A sweepable field: a number or a list of numbers of the preset's config.
 
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
+    Raises:
+        ValidationError: naming ``--param``, the name given, and the close matches among
+            the preset's numeric fields (not the whole list of its keys).
+    """
+    _, config = load_preset(controller)
+    numeric = [f.name for f in dataclasses.fields(config) if _is_numeric(getattr(config, f.name))]
+    if param in numeric:
+        return
+    close = difflib.get_close_matches(param, numeric, n=3, cutoff=0.5)
+    hint = f"did you mean {' or '.join(close)}? " if close else ""
+    raise ValidationError("--param", text,
+                          f"a numeric field of the {Path(str(controller)).stem} preset; {hint}"
+                          f"each field is described in {find_preset(controller)}")
 
-    x = [r[param] for r in rows]
-    fig, ax = plt.subplots(figsize=(8, 5))
-    ax.plot(x, [100 * r["completion"] for r in rows], "o-", color="tab:blue",
-            label="mean completion [%]")
-    ax.bar(x, [100 * r["lifted"] / max(r["runs"], 1) for r in rows],
-           width=0.6 * (x[1] - x[0]) if len(x) > 1 else 0.5, color="tab:red", alpha=0.4,
-           label="runs with lift-off [%]")
-    ax.set_xlabel(param)
-    ax.set_ylabel("[%]")
-    ax.set_ylim(0.0, 105.0)
-    ax2 = ax.twinx()
-    ax2.plot(x, [r["min_load_n"] / 1e3 for r in rows], "s--", color="k",
-             label="min wheel load [kN]")
-    ax2.set_ylabel("min wheel load [kN]")
-    ax2.set_ylim(bottom=0.0)
-    if best is not None:
-        ax.axvline(best[param], color="tab:green", lw=2, label=f"recommended {best[param]:g}")
-    h1, l1 = ax.get_legend_handles_labels()
-    h2, l2 = ax2.get_legend_handles_labels()
-    ax.legend(h1 + h2, l1 + l2, loc="lower right", fontsize=8)
-    ax.set_title(f"tune {param}: safety vs productivity")
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+
+def _is_numeric(value: Any) -> bool:
+    items = value if isinstance(value, tuple) else (value,)
+    return bool(items) and all(isinstance(v, int | float) and not isinstance(v, bool)
+                               for v in items)
+
+
+def field_unit(controller: str | Path, param: str) -> str:
+    """The unit of a preset field: the last bracket of the comment on its line, or of the
+    comment line right above it, in the preset file (or in its base preset); "" if none.
+    """
+    path = find_preset(controller)
+    text = path.read_text(encoding="utf-8")
+    lines = text.splitlines()
+    for k, line in enumerate(lines):
+        if re.match(rf"\s*{re.escape(param)}\s*=", line):
+            above = lines[k - 1] if k and lines[k - 1].lstrip().startswith("#") else ""
+            for comment in (line.partition("#")[2], above):
+                units = re.findall(r"\[([^\]]+)\]", comment)
+                if units:
+                    return "" if units[-1].strip() == "-" else units[-1].strip()
+            return ""
+    base = tomllib.loads(text).get("base")
+    if isinstance(base, str):
+        local = path.parent / base
+        return field_unit(local if local.is_file() else base, param)
+    return ""
+
+
+def recommendation_text(rows: Sequence[dict[str, Any]], best: dict[str, Any] | None,
+                        param: str, unit: str) -> str:
+    """The recommendation, and whether it lies on an edge of the sweep."""
+    u = f" {unit}" if unit else ""
+    if best is None:
+        return (f"no value of {param} in the sweep avoided lift-off on every run: "
+                f"extend the sweep above {rows[-1][param]:g}{u}")
+    text = (f"recommended {param} = {best[param]:g}{u} (the smallest swept value with no "
+            f"lift-off; mean completion {100 * best['completion']:.0f} %)")
+    if best is rows[0] and len(rows) > 1:
+        text += (f"\n  this is the lowest value swept: a smaller {param} may be safe too; "
+                 f"extend the sweep below {best[param]:g}{u}")
+    elif best is rows[-1] and len(rows) > 1:
+        text += (f"\n  this is the highest value swept and the only safe one: the margin "
+                 f"may be barely enough; extend the sweep above {best[param]:g}{u}")
+    return text
+
+
+def display_rows(rows: Sequence[dict[str, Any]], param: str, unit: str
+                 ) -> list[dict[str, Any]]:
+    """The sweep table as printed: completion in per cent, units in the headers."""
+    head = f"{param} [{unit}]" if unit else param
+    return [{head: r[param], "runs": r["runs"], "lifted": r["lifted"], "tipped": r["tipped"],
+             "errors": r["errors"], "min load [N]": r["min_load_n"],
+             "completion [%]": 100.0 * r["completion"], "p99 step [ms]": r["p99_step_ms"]}
+            for r in rows]
 
 
 def execute(args: argparse.Namespace) -> int:
     """Validate, run the sweep, print table and recommendation; returns the exit code."""
     param, values = parse_sweep(args.param)
+    check_param(args.controller, param, args.param)
     if args.variants < 0 or args.variants > 1000:
         raise ValidationError("--variants", args.variants, "an integer in [0, 1000]")
     if args.duration is not None and not args.duration > 0:
@@ -154,17 +200,19 @@ def execute(args: argparse.Namespace) -> int:
     jobs = [RunJob(p, args.controller, overrides=((param, v), *budget.items()), variant=k,
                    duration=args.duration, tag={param: v})
             for v in values for p in paths for k in range(args.variants + 1)]
-    print(f"tipguard tune: {param} over {len(values)} values × {len(paths)} scenarios × "
-          f"{args.variants + 1} variants = {len(jobs)} runs on engine {args.engine!r}"
+    print(f"tipguard tune: {param} over {plural(len(values), 'value')} × "
+          f"{plural(len(paths), 'scenario')} × {plural(args.variants + 1, 'variant')} = "
+          f"{plural(len(jobs), 'run')} on engine {args.engine!r}"
           + (" (repeatable)" if args.repeatable else ""))
     records = run_many(jobs, engine=args.engine, address=args.address, workers=args.workers,
                        progress=not args.no_progress)
     rows = aggregate(values, records, param)
     best = recommend(rows, param)
-    print(markdown_table(rows))
+    unit = field_unit(args.controller, param)
+    print(markdown_table(display_rows(rows, param, unit)))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    png = plot_tradeoff(rows, param, out / "tradeoff.png", best)
+    png = plot_tradeoff(rows, param, unit, out / "tradeoff.png", best)
     write_json({"param": param, "controller": args.controller,
                 "repeatable": args.repeatable, "rows": rows,
                 "recommended": best, "runs": [
@@ -172,11 +220,7 @@ def execute(args: argparse.Namespace) -> int:
                                            "min_load_n", "completion", "p99_step_ms",
                                            "error")} for r in records]},
                out / "tune.json")
-    if best is None:
-        print(f"no value of {param} in the sweep avoided lift-off on every run")
-    else:
-        print(f"recommended {param} = {best[param]:g} (smallest with zero lift-off; "
-              f"mean completion {100 * best['completion']:.0f} %)")
+    print(recommendation_text(rows, best, param, unit))
     print(f"wrote {out / 'tune.json'} and {png}")
     errors = [r for r in records if "error" in r or r.get("supervisor_error")
               or r.get("plant_error")]

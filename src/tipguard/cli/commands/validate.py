@@ -15,8 +15,9 @@ from tipguard.experiments.validation import format_table, plot_report, validate,
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=Path("validate_out"),
-                        help="folder for the PNG plots (default: ./validate_out)")
+    parser.add_argument("--out", type=Path, default=Path("tipguard-out") / "validate",
+                        help="folder for the PNG plots (default: ./tipguard-out/validate, "
+                             "next to the other commands' output)")
     parser.add_argument("--json", type=Path, default=None, metavar="PATH",
                         help="write the figures as JSON to PATH")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
