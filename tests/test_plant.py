@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -14,7 +17,6 @@ from tipguard.simulation.plant import (
     Plant,
     PlantConfig,
     PlantDivergence,
-    gl_available,
     ground_rotation,
 )
 
@@ -319,12 +321,34 @@ def test_validation_errors():
         plant.step(Command.stop(4))
 
 
-@pytest.mark.skipif(not gl_available(), reason="offscreen rendering needs MUJOCO_GL=egl/osmesa")
-def test_render(flat_plant):
-    flat_plant.reset()
-    img = flat_plant.render(160, 120)
-    assert img.shape == (120, 160, 3) and img.dtype == np.uint8
-    assert img.std() > 1.0
+_RENDER_PROBE = """
+import numpy as np
+from tipguard.simulation.rendering import prepare_offscreen_gl
+prepare_offscreen_gl()
+from tipguard.simulation.plant import Plant, PlantConfig, gl_available
+assert gl_available()
+plant = Plant(PlantConfig(settle_time=0.0))
+plant.reset()
+try:
+    img = plant.render(160, 120)
+except Exception as exc:
+    print("NO-GL", type(exc).__name__, exc)
+    raise SystemExit(0)
+print("shape", img.shape, img.dtype, "std", float(img.std()))
+"""
+
+
+def test_render():
+    """Off-screen rendering in a fresh process with the backend the CLI selects (EGL),
+    as `tipguard run --video` does; skipped only where no GL context can be created."""
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    p = subprocess.run([sys.executable, "-c", _RENDER_PROBE], capture_output=True, text=True,
+                       env=env, timeout=300, check=False)
+    assert p.returncode == 0, p.stderr
+    if p.stdout.startswith("NO-GL"):
+        pytest.skip(f"no off-screen GL context on this machine: {p.stdout.strip()}")
+    assert "shape (120, 160, 3) uint8" in p.stdout
+    assert float(p.stdout.split("std")[1]) > 1.0
 
 
 def _sinusoid(k: int) -> Command:

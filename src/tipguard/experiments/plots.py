@@ -231,6 +231,15 @@ def plot_support(result: RunResult, path: Path) -> Path:
     return path
 
 
+def channels_in_use(nominal: np.ndarray, supervised: np.ndarray) -> list[int]:
+    """Indices of the command channels whose nominal or supervised value reaches
+    ``IDLE_CHANNEL`` in magnitude at some step (channel 0 when none does)."""
+    if nominal.shape[0] == 0:
+        return [0]
+    peak = np.max(np.abs(np.vstack([nominal, supervised])), axis=0)
+    return [i for i in range(peak.size) if peak[i] >= IDLE_CHANNEL] or [0]
+
+
 def plot_commands(result: RunResult, path: Path) -> Path:
     """Nominal against supervised command, one panel per channel in use."""
     plt = _plt()
@@ -241,9 +250,7 @@ def plot_commands(result: RunResult, path: Path) -> Path:
         sup = np.hstack([log["command_twist"], log["command_arm_qd"]])
     else:
         nom = sup = np.zeros((0, len(_CHANNELS)))
-    peak = np.max(np.abs(np.vstack([nom, sup])), axis=0) if t.size else \
-        np.zeros(nom.shape[1])
-    used = [i for i in range(nom.shape[1]) if peak[i] >= IDLE_CHANNEL] or [0]
+    used = channels_in_use(nom, sup)
     idle = [_CHANNELS[i][0] for i in range(nom.shape[1]) if i not in used]
     fig, axes = plt.subplots(len(used), 1, figsize=(10, 1.5 * len(used) + 1.4),
                              sharex=True, squeeze=False)
