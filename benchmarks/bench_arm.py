@@ -1,6 +1,6 @@
 """Speed of the arm model: µs per ArmModel call (the MPC calls it ~10× per 10 ms cycle).
 
-Run: /work/venv/bin/python benchmarks/bench_arm.py [--n 5000]
+Run: python benchmarks/bench_arm.py [--n 5000]
 Prints the best of 7 repeats of n calls each (the machine is shared: the minimum
 is the least disturbed), for wrench_on_chassis,
 wrench_from_observation, linearise and, for reference, the bare pinocchio rnea and

@@ -1,6 +1,6 @@
 """Payload estimation and uncertainty margins: speed and accuracy figures.
 
-Run: /work/venv/bin/python benchmarks/bench_estimation.py [--closed-loop] [--n 2000]
+Run: python benchmarks/bench_estimation.py [--closed-loop] [--n 2000]
 
 Prints
 1. µs per ``PayloadEstimator.update`` (and the regressor alone), ms per

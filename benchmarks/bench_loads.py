@@ -1,6 +1,6 @@
 """Speed of the analytic wheel loads, batched and single-state, numpy and casadi.
 
-Run: /work/venv/bin/python benchmarks/bench_loads.py [--n 100000] [--repeats 7]
+Run: python benchmarks/bench_loads.py [--n 100000] [--repeats 7]
 
 Prints medians over ``--repeats`` runs. One "wheel-load evaluation" = one wheel of one
 state, so a batch of n states is 4 n evaluations; states/s are printed as well. The

@@ -9,7 +9,7 @@ The observation carries strut forces (the last predicted loads minus the unsprun
 plus 100 N noise), so the measured-load feedback of the presets that use it runs too
 (``--no-struts``: without them, the model alone).
 
-Run:  /work/venv/bin/python benchmarks/bench_supervisor.py [--steps 1500] [--only tof_mpc]
+Run:  python benchmarks/bench_supervisor.py [--steps 1500] [--only tof_mpc]
       [--no-struts]
 Prints a table in ms: wall time of ``step`` (median, p99, max; on a 2-core machine
 shared with other jobs p99 includes scheduler noise), the process CPU time per step, and

@@ -7,7 +7,7 @@ Hypothesis profiles: ``repeatable`` (the default) draws the same examples in eve
 (``derandomize``), so the suite passes or fails the same way on every machine and in
 every CI run; ``explore`` draws fresh random examples each run — the way to look for new
 counterexamples (``python -m pytest --hypothesis-profile explore``; a find is pinned with
-``@example`` before it is fixed, docs/NOTES.md).
+``@example`` before it is fixed).
 """
 
 from __future__ import annotations

@@ -383,7 +383,7 @@ def test_merge_chunks_from_the_command_line(tmp_path) -> None:
 
 # --------------------------------------------------------------------------- standing at rest
 def test_variants_that_cannot_stand_are_redrawn() -> None:
-    """Variant 22 (downhill_brake) of seed 0 is drawn with a wheel off the ground at
+    """The draw with index 22 (downhill_brake) of seed 0 is drawn with a wheel off the ground at
     rest (measured: 0 N at t = 0); the conditioned draw stands, and is reproducible."""
 
     cfg = CampaignConfig()
@@ -404,7 +404,7 @@ def test_variants_that_cannot_stand_are_redrawn() -> None:
 
 
 def test_variants_lifted_by_their_disturbance_alone_are_redrawn() -> None:
-    """Variant 33 (tool_snag, 10.7° extra slope, 2.1 kN pull) of seed 0 stands at rest,
+    """The draw with index 33 (tool_snag, 10.7° extra slope, 2.1 kN pull) of seed 0 stands at rest,
     but the pull alone lifts a wheel of the idle machine (measured: at 2.67 s, every
     command zero): with ``idle`` it is redrawn, and the kept draw survives idle."""
 
@@ -428,7 +428,7 @@ def test_variants_lifted_by_their_disturbance_alone_are_redrawn() -> None:
 
 
 def test_a_draw_that_barely_stands_is_redrawn() -> None:
-    """Variant 148 (downhill_brake, 9.9° extra slope) of seed 0 settles with every wheel
+    """The draw with index 148 (downhill_brake, 9.9° extra slope) of seed 0 settles with every wheel
     above 1 N but lifts one within 0.15 s of standing idle (measured): redrawn."""
 
     cfg = CampaignConfig()
@@ -440,7 +440,7 @@ def test_a_draw_that_barely_stands_is_redrawn() -> None:
 
 def test_conditioning_once_per_variant_gives_the_per_job_draws() -> None:
     """``conditioned_variants`` (one pass per variant, parallel) gives the draws each job
-    would condition for itself (variant 22 static, 33 idle, 34 kept), and its jobs carry
+    would condition for itself (index 22 static, 33 idle, 34 kept), and its jobs carry
     them with no redraw key."""
     from tipguard.experiments.campaign import conditioned_variants
 

@@ -34,11 +34,11 @@ def test_tof_mpc_prevents_the_lift_off_that_passthrough_suffers(name: str) -> No
 
 @pytest.mark.slow
 def test_load_feedback_prevents_the_lift_off_of_a_kerb_warp(tmp_path) -> None:
-    """Campaign variant 16 (seed 0: kerb_strike × 1.4 on a 5.7° extra slope, IMU bias,
+    """The campaign draw with index 16 (seed 0: kerb_strike × 1.4 on a 5.7° extra slope, IMU bias,
     delay, lag, strut sensor bias and noise): the chassis warp over the kerb is outside
     the flat-ground model. Without the strut-load feedback tof_mpc lets the front-left
-    wheel lift; with it (the shipped preset) the wheel keeps a reserve (1196 N in session 11,
-    real time and repeatable alike; 965 N when written) —
+    wheel lift; with it (the shipped preset) the wheel keeps a reserve (1196 N, real time and
+    repeatable alike) —
     both read from the plant's contact forces. Repeatable (the solver on its iteration
     budget alone, ``CampaignConfig.repeatable``): the same runs on any machine."""
     from tipguard.experiments.campaign import CampaignConfig, campaign_jobs, run_variant
@@ -62,14 +62,14 @@ def test_load_feedback_prevents_the_lift_off_of_a_kerb_warp(tmp_path) -> None:
 
 @pytest.mark.slow
 def test_the_robust_preset_holds_a_log_heavier_than_announced():
-    """Campaign variant 255 (seed 0: overreach_pickup × 1.4, a 1000 kg log announced as
+    """The campaign draw with index 255 (seed 0: overreach_pickup × 1.4, a 1000 kg log announced as
     771 kg, gripped with the machine at rest): tof_mpc plans the reach for the announced
-    log, and when the heavier one is on the tool a rear wheel lifts — the release's one
-    lift-off since session 6. tof_mpc_robust plans the lift for 1.3 × the announced mass
-    and keeps a reserve (518 N in session 7's sweep) — both read from the plant's contact
+    log, and when the heavier one is on the tool a rear wheel lifts — tof_mpc's one
+    lift-off in the 300 release draws. tof_mpc_robust plans the lift for 1.3 × the
+    announced mass and keeps a reserve (518 N) — both read from the plant's contact
     forces. Repeatable (``CampaignConfig.repeatable``: the solver on its iteration budget
     alone): with the shipped CPU deadline, 1 of 35 repeats of the robust run latched at
-    rest on a deadline-cut iterate (session 10), so this is the control law's margin, not
+    rest on a deadline-cut iterate, so this is the control law's margin, not
     the machine's speed."""
     from tipguard.experiments.campaign import CampaignConfig, campaign_jobs, run_variant
 

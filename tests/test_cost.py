@@ -117,7 +117,7 @@ def test_batched_gradients_equal_single(params, inputs, opt):
 
 
 def test_gradient_in_velocity_vanishes_at_zero_yaw_rate():
-    """DESIGN.md §3: at ψ̇ = 0 a gradient on (v_x, v_y) has no authority."""
+    """docs/PHYSICS.md: at ψ̇ = 0 a gradient on (v_x, v_y) has no authority."""
     machine = Machine.table1(inertia=[[900, 30, -120], [30, 2000, 40], [-120, 40, 2300]])
     state = ChassisState(phi=0.2, theta=0.1, vx=2.0, vy=-1.0, vx_dot=0.5)
     g = sigma_gradients(machine, state, [1e3, 2e3, -9e3, 1e3, 2e3, 0.0], 8000.0)

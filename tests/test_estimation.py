@@ -381,7 +381,7 @@ def test_the_shipped_estimator_learns_a_bias_three_times_the_declared_one(arm, s
     """The shipped settings (100 N·m assumed effort noise, change detection on) with a
     6° IMU bias — 3× the campaign's ±2° — in any direction and 30 N·m of real effort
     noise: no restart, converged, the bias to 0.05° and the 400 kg payload to 2 kg
-    (session 11 measured ≤ 0.03° and ≤ 0.5 kg over 12 seeds each at 1-6°)."""
+    (measured: ≤ 0.03° and ≤ 0.5 kg over 12 seeds each at 1-6°)."""
     rng = np.random.default_rng(seed)
     angle = rng.uniform(0.0, 2.0 * np.pi)
     delta = math.radians(6.0) * np.array([np.cos(angle), np.sin(angle)])
@@ -409,7 +409,7 @@ def test_attitude_bias_is_estimated(arm, seed, dx, dy):
     so not to machine precision). Change detection is off (``change_samples = 0``): with
     1 N·m effort noise, the first, worst-linearised samples of a 2.7° bias are
     "inconsistent", and the example above restarted the estimator and ended 1 sample
-    short of ``min_samples`` — accurate, but not converged (session 10's CI)."""
+    short of ``min_samples`` — accurate, but not converged."""
     rng = np.random.default_rng(seed)
     cfg = PayloadEstimatorConfig(joint_damping=NO_DAMPING, max_jerk=math.inf,
                                  effort_noise=(1.0,) * 4, forgetting=1.0, change_samples=0)

@@ -124,8 +124,8 @@ def test_time_spike_is_caught_one_sample_later() -> None:
 
 def test_angular_velocity_spike_is_rejected_as_implausible() -> None:
     """ω_x + 1000 rad/s for one sample: outside ``PlausibilityLimits`` (|ω| ≤ 5 rad/s) ->
-    "implausible observation", latched stop from that sample. (Before the SUPERVISOR's
-    plausibility check, 12 Dec ~06:20, it passed unnoticed with predicted loads of −4e8 N.)"""
+    "implausible observation", latched stop from that sample. (Without the plausibility
+    check it would pass unnoticed, with predicted loads of −4e8 N.)"""
     result, _ = _run((Fault("spike", t_start=T_FAULT, field="angular_velocity",
                             value=1000.0),), 2.0)
     _assert_latched_stop_from(result, K_FAULT, "implausible observation")

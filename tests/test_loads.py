@@ -346,7 +346,7 @@ def test_names_and_groups():
 
 def test_lightest_wheel_and_margins():
     machine = Machine.table1()
-    # arm towards the front left (DESIGN.md §4): the rear right unloads
+    # arm towards the front left (docs/PHYSICS.md): the rear right unloads
     state = ChassisState(phi=0.05)
     wrench = [0.0, 0.0, -9000.0, 6000.0, -6000.0, 0.0]
     loads = wheel_loads(machine, state, wrench)

@@ -1,4 +1,4 @@
-"""The ``payload_estimator`` preset key (TUNER): a supervisor built with it runs
+"""The ``payload_estimator`` preset key: a supervisor built with it runs
 ``tipguard.supervision.estimation.PayloadEstimator`` on the arm joint efforts and predicts the wheel
 loads with the estimated payload instead of the declared one.
 

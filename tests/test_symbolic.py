@@ -115,7 +115,7 @@ def test_yaw_moment_and_velocity_at_zero_yaw_rate_have_no_authority():
         orientation=[0.1, 0.2, 0.3], xi=[2.0, -1.0, 0.0], xi_dot=[0.1, 0.2, 0.3], wrench=[1] * 6
     )
     d_xi = np.array(out["d_xi"])
-    np.testing.assert_array_equal(d_xi[:, :2], 0.0)  # DESIGN.md §3
+    np.testing.assert_array_equal(d_xi[:, :2], 0.0)  # docs/PHYSICS.md
     np.testing.assert_array_equal(np.array(out["d_wrench"])[:, 5], 0.0)
 
 

@@ -388,9 +388,9 @@ def _reference_solution(mpc: TofMpc, qp: dict) -> np.ndarray:
 
 @pytest.mark.parametrize("case", ["deep_violation", "riding_margin"])
 def test_admm_converges_in_few_iterations(models, case):
-    """Issue 6 gap (21/250 campaign runs timed out at max_iter): with the shipped penalty
-    (ρ, μ) and OSQP settings every warm solve of a closed loop converges ("solved", not
-    max-iter / inaccurate) in far fewer than max_iter iterations, both with a wheel
+    """With the shipped penalty (ρ, μ) and OSQP settings every warm solve of a closed
+    loop converges ("solved", not max-iter / inaccurate; a poorly conditioned penalty made
+    campaign runs time out at max_iter) in far fewer than max_iter iterations, both with a wheel
     ≈ 640 N below TOF_min (the exact penalty active at every node: large duals) and
     riding the margin (plan ≈ nominal, a guard for the easy regime). Iteration counts are
     deterministic (fixed ``adaptive_rho_interval``), not timing. The accepted plan equals
@@ -423,7 +423,8 @@ def test_admm_converges_in_few_iterations(models, case):
 def test_command_keeps_the_plans_share_of_the_nominal_step():
     """v_c = v_0 + w (v_nom − v_0) + Δt_c (u_0 − w u_nom), w = clip(u_0/u_nom, 0, 1):
     the nominal exactly when the plan is the nominal plan, a hold when the plan holds a
-    ramped nominal (the session-1 formula passed 90 % of each ramp step), the plan's
+    ramped nominal (adding only the plan's correction to the nominal step would pass 90 %
+    of each ramp step), the plan's
     own acceleration when it departs the other way."""
     from tipguard.control.tof_mpc import TofMpc
 
@@ -553,7 +554,7 @@ def test_stop_priority_slows_a_motion_the_operator_stops(models):
     after the operator's stop (the exact penalty outweighs the tracking). With
     a_h = 0.25 m/s² the speed falls at least at a_h and never faster than a_max. A
     ramped stop (the nominal 0.0075 m/s lower each cycle, 0.75 m/s²) is not followed at
-    the ramp's rate: the plan's own (≈ a_h), where the session-4 command formula took
+    the ramp's rate: the plan's own (≈ a_h), where the share formula alone would take
     the nominal's step every cycle. Speed the operator keeps is not touched."""
     stop = _drive_trace(models, lambda k: 0.0, 150, 0.8)
     assert stop[-1] > 0.7, stop[-1]  # held: the reason for eq. M3
@@ -599,8 +600,8 @@ def test_deep_tier_keeps_a_dip_from_being_traded_for_a_later_gain(models):
     wheel ≈ 810 N (below TOF_min = 1500 N); the nominal slews to the left at 0.4 rad/s.
     The slewed arm loads that wheel later, but the slew's start unloads it at once (the
     reaction of the payload's tangential acceleration). Without the tier the plan starts
-    at ≈ q̈_max and the wheel dips to ≈ 300 N (the campaign's diagonal variant 182 lifted
-    that way); with the deep floor at 450 N (f_d = 0.3) or 750 N (f_d = 0.5) the dip
+    at ≈ q̈_max and the wheel dips to ≈ 300 N (a diagonal_reach_turn draw of the campaign
+    lifted that way); with the deep floor at 450 N (f_d = 0.3) or 750 N (f_d = 0.5) the dip
     stays within the linearisation error of it, and the slew still goes on. Loads from
     the numpy formula + the arm's RNEA on the commands (the loop runs on the model)."""
     q0 = np.array([0.0, 1.3, 0.0, 0.3])

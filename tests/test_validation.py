@@ -57,7 +57,7 @@ def test_reference_derivative_matches_finite_difference() -> None:
     q0, qd0 = cfg.reference(0.0)
     np.testing.assert_allclose(qd0, 0.0, atol=1e-12)  # fade-in: no velocity step
     np.testing.assert_allclose(q0, [math.pi / 4, math.radians(20), math.radians(-15), 0.3])
-    # after the fade-in: the authors' excitation (DESIGN.md §4)
+    # after the fade-in: the authors' excitation (docs/PHYSICS.md)
     q, _ = cfg.reference(2.0)
     np.testing.assert_allclose(q[1], math.radians(20 + 10 * math.sin(2.0)))
     np.testing.assert_allclose(q[2], math.radians(-15 + 15 * math.sin(4.0)))
@@ -247,7 +247,7 @@ def test_quick_single_lift_claim(quick_summary) -> None:
 
 def test_quick_manoeuvre_rms(quick_summary) -> None:
     """RMS load error over the manoeuvre's four-tyre window (robust to the plant's
-    contact chatter, see docs/NOTES.md ARM → PLANT)."""
+    contact chatter, see docs/NOTES.md, Plant)."""
     assert quick_summary["manoeuvre_window_s"] > 1.0
     assert max(quick_summary["rms_error_n"].values()) < 150.0
 

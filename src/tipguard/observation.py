@@ -4,7 +4,7 @@ This module imports neither MuJoCo nor pinocchio: a user's own stack fills an
 ``Observation`` from its sensors and sends the ``Command`` it gets back.
 
 Frames: {B_C} is the chassis frame at the chassis COM (x forward, y left, z up along
-the ground normal, DESIGN.md §2); {G} is the ground/world frame.
+the ground normal, docs/CONVENTIONS.md); {G} is the ground/world frame.
 """
 
 from __future__ import annotations

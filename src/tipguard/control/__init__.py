@@ -1,4 +1,4 @@
-"""Supervising controllers (issue 4): the ``Controller`` ABC and its implementations.
+"""Supervising controllers: the ``Controller`` ABC and its implementations.
 
 Each controller is a module ``tipguard.control.<name>`` defining a ``Controller``
 subclass and its frozen config dataclass (the keys of ``controllers/<name>.toml``):

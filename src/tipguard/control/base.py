@@ -10,7 +10,7 @@ machine through the same two models:
 - the arm (``ArmLike``): the wrench the arm exerts on the chassis at B_M, axes of {B_C},
   and its linearisation in (q, q̇, q̈, ξ, ξ̇, orientation).
 
-Frames and units (DESIGN.md §2): ξ = (v_x [m/s], v_y [m/s], ψ̇ [rad/s]) in {B_C},
+Frames and units (docs/CONVENTIONS.md): ξ = (v_x [m/s], v_y [m/s], ψ̇ [rad/s]) in {B_C},
 ξ̇ its time derivative [m/s², m/s², rad/s²]; loads in [N]; wheel order FL, FR, RR, RL.
 
 Nothing on this path imports MuJoCo.

@@ -15,7 +15,7 @@ v̇ the body-frame derivative of the COM velocity components, the ξ̇ of the pa
     f = m (g_B − a_in),  g_B = −g (r31, r32, r33)   (force of the arm ON the chassis),
     m_M = d × f                                      (moment about B_M).
 
-A static arm gives f_z = −m g r33 (DESIGN.md §2).
+A static arm gives f_z = −m g r33 (docs/CONVENTIONS.md).
 """
 
 from __future__ import annotations

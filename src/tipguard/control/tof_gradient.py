@@ -2,7 +2,7 @@
 
 Petrović & Mattila (end of Section VIII) propose moving ξ along −∂σ/∂ξ with
 σ = ½ Σ_i (TOF_i − TOF_i,opt)² (eqs. 113-114). At ψ̇ = 0 the loads do not depend on
-v_x, v_y (DESIGN.md §3), so the gradient on ξ alone has no authority. This scheme
+v_x, v_y (docs/PHYSICS.md), so the gradient on ξ alone has no authority. This scheme
 predicts the loads of a command u = (ξ, q̇) including what a command change *causes*:
 
     ξ̇ = (ξ − ξ_prev)/Δt,  q̈ = (q̇ − q̇_prev)/Δt     (Δt = control period; the nominal is first

@@ -36,7 +36,7 @@ Statistics per controller over the N variants:
   no stopping distance). A supervisor may beat it (slowing a turn instead of stopping
   it), but a completion goal above it asks for more than stopping in time;
 - the hazardous share: the fraction of variants whose ``passthrough`` run lifts a wheel
-  (>= 0.9 or the campaign does not count, issue 6);
+  (>= 0.9 or the campaign does not count);
 - static variants: those whose passthrough run has a wheel lifted already at t = 0 (the
   perturbed machine cannot stand there before any command: slope + payload); the
   failure counts are also given without them (``*_excluding_static``).

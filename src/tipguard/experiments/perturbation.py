@@ -104,7 +104,7 @@ FAULT_KINDS: tuple[str, ...] = ("nan", "inf", "stale", "stuck", "spike", "solver
 # --------------------------------------------------------------------------- distribution
 @dataclass(frozen=True)
 class PerturbationRanges:
-    """The declared distribution of a campaign (issue 6, item 1). All draws independent.
+    """The declared distribution of a campaign. All draws independent.
 
     Attributes:
         payload_mass_rel: e_m ~ U(−r, r): actual payload = declared × (1 + e_m) [-].

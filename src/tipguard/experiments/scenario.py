@@ -431,7 +431,7 @@ def robot_body_names(model: Path | None) -> list[str]:
     return [b.get("name", "") for b in root.iter("body") if b.get("name")]
 
 
-#: bodies a robot MJCF must have (docs/ARCHITECTURE.md, MJCF naming)
+#: bodies a robot MJCF must have (docs/CONVENTIONS.md, Model files)
 REQUIRED_BODIES: tuple[str, ...] = (
     "chassis", "susp_fl", "susp_fr", "susp_rr", "susp_rl", "slew", "boom", "jib",
     "telescope", "tool", "payload",
@@ -769,7 +769,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 
 
 def randomise(scenario: Scenario, variant: int, spread: float = 1.0) -> Scenario:
-    """A randomised variant of a scenario (variant 0 is the scenario itself).
+    """A randomised variant of a scenario (the variant numbered 0 is the scenario itself).
 
     Perturbations (uniform, scaled by ``spread``): payload masses ±15 % [kg], friction
     ±15 % [-], slope angles ±1.5° (only on sloped scenes), arm start angles ±3°, tool

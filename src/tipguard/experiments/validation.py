@@ -9,7 +9,7 @@ accelerations and the ground-truth loads are both means over the 10 ms control p
 
 1. **Dynamic manoeuvre** (Petrović & Mattila 2022, Section VIII, Figs. 8-11): flat ground,
    the arm slewed π/4 towards the front-left wheel, the authors' joint excitation
-   (DESIGN.md §4: lift = 20° + 10° sin t, tilt = θ_0 + 15° sin 2t, extension
+   (docs/PHYSICS.md: lift = 20° + 10° sin t, tilt = θ_0 + 15° sin 2t, extension
    = 0.3 + 0.2 sin t m) tracked through the plant's velocity servos (command = derivative
    of the reference + a P correction), while the chassis drives, steers left/right and
    brakes (:class:`ManoeuvreConfig`); with the default 150 kg payload the rear-right

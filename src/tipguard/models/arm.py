@@ -40,7 +40,7 @@ def _fmt(values: Any) -> str:
 def _mj_id(model: Any, obj: Any, name: str, kind: str) -> int:
     i = mujoco.mj_name2id(model, obj, name)
     if i < 0:
-        raise ValidationError(f"MJCF {kind}", name, "present (docs/ARCHITECTURE.md MJCF naming)")
+        raise ValidationError(f"MJCF {kind}", name, "present (docs/CONVENTIONS.md, Model files)")
     return int(i)
 
 

@@ -7,7 +7,7 @@ chassis parameters of the load formula (Table 1 of Petrović & Mattila 2022) fro
 twice.
 
 Frames: {B_C} has its origin at the chassis COM (the ``<inertial>`` of body ``chassis``)
-and the axes of the chassis body frame (x forward, y left, z up, DESIGN.md §2).
+and the axes of the chassis body frame (x forward, y left, z up, docs/CONVENTIONS.md).
 
 This module uses MuJoCo's own MJCF parser; the supervisor never imports it (it takes
 the ``Machine`` and the arm as data).
@@ -90,7 +90,7 @@ def _id(model: Any, kind: str, name: str) -> int:
     }[kind]
     i = mujoco.mj_name2id(model, obj, name)
     if i < 0:
-        raise ValidationError(f"MJCF {kind}", name, "present (docs/ARCHITECTURE.md MJCF naming)")
+        raise ValidationError(f"MJCF {kind}", name, "present (docs/CONVENTIONS.md, Model files)")
     return int(i)
 
 

@@ -1,7 +1,7 @@
 <!--
   Level ground with a 0.15 m kerb under the right-hand wheels (ramped, so a sphere tyre
   climbs it with traction), for driving one side up a bump. MuJoCo-only scene: includes the robot file (pinocchio reads only the robot).
-  Options per DESIGN.md §3: elliptic cones with impratio 10 (cuts creep on slopes), implicitfast,
+  Options (docs/PHYSICS.md): elliptic cones with impratio 10 (cuts creep on slopes), implicitfast,
   auto-reset on divergence disabled (the plant raises PlantDivergence on any warning instead).
 -->
 <mujoco model="tipguard_scene_kerb">

@@ -1,7 +1,7 @@
 <!--
   Slippery level ground (wet clay / packed snow): tyre-ground sliding friction mu = 0.25
   (the ground geom has priority, so its friction is the one used). MuJoCo-only scene: includes the robot file (pinocchio reads only the robot).
-  Options per DESIGN.md §3: elliptic cones with impratio 10 (cuts creep on slopes), implicitfast,
+  Options (docs/PHYSICS.md): elliptic cones with impratio 10 (cuts creep on slopes), implicitfast,
   auto-reset on divergence disabled (the plant raises PlantDivergence on any warning instead).
 -->
 <mujoco model="tipguard_scene_low_friction">

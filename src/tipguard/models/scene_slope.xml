@@ -2,7 +2,7 @@
   Constant slope in any direction. The file holds a level plane; tipguard.simulation.plant.Plant rotates
   every world geom by R_y(Theta) R_x(Phi) (eq. 8, Psi = 0) from PlantConfig.slope_phi /
   slope_theta at load time (model.geom_pos / geom_quat) and places the machine on it. MuJoCo-only scene: includes the robot file (pinocchio reads only the robot).
-  Options per DESIGN.md §3: elliptic cones with impratio 10 (cuts creep on slopes), implicitfast,
+  Options (docs/PHYSICS.md): elliptic cones with impratio 10 (cuts creep on slopes), implicitfast,
   auto-reset on divergence disabled (the plant raises PlantDivergence on any warning instead).
 -->
 <mujoco model="tipguard_scene_slope">

@@ -1,7 +1,7 @@
 <!--
   tipguard reference machine: robot only (no world, no options) so that pinocchio can read it.
 
-  Chassis = DESIGN.md §4 / Petrović & Mattila 2022 Table 1:
+  Chassis = Petrović & Mattila 2022 Table 1 (docs/PHYSICS.md):
     m_BC = 2200 kg, l1 = l2 = 1.15 m, w = 0.875 m, z_C = 0.45 m, R_w = 0.35 m,
     m_w = 60 kg per corner (susp 15 + steer 10 + wheel 35, all COMs at the wheel centre),
     arm mount B_M = (0.5, 0, 0.25) m from the chassis COM.
@@ -27,7 +27,7 @@
   Collision bits: tyres contype 1, chassis contype 2, arm contype 4; the scene ground has
   conaffinity 7. Robot parts never collide with each other.
 
-  Arm (serial equivalent of the authors' heavy-duty crane, DESIGN.md §4):
+  Arm (serial equivalent of the authors' heavy-duty crane, docs/PHYSICS.md):
     slew (hinge z, +-170 deg) 150 kg column; lift boom 1.0 m, 367 kg (307 + lift cylinder);
     tilt jib 1.13 m, 120 kg (55 + tilt/extension cylinders); telescope 250 kg, stroke 0-1.2 m;
     tool 50 kg; payload (mass set at run time, 0-800 kg; 1 g placeholder).

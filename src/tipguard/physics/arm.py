@@ -22,7 +22,7 @@ chassis motion is the motion of that root:
 
 RNEA then gives τ[:6] of the free flyer = the wrench the chassis exerts ON the arm at
 B_M, mount axes, (force, moment). The arm-on-chassis wrench ^BM F of eqs. 56, 62 is its
-negative (DESIGN.md §2: a static arm of mass m gives f_z ≈ −m g r33).
+negative (docs/CONVENTIONS.md: a static arm of mass m gives f_z ≈ −m g r33).
 
 Derivatives come from ``pinocchio.computeRNEADerivatives``; the free-flyer columns are
 mapped to ξ, ξ̇ and to the eq. 8 angles (φ, θ, ψ) by the chain rule (see

@@ -17,7 +17,7 @@ The triples are written once, in :func:`load_triples`, over a backend ``ops`` (s
 the expressions use + - × only), shared by numpy arrays, plain floats (``math``) and
 casadi symbols (:mod:`tipguard.physics.symbolic`).
 
-Frames and signs (DESIGN.md §2): {B_C} at the chassis COM, z along the ground normal;
+Frames and signs (docs/CONVENTIONS.md): {B_C} at the chassis COM, z along the ground normal;
 the wrench (f_x, f_y, f_z, m_x, m_y, m_z) is what the ARM exerts ON the chassis at the
 mount B_M, in {B_C} axes; a static arm of mass m has f_z ≈ -m g r33. m_z does not enter
 the normal loads.
@@ -501,7 +501,7 @@ def wheel_load_jacobians(
     ∂b1/∂(v_x, v_y, ψ̇) = (-m z_C ψ̇, 0, -m z_C v_x - 2 I_yz ψ̇),
     ∂b2/∂(v_x, v_y, ψ̇) = (0, -m z_C ψ̇, -m z_C v_y + 2 I_xz ψ̇), ∂b3/∂ξ = 0.
     ∂TOF/∂ξ̇ and ∂TOF/∂wrench are constant (terms 2-8, 11); m_z does not enter, and at
-    ψ̇ = 0 neither do v_x, v_y (DESIGN.md §3). The orientation enters through term 1 only:
+    ψ̇ = 0 neither do v_x, v_y (docs/PHYSICS.md). The orientation enters through term 1 only:
     ∂b/∂(Φ, Θ, Ψ) = (-k_roll ∂r32, k_roll ∂r31 + k_pw ∂r33, k_weight ∂r33) with ∂r from
     :func:`tipguard.physics.orientation.gravity_row_jacobian`.
 

@@ -211,7 +211,7 @@ class Machine:
 
     @classmethod
     def table1(cls, inertia: ArrayLike = TABLE1_INERTIA, **changes: Any) -> Machine:
-        """The paper's Table 1 chassis (DESIGN.md §4).
+        """The paper's Table 1 chassis (docs/PHYSICS.md).
 
         m_BC = 2200 kg, l1 = l2 = 1.15 m, w = 0.875 m, m_w = 60 kg, R_w = 0.35 m,
         z_C = 0.45 m, arm mount (0.5, 0, 0.25) m, g = 9.8066 m/s², D = 0.5 (equal springs,

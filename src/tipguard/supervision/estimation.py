@@ -1,4 +1,4 @@
-"""Online payload estimation from the measured arm joint torques (issue 6, item 2).
+"""Online payload estimation from the measured arm joint torques.
 
 The arm's inverse dynamics (RNEA on the floating mount of :mod:`tipguard.physics.arm`) is LINEAR
 in the inertial parameters of every body (Atkeson, An & Hollerbach 1986; pinocchio's
@@ -74,7 +74,7 @@ lever arm); two or more jib angles separate them.
 
 Observation-side contract: the estimate reaches the supervisor as the payload mass of a
 corrected ``Observation`` (:func:`corrected_observation`); the COM offset estimate has no
-field there yet (see docs/NOTES.md, ESTIMATION).
+field there: only the uncertainty-sized margins use it.
 """
 
 from __future__ import annotations

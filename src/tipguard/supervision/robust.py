@@ -35,8 +35,8 @@ class RobustSupervisor:
 
     Every other attribute is the wrapped supervisor's, so the scenario runner takes it as
     is (``run_scenario(..., supervisor=RobustSupervisor(sup, est, uncertainty=b))``).
-    Until the SUPERVISOR hook exists (docs/NOTES.md, ESTIMATION) this is the way to run
-    closed loop with both.
+    ``Supervisor(..., estimator=, uncertainty=)`` does the same inside the supervisor;
+    this wrapper applies it to a supervisor built elsewhere.
 
     Args:
         supervisor: A ``tipguard.supervision.supervisor.Supervisor``.

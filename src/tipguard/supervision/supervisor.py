@@ -554,8 +554,8 @@ class Supervisor:
         The controller plans with the announced payload already on the tool, so it
         limits every brake that would unload a wheel with the log held (a forwarder nose
         downhill: braking unloads the rear); but the log is gripped after the stop, and a
-        machine still rolling when it is gripped takes both at once (campaign
-        overreach_pickup variant 255 lifted its rear wheel gripping at 0.5 m/s). The
+        machine still rolling when it is gripped takes both at once (an overreach_pickup
+        draw of the campaign lifted its rear wheel gripping at 0.5 m/s). The
         candidate is taken per component only where it is slower than the controller's
         command, never across 0, and only as a whole if its predicted loads (one step,
         ``predict_loads``, the actual payload) keep every TOF_min,i; else the
@@ -578,7 +578,7 @@ class Supervisor:
         return cmd, None
 
     def _estimate_and_size(self, obs: Observation) -> Observation:
-        """The ESTIMATION hook (docs/NOTES.md): payload estimate, sized margins."""
+        """Payload estimate and uncertainty-sized margins for this cycle (docs/PHYSICS.md)."""
         estimate = None
         if self.estimator is not None:
             estimate = self.estimator.update(obs)

@@ -1,4 +1,4 @@
-"""Load margins sized for declared model and sensor uncertainty (issue 6, item 3).
+"""Load margins sized for declared model and sensor uncertainty.
 
 The supervisor keeps every predicted wheel load TOF_i (eq. 112) above TOF_min,i. The
 prediction uses the DECLARED payload, chassis parameters and the MEASURED attitude; the
@@ -153,9 +153,9 @@ class UncertaintyBounds:
 
     @classmethod
     def campaign_default(cls) -> UncertaintyBounds:
-        """Issue 6's campaign: payload mass ±30 %, COM ±0.1 m, chassis mass and COM height
-        ±10 %, roll/pitch bias ±2°, 0.5° RMS noise (covered to 3σ), delay 2 control
-        periods and a first-order lag of 0.05 s (the issue gives no value for the lag)."""
+        """The reliability campaign's distribution: payload mass ±30 %, COM ±0.1 m,
+        chassis mass and COM height ±10 %, roll/pitch bias ±2°, 0.5° RMS noise (covered to
+        3σ), delay 2 control periods and a first-order lag of 0.05 s."""
         return cls(payload_mass_rel=0.3, payload_com=0.1, chassis_mass_rel=0.1,
                    com_height_rel=0.1, attitude_bias=math.radians(2.0),
                    attitude_noise=math.radians(0.5), noise_sigmas=3.0, delay_periods=2.0,

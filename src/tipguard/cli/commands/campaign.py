@@ -1,6 +1,6 @@
 """``tipguard campaign [SCENARIO ...] --variants N --controllers a,b [--json PATH]``.
 
-Randomised reliability campaign (issue 6, item 1; ``tipguard.experiments.campaign``): N variants of
+Randomised reliability campaign (``tipguard.experiments.campaign``): N variants of
 the hazardous scenarios, each a draw from the declared distribution of model mismatch,
 sensing and actuation errors (docs/CAMPAIGN.md), run without supervision (passthrough:
 is the variant hazardous?) and with each controller. Prints lifted / tipped counts, the
