@@ -9,7 +9,9 @@
   centre-of-pressure path Σ N_i p_i / Σ N_i [m], coloured by time;
 - ``commands.png``: nominal against supervised command, one panel per channel the
   nominal or the supervisor uses (v_x, v_y [m/s], ψ̇ [rad/s], arm joint rates);
-- ``tradeoff.png``: a margin sweep's safety against productivity.
+- ``tradeoff.png``: a margin sweep's safety against productivity;
+- ``validate_*.png``: the analytic loads against the plant's contact forces (the
+  validation manoeuvre, the lift run and the tilt table).
 
 Legends sit outside the data; channels that stay at zero get no panel of their own but
 are named in the figure.
@@ -25,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from tipguard.experiments.metrics import RunResult, lift_mask
+from tipguard.experiments.validation import LIFT_RUN_PAYLOAD, ValidationReport
 from tipguard.physics.loads import TERM_NAMES, WHEEL_NAMES
 
 #: One colour per wheel, the same in every plot and in the video.
@@ -305,5 +308,72 @@ def plot_tradeoff(rows: Sequence[Mapping[str, Any]], param: str, unit: str, path
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_validation(report: ValidationReport, out_dir: Path) -> list[Path]:
+    """The validation's PNGs: analytic against MuJoCo wheel loads [kN] and ITOM [kN·m]
+    over time (manoeuvre, lift run); tilt-table loads [kN] against the table angle [deg]."""
+    plt = _plt()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    runs = [(report.manoeuvre, "validate_manoeuvre.png",
+             f"Section VIII manoeuvre (payload {report.config.payload_mass:.0f} kg): "
+             "wheel loads and ITOM")]
+    if report.lift_run is not None:
+        runs.append((report.lift_run, "validate_lift_run.png",
+                     f"Lift run (payload {LIFT_RUN_PAYLOAD:.0f} kg) up to the RR lift-off"))
+    paths = [_plot_manoeuvre(plt, man, title, out_dir / name) for man, name, title in runs]
+    fig, axes = plt.subplots(len(report.tilt), 1, figsize=(9, 2.6 * len(report.tilt) + 0.8),
+                             squeeze=False, sharex=False)
+    for ax, t in zip(axes[:, 0], report.tilt, strict=True):
+        deg = np.degrees(t.alpha)
+        for k, w in enumerate(WHEEL_NAMES):
+            ax.plot(deg, t.plant[:, k] / 1e3, "-", color=WHEEL_COLOURS[k], lw=1.4,
+                    label=f"{w}, MuJoCo")
+            ax.plot(deg, t.analytic[:, k] / 1e3, "--", color="k", lw=0.8,
+                    label="analytic" if k == 0 else None)
+        ax.axvline(math.degrees(t.plant_lift), color="tab:purple", lw=1.0,
+                   label="first lift-off in the plant")
+        ax.set_ylabel("load [kN]")
+        ax.set_title(f"heading {math.degrees(t.case.heading):.0f}°, payload "
+                     f"{t.case.payload_mass:.0f} kg", fontsize=9)
+        ax.grid(alpha=0.3)
+    handles, labels = _unique_legend(axes[:, 0])
+    fig.legend(handles, labels, loc="upper center", ncol=6, fontsize=8, frameon=False)
+    axes[-1, 0].set_xlabel("table angle α [deg]")
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.5 / (2.6 * len(report.tilt) + 0.8)))
+    path = out_dir / "validate_tilt_table.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return [*paths, path]
+
+
+def _plot_manoeuvre(plt: Any, man: Any, title: str, path: Path) -> Path:
+    fig, axes = plt.subplots(5, 1, figsize=(10, 13), sharex=True)
+    for k, w in enumerate(WHEEL_NAMES):
+        ax = axes[k]
+        ax.plot(man.time, man.plant[:, k] / 1e3, "-", color=WHEEL_COLOURS[k], lw=1.6,
+                label="MuJoCo (contact forces)")
+        ax.plot(man.time, man.analytic[:, k] / 1e3, "--", color="k", lw=1.0,
+                label="analytic, pinocchio arm wrench")
+        ax.plot(man.time, man.analytic_mj_wrench[:, k] / 1e3, ":", color="tab:grey", lw=1.2,
+                label="analytic, MuJoCo mount wrench")
+        ax.set_ylabel(f"TOF {w} [kN]")
+        ax.grid(alpha=0.3)
+    axes[4].plot(man.time, man.itom / 1e3, "-", color="tab:purple", label="ITOM (overall)")
+    axes[4].axhline(0.0, color="k", lw=0.8)
+    axes[4].set_ylabel("ITOM [kN·m]\n(< 0: stable)")
+    axes[4].set_xlabel("time [s]")
+    axes[4].grid(alpha=0.3)
+    if man.lift is not None:
+        for ax in axes:
+            ax.axvline(man.lift.time, color="tab:green", lw=1.0, label="first lift-off")
+    handles, labels = _unique_legend(axes)
+    fig.suptitle(title)
+    fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.965), ncol=3,
+               fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.94))
+    fig.savefig(path, dpi=90)
     plt.close(fig)
     return path

@@ -836,69 +836,6 @@ def format_table(report: ValidationReport) -> str:
     return "\n".join(lines)
 
 
-def plot_report(report: ValidationReport, out_dir: Path) -> list[Path]:
-    """PNGs: wheel loads analytic vs MuJoCo + ITOM over time; tilt-table loads vs α."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    runs = [(report.manoeuvre, "validate_manoeuvre.png",
-             f"Section VIII manoeuvre (payload {report.config.payload_mass:.0f} kg): "
-             "wheel loads and ITOM")]
-    if report.lift_run is not None:
-        runs.append((report.lift_run, "validate_lift_run.png",
-                     f"Lift run (payload {LIFT_RUN_PAYLOAD:.0f} kg) up to the RR lift-off"))
-    for man, name, title in runs:
-        fig, axes = plt.subplots(5, 1, figsize=(10, 13), sharex=True)
-        for k, w in enumerate(WHEELS):
-            ax = axes[k]
-            ax.plot(man.time, man.plant[:, k], "k-", lw=1.5, label="MuJoCo (contact forces)")
-            ax.plot(man.time, man.analytic[:, k], "r--", lw=1.2,
-                    label="analytic + pinocchio arm")
-            ax.plot(man.time, man.analytic_mj_wrench[:, k], "b:", lw=1.0,
-                    label="analytic + MuJoCo mount wrench")
-            ax.set_ylabel(f"TOF {w} [N]")
-            ax.grid(alpha=0.3)
-        axes[0].legend(loc="upper right", fontsize=8)
-        axes[4].plot(man.time, man.itom, "m-")
-        axes[4].axhline(0.0, color="k", lw=0.8)
-        axes[4].set_ylabel("ITOM overall [N·m]")
-        axes[4].set_xlabel("time [s]")
-        axes[4].grid(alpha=0.3)
-        if man.lift is not None:
-            for ax in axes:
-                ax.axvline(man.lift.time, color="g", lw=0.8)
-        fig.suptitle(title)
-        fig.tight_layout()
-        path = out_dir / name
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
-        paths.append(path)
-    fig, axes = plt.subplots(len(report.tilt), 1, figsize=(9, 2.6 * len(report.tilt)),
-                             squeeze=False)
-    for ax, t in zip(axes[:, 0], report.tilt, strict=True):
-        deg = np.degrees(t.alpha)
-        for k, w in enumerate(WHEELS):
-            line = ax.plot(deg, t.plant[:, k], "-", lw=1.2, label=f"{w} MuJoCo")[0]
-            ax.plot(deg, t.analytic[:, k], "--", color=line.get_color(), lw=1.0,
-                    label=f"{w} analytic")
-        ax.axvline(math.degrees(t.plant_lift), color="k", lw=0.8)
-        ax.set_ylabel("load [N]")
-        ax.set_title(f"heading {math.degrees(t.case.heading):.0f}°, payload "
-                     f"{t.case.payload_mass:.0f} kg", fontsize=9)
-        ax.grid(alpha=0.3)
-    axes[0, 0].legend(ncol=4, fontsize=7)
-    axes[-1, 0].set_xlabel("table angle α [deg]")
-    fig.tight_layout()
-    p2 = out_dir / "validate_tilt_table.png"
-    fig.savefig(p2, dpi=90)
-    plt.close(fig)
-    return [*paths, p2]
-
-
 def write_json(report: ValidationReport, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(report.summary(), indent=2, allow_nan=True) + "\n")

@@ -11,7 +11,8 @@ import argparse
 from pathlib import Path
 
 from tipguard.errors import ValidationError
-from tipguard.experiments.validation import format_table, plot_report, validate, write_json
+from tipguard.experiments.plots import plot_validation
+from tipguard.experiments.validation import format_table, validate, write_json
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -33,7 +34,7 @@ def execute(args: argparse.Namespace) -> int:
     report = validate(quick=args.quick, duration=args.duration, progress=True)
     print(format_table(report))
     if not args.no_plots:
-        for path in plot_report(report, args.out):
+        for path in plot_validation(report, args.out):
             print(f"wrote {path}")
     if args.json is not None:
         write_json(report, args.json)
