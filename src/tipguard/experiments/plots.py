@@ -43,10 +43,13 @@ _TERM_STYLES: tuple[str, ...] = ("-",) * 6 + ("--",) * 5
 TERM_PLOT_FLOOR_N = 10.0
 #: A command channel whose nominal and supervised values stay below this is left out.
 IDLE_CHANNEL = 1e-3
-_CHANNELS: tuple[tuple[str, str], ...] = (
-    ("v_x", "m/s"), ("v_y", "m/s"), ("yaw rate", "rad/s"), ("slew", "rad/s"),
-    ("lift", "rad/s"), ("tilt", "rad/s"), ("extend", "m/s"),
-)
+#: The chassis channels of a command, with their units.
+_TWIST_CHANNELS: tuple[tuple[str, str], ...] = (("v_x", "m/s"), ("v_y", "m/s"),
+                                                ("yaw rate", "rad/s"))
+#: The reference arm's joints (a run whose log does not name its arm) and their rate units.
+ARM_JOINT_LABELS: tuple[str, ...] = ("slew", "lift", "tilt", "extend")
+_RATE_UNITS: Mapping[str, str] = {"slew": "rad/s", "lift": "rad/s", "tilt": "rad/s",
+                                  "extend": "m/s"}
 
 
 def _plt() -> Any:
@@ -248,20 +251,22 @@ def plot_commands(result: RunResult, path: Path) -> Path:
     plt = _plt()
     log = result.log
     t = log["time"]
+    joints = tuple(result.meta.get("arm_joints", ARM_JOINT_LABELS))
+    channels = [*_TWIST_CHANNELS, *((j, _RATE_UNITS.get(j, "rad/s or m/s")) for j in joints)]
     if t.size:
         nom = np.hstack([log["nominal_twist"], log["nominal_arm_qd"]])
         sup = np.hstack([log["command_twist"], log["command_arm_qd"]])
     else:
-        nom = sup = np.zeros((0, len(_CHANNELS)))
+        nom = sup = np.zeros((0, len(channels)))
     used = channels_in_use(nom, sup)
-    idle = [_CHANNELS[i][0] for i in range(nom.shape[1]) if i not in used]
+    idle = [channels[i][0] for i in range(nom.shape[1]) if i not in used]
     fig, axes = plt.subplots(len(used), 1, figsize=(10, 1.5 * len(used) + 1.4),
                              sharex=True, squeeze=False)
     for ax, i in zip(axes[:, 0], used, strict=True):
         if t.size:
             ax.plot(t, nom[:, i], color="grey", lw=2.2, label="nominal (operator)")
             ax.plot(t, sup[:, i], color="tab:blue", lw=1.1, label="supervised (sent)")
-        name, unit = _CHANNELS[i]
+        name, unit = channels[i]
         ax.set_ylabel(f"{name} [{unit}]", fontsize=8)
         ax.grid(alpha=0.3)
     title = f"{run_label(result)}: nominal against supervised command"
