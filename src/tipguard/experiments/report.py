@@ -18,6 +18,7 @@ import numpy as np
 
 from tipguard.experiments.metrics import RunResult
 from tipguard.experiments.plots import (
+    ARM_JOINT_LABELS,
     margin_of,
     plot_commands,
     plot_loads,
@@ -28,8 +29,6 @@ from tipguard.experiments.video import annotated_frames, write_video
 from tipguard.physics.loads import WHEEL_NAMES
 
 WHEELS: tuple[str, ...] = WHEEL_NAMES
-#: the contract arm's joints, for a run whose log does not name its arm
-ARM_JOINT_LABELS: tuple[str, ...] = ("slew", "lift", "tilt", "extend")
 
 
 def _jsonable(x: Any) -> Any:

@@ -132,25 +132,32 @@ def _is_numeric(value: Any) -> bool:
 
 
 def field_unit(controller: str | Path, param: str) -> str:
-    """The unit of a preset field: the last bracket of the comment on its line, or of the
-    comment line right above it, in the preset file (or in its base preset); "" if none.
+    """The unit of a preset field [as written in brackets]: from the comment on its line
+    in the preset file (or its base preset), else from the field's entry in its config
+    class's docstring; "" if none is given.
     """
     path = find_preset(controller)
     text = path.read_text(encoding="utf-8")
-    lines = text.splitlines()
-    for k, line in enumerate(lines):
-        if re.match(rf"\s*{re.escape(param)}\s*=", line):
-            above = lines[k - 1] if k and lines[k - 1].lstrip().startswith("#") else ""
-            for comment in (line.partition("#")[2], above):
-                units = re.findall(r"\[([^\]]+)\]", comment)
-                if units:
-                    return "" if units[-1].strip() == "-" else units[-1].strip()
-            return ""
+    for line in text.splitlines():
+        if re.match(rf"\s*{re.escape(param)}\s*=", line) and "#" in line:
+            return _bracket(line.partition("#")[2], last=True)
     base = tomllib.loads(text).get("base")
-    if isinstance(base, str):
+    if isinstance(base, str) and not re.search(rf"^\s*{re.escape(param)}\s*=", text, re.M):
         local = path.parent / base
         return field_unit(local if local.is_file() else base, param)
+    _, config = load_preset(path)
+    for cls in type(config).__mro__:
+        entry = re.search(rf"^\s+{re.escape(param)}: (.*)$", cls.__doc__ or "", re.M)
+        if entry:
+            return _bracket(entry.group(1), last=False)
     return ""
+
+
+def _bracket(text: str, *, last: bool) -> str:
+    """The first (or last) [unit] of a comment; "" for none or "[-]"."""
+    units = re.findall(r"\[([^\]]+)\]", text)
+    unit = (units[-1] if last else units[0]).strip() if units else ""
+    return "" if unit == "-" else unit
 
 
 def recommendation_text(rows: Sequence[dict[str, Any]], best: dict[str, Any] | None,
