@@ -100,7 +100,7 @@ def test_run_repeatable_keeps_the_preset_it_ran(setup, tmp_path: Path) -> None:
     assert used.parent == out and used.is_file()
     name, cfg = load_preset(used)
     assert name == "tof_mpc"
-    assert {k: getattr(cfg, k) for k in ITERATION_BUDGET} == dict(ITERATION_BUDGET)
+    assert {k: cfg.preset_values()[k] for k in ITERATION_BUDGET} == dict(ITERATION_BUDGET)
     assert "repeatable: deadline_fraction = 0" in p.stdout
     assert repeatable_overrides("tof_mpc", True) == dict(ITERATION_BUDGET)
     assert repeatable_overrides("tof_mpc", False) == {}

@@ -15,10 +15,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tipguard.control.base import ControllerContext, LoadModel
+from tipguard.control.mpc import QpResult, TofMpcConfig
 from tipguard.control.passthrough import PassthroughConfig
 from tipguard.control.safety import LAMBDA_FLOOR, stop_deceleration, stop_step
 from tipguard.control.testing import make_observation
-from tipguard.control.tof_mpc import QpResult, TofMpcConfig
 from tipguard.models import load_arm
 from tipguard.observation import Command, Observation
 from tipguard.supervision.supervisor import Supervisor

@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tipguard.control import CONTROLLERS, controller_classes
@@ -56,8 +57,8 @@ def test_a_base_is_read_first_and_the_preset_keys_replace_its_own(tmp_path):
     leaf.write_text('base = "mid.toml"\ncontroller = "tof_mpc"\nhorizon_nodes = 14\n')
     name, cfg = load_preset(leaf)
     _, ref = load_preset("tof_mpc")
-    assert name == "tof_mpc" and cfg.horizon_nodes == 14 and cfg.tof_min == (900.0,) * 4
-    assert cfg.tof_opt == ref.tof_opt and cfg.rho_deep == ref.rho_deep
+    assert name == "tof_mpc" and cfg.horizon.horizon_nodes == 14 and cfg.tof_min == (900.0,) * 4
+    assert cfg.tof_opt == ref.tof_opt and cfg.cost.rho_deep == ref.cost.rho_deep
     path, data = preset_mapping(leaf)
     assert path == leaf and "base" not in data and data["horizon_nodes"] == 14
     # the self-contained text (a campaign snapshot) loads to the same config elsewhere
@@ -85,11 +86,11 @@ def test_a_repeatable_preset_changes_only_the_solvers_clock(tmp_path):
         path.write_text(repeatable_text(name))
         _, cfg = load_preset(path)
         _, ref = load_preset(name)
-        changed = {f.name for f in dataclasses.fields(cfg)
-                   if getattr(cfg, f.name) != getattr(ref, f.name)}
+        values, ref_values = cfg.preset_values(), ref.preset_values()
+        changed = {k for k, v in values.items() if v != ref_values[k]}
         assert changed == set(ITERATION_BUDGET)
-        assert cfg.deadline_fraction == 0.0
-        assert cfg.time_limit_ms == 1e4 and cfg.cold_time_limit_ms == 1e5
+        assert cfg.realtime.deadline_fraction == 0.0
+        assert cfg.realtime.time_limit_ms == 1e4 and cfg.realtime.cold_time_limit_ms == 1e5
     for name in ("passthrough", "fa_scaling", "tof_gradient"):
         assert repeatable_text(name) == preset_text(name)
 
@@ -110,7 +111,7 @@ def test_a_bad_base_names_the_file_and_the_field(tmp_path, text, fragment):
     assert str(p) in str(exc.value) and fragment in str(exc.value), str(exc.value)
 
 
-def test_preset_keys_are_exactly_the_config_fields():
+def test_preset_keys_are_exactly_the_config_keys():
     import tomllib
 
     for name in CONTROLLERS:
@@ -118,7 +119,7 @@ def test_preset_keys_are_exactly_the_config_fields():
         data = tomllib.loads(path.read_text())
         data.pop("controller", None)
         _, cls = controller_classes(name)
-        fields = {f.name for f in dataclasses.fields(cls)}
+        fields = set(cls.preset_keys())
         if data.get("margin_share", 0.0) > 0.0:  # the newton keys are derived, not written
             fields -= set(ABSOLUTE_MARGIN_KEYS)
         assert set(data) == fields, name
@@ -202,3 +203,39 @@ def test_invalid_toml(tmp_path):
     p.write_text("tof_min = [1.0, \n")
     with pytest.raises(ConfigError, match="TOML"):
         load_preset(p)
+
+
+def test_tof_mpc_keys_are_routed_to_their_sections_and_back():
+    """A flat preset key lands in its section (and overrides a section given whole);
+    ``preset_values`` is the flat table again; an unknown key names itself."""
+    from tipguard.control.mpc.config import RealTimePolicy, TofMpcConfig
+
+    _, cfg = load_preset("tof_mpc")
+    again = TofMpcConfig(**cfg.preset_values())
+    assert again == cfg
+    mixed = TofMpcConfig(realtime=RealTimePolicy(time_limit_ms=3.0), deadline_fraction=0.5)
+    assert mixed.realtime == RealTimePolicy(time_limit_ms=3.0, deadline_fraction=0.5)
+    with pytest.raises(ValidationError) as exc:
+        TofMpcConfig(horizon_node=10)
+    assert "horizon_node" in str(exc.value) and "horizon_nodes" in str(exc.value)
+    with pytest.raises(ValidationError) as exc:
+        TofMpcConfig(node_dt=0.01)  # a horizon of 0.1 s
+    assert "horizon_nodes" in str(exc.value)
+
+
+def test_per_joint_weights_take_the_arms_joint_count():
+    """w_arm: one number for every joint, or one per joint of the arm the controller is
+    built for; another count of unequal values is an error naming the key and the arm's
+    joint count."""
+    from tipguard.control.base import ControllerContext
+    from tipguard.control.mpc import TofMpc, TofMpcConfig
+    from tipguard.control.testing import PointMassArm
+    from tipguard.physics.machine import Machine
+
+    arm = PointMassArm()
+    context = ControllerContext(Machine.table1(), arm, 0.01)
+    one = TofMpc(TofMpcConfig(w_arm=7.0), context)
+    assert np.array_equal(one.w_v[3:], np.full(arm.nq, 7.0))
+    with pytest.raises(ValidationError) as exc:
+        TofMpc(TofMpcConfig(w_arm=tuple(float(k) for k in range(arm.nq + 1))), context)
+    assert "w_arm" in str(exc.value) and f"{arm.nq} values" in str(exc.value)

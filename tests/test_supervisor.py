@@ -9,9 +9,9 @@ import sys
 import numpy as np
 import pytest
 
+from tipguard.control.mpc import TofMpc, TofMpcConfig
 from tipguard.control.testing import PointMassArm, make_observation
 from tipguard.control.tof_gradient import TofGradientConfig
-from tipguard.control.tof_mpc import TofMpc, TofMpcConfig
 from tipguard.errors import ValidationError
 from tipguard.models import load_arm
 from tipguard.observation import Command
@@ -320,7 +320,6 @@ def test_planned_lift_judges_a_start_from_rest_with_the_payload_on_the_tool(mode
                                           payload_mass=payload, payload_planned=planned),
                          Command([0.5, 0.0, 0.0], [0.0] * 4))
             assert d.fault is None, d.fault
-        assert np.all(sup.controller.start_load_offset == 0.0)  # only during the compute
         return float(d.command.twist[0]), d.predicted_loads
 
     held, loads = speed_after_1s(0.0, 700.0)

@@ -17,8 +17,11 @@ from tipguard.control.base import (
     angles_from_rotation,
     rotation_from_angles,
 )
+from tipguard.control.mpc import QpResult, TofMpc, TofMpcConfig
+from tipguard.control.mpc.horizon import NodeStates
+from tipguard.control.mpc.linear_model import affine_loads, stop_loads
+from tipguard.control.mpc.plan import command_velocity
 from tipguard.control.testing import make_observation
-from tipguard.control.tof_mpc import TofMpc, TofMpcConfig
 from tipguard.models import load_arm
 from tipguard.observation import Command
 from tipguard.physics.loads import wheel_loads
@@ -55,19 +58,19 @@ def cycle_at(q, nominal: Command, previous: Command, *, payload=350.0, rotation=
     return Cycle(obs, nominal, previous, angles_from_rotation(obs.rotation))
 
 
-def plan_rollout(mpc: TofMpc, cycle: Cycle, u: np.ndarray) -> dict[str, np.ndarray]:
+def plan_rollout(mpc: TofMpc, cycle: Cycle, u: np.ndarray) -> NodeStates:
     """The node states of the plan u from the cycle's reference state."""
-    return mpc.rollout(cycle.previous.twist, np.asarray(cycle.obs.arm_q), cycle.previous.arm_qd,
-                       float(cycle.orientation[2]), u)
+    return mpc.horizon.rollout(cycle.previous.twist, np.asarray(cycle.obs.arm_q),
+                               cycle.previous.arm_qd, float(cycle.orientation[2]), u)
 
 
-def node_loads(mpc: TofMpc, cycle: Cycle, roll: dict[str, np.ndarray], k: int,
+def node_loads(mpc: TofMpc, cycle: Cycle, roll: NodeStates, k: int,
                a: np.ndarray) -> np.ndarray:
     """Loads at node k's state (``roll``) with the accelerations a = (ξ̇, q̈), from the
     numpy formula + the arm's RNEA: an evaluation independent of the QP's model (4,)."""
-    xi = roll["xi"][k]
-    orient = np.array([cycle.orientation[0], cycle.orientation[1], roll["psi"][k]])
-    w = mpc.context.arm.wrench_on_chassis(roll["q"][k], roll["qd"][k], a[3:],
+    xi = roll.xi[k]
+    orient = np.array([cycle.orientation[0], cycle.orientation[1], roll.psi[k]])
+    w = mpc.context.arm.wrench_on_chassis(roll.q[k], roll.qd[k], a[3:],
                                           rotation_from_angles(*orient), [0.0, 0.0, xi[2]],
                                           [xi[0], xi[1], 0.0], [a[0], a[1], 0.0],
                                           [0.0, 0.0, a[2]])
@@ -101,10 +104,11 @@ def test_load_linearisation_matches_finite_differences(models):
                    Command([0.3, 0.1, 0.2], [0.1, 0.05, -0.1, 0.1]), rotation=rot)
     rng = np.random.default_rng(1)
     u = rng.normal(size=(mpc.n, mpc.nu)) * 0.3
-    ev, _, lins = mpc.predict_loads(cyc, u)
-    lmat, c = mpc._load_model(ev, lins, u, cyc)
-    assert np.allclose(c + lmat @ u.ravel(), ev.tof.ravel(), atol=1e-6)
-    fd = central_jacobian(lambda x: mpc.predict_loads(cyc, x)[0].tof.ravel(), u)
+    pred = mpc.predict_loads(cyc, u)
+    model = affine_loads(mpc.horizon, pred, u, 0.0, u[0])
+    lmat, c = model.l_mat, model.c
+    assert np.allclose(c + lmat @ u.ravel(), pred.loads.tof.ravel(), atol=1e-6)
+    fd = central_jacobian(lambda x: mpc.predict_loads(cyc, x).loads.tof.ravel(), u)
     assert np.max(np.abs(fd - lmat)) < 1e-3 * max(1.0, np.max(np.abs(fd)))
 
 
@@ -122,9 +126,10 @@ def test_dynamic_factor_amplifies_the_direct_acceleration_terms(models):
     amplified = make_mpc(models, arm_linearisation_nodes=10, dynamic_factor=0.6)
     u = rng.normal(size=(plain.n, plain.nu)) * 0.3
     u_cur = rng.normal(size=plain.nu) * 0.3
-    ev, _, lins = plain.predict_loads(cyc, u)
-    lmat, c = plain._load_model(ev, lins, u, cyc, u_cur)
-    lamp, camp = amplified._load_model(ev, lins, u, cyc, u_cur)
+    pred = plain.predict_loads(cyc, u)
+    m_plain = affine_loads(plain.horizon, pred, u, plain.cfg.rows.dynamic_factor, u_cur)
+    m_amp = affine_loads(amplified.horizon, pred, u, amplified.cfg.rows.dynamic_factor, u_cur)
+    lmat, c, lamp, camp = m_plain.l_mat, m_plain.c, m_amp.l_mat, m_amp.c
     gain = (camp + lamp @ u.ravel() - (c + lmat @ u.ravel())).reshape(plain.n, 4)
     roll = plan_rollout(plain, cyc, u)
 
@@ -134,9 +139,7 @@ def test_dynamic_factor_amplifies_the_direct_acceleration_terms(models):
     assert np.max(np.abs(expected)) > 100.0  # the test has something to see
     np.testing.assert_allclose(gain, expected, atol=1e-6 * np.max(np.abs(expected)) + 1e-6)
     same = np.tile(u_cur, (plain.n, 1))  # executing u_cur throughout: nothing changes
-    lamp2, camp2 = amplified._load_model(ev, lins, u, cyc, u_cur)
-    lmat2, c2 = plain._load_model(ev, lins, u, cyc, u_cur)
-    np.testing.assert_allclose(camp2 + lamp2 @ same.ravel(), c2 + lmat2 @ same.ravel(),
+    np.testing.assert_allclose(camp + lamp @ same.ravel(), c + lmat @ same.ravel(),
                                atol=1e-6)
 
 
@@ -166,28 +169,26 @@ def test_plan_satisfies_its_constraints(models):
     for _ in range(3):  # converge the real-time iteration on a frozen state
         out = mpc.compute(cyc)
         assert out.fault is None, out.fault
-        u = mpc._u_prev
+        u = out.plan.u
         cyc = Cycle(cyc.obs, cyc.nominal, cyc.previous, cyc.orientation)
-    x = mpc._x_prev
-    assert float(x[mpc.i_s: mpc.i_s + 4 * mpc.n].max()) < 1e-3  # feasible: no slack
+    assert float(out.plan.slack.max()) < 1e-3  # feasible: no slack
     loads = recompute_plan_loads(mpc, cyc, u)
     assert np.all(loads >= np.asarray(mpc.cfg.tof_min)[None, :] - 30.0), loads.min(axis=0)
-    roll = mpc.rollout(cyc.previous.twist, q, cyc.previous.arm_qd, 0.0, u)
+    roll = mpc.horizon.rollout(cyc.previous.twist, q, cyc.previous.arm_qd, 0.0, u)
     tol = 1e-3
     assert np.all(np.abs(u[:, :3]) <= mpc.a_max + tol)
     assert np.all(np.abs(u[:, 3:]) <= arm.qdd_max + tol)
-    assert np.all(np.abs(roll["xi"]) <= mpc.v_max + tol)
-    assert np.all(np.abs(roll["qd"]) <= arm.qd_max + tol)
-    assert np.all(roll["q"] <= arm.q_max + tol) and np.all(roll["q"] >= arm.q_min - tol)
+    assert np.all(np.abs(roll.xi) <= mpc.v_max + tol)
+    assert np.all(np.abs(roll.qd) <= arm.qd_max + tol)
+    assert np.all(roll.q <= arm.q_max + tol) and np.all(roll.q >= arm.q_min - tol)
     # the nominal would break the margin, the plan does not: it deviates later in the
     # horizon (the first command may still equal the rate-limited nominal)
-    nominal_loads = out.info["nominal_plan_loads"]
+    nominal_loads = out.plan.nominal_loads
     assert nominal_loads.min() < 1200.0 - 100.0
-    u_nom = mpc._nominal_plan(cyc.previous.twist, cyc.previous.arm_qd,
-                              Command(cyc.nominal.twist, cyc.nominal.arm_qd))
-    roll_nom = mpc.rollout(cyc.previous.twist, q, cyc.previous.arm_qd, 0.0, u_nom)
-    deviation = max(np.abs(roll["qd"] - roll_nom["qd"]).max(),
-                    np.abs(roll["xi"] - roll_nom["xi"]).max())
+    u_nom = mpc.problem(cyc).u_nom
+    roll_nom = mpc.horizon.rollout(cyc.previous.twist, q, cyc.previous.arm_qd, 0.0, u_nom)
+    deviation = max(np.abs(roll.qd - roll_nom.qd).max(),
+                    np.abs(roll.xi - roll_nom.xi).max())
     assert deviation > 0.01
 
 
@@ -266,8 +267,8 @@ def slow_second_solve(models, deadline_fraction: float, monkeypatch=None,
     first = mpc.compute(cycle_at(q, nominal, Command.stop(4)))
     assert first.info["status"] == "solved", first.info
     mpc.solver.prob.update_settings(eps_abs=1e-12, eps_rel=1e-12, polishing=False)
-    mpc.solver.config = dataclasses.replace(mpc.solver.config, time_limit_ms=time_limit_ms,
-                                            max_iter=20000)
+    mpc.solver.realtime = dataclasses.replace(mpc.solver.realtime, time_limit_ms=time_limit_ms)
+    mpc.solver.settings = dataclasses.replace(mpc.solver.settings, max_iter=20000)
     if clock_scale == 1.0:
         return mpc.compute(cycle_at(q, nominal, first.command))
     real = time.thread_time
@@ -308,11 +309,11 @@ def test_the_chunked_solve_is_one_admm_run(models, monkeypatch):
     """ADMM runs in chunks of ``CHUNK_ITERATIONS`` with the CPU deadline checked between
     them: the chunks continue one run exactly — the same iteration count and the same
     command, bit for bit, as one uninterrupted OSQP call (no deadline, time-out far)."""
-    from tipguard.control import tof_mpc
+    from tipguard.control.mpc import solver
 
     chunked = slow_second_solve(models, 0.0, time_limit_ms=1e4)
-    assert chunked.info["iterations"] > 3 * tof_mpc.CHUNK_ITERATIONS, chunked.info
-    monkeypatch.setattr(tof_mpc, "CHUNK_ITERATIONS", 10**6)
+    assert chunked.info["iterations"] > 3 * solver.CHUNK_ITERATIONS, chunked.info
+    monkeypatch.setattr(solver, "CHUNK_ITERATIONS", 10**6)
     whole = slow_second_solve(models, 0.0, time_limit_ms=1e4)
     assert whole.info["status"] == chunked.info["status"] == "solved", (whole.info,
                                                                         chunked.info)
@@ -361,10 +362,10 @@ def _capture_qps(mpc: TofMpc) -> list[dict]:
     record: list[dict] = []
     solve = mpc.solver.solve
 
-    def spy(a_values, q, lower, upper, x0, y0, **kwargs):
-        res = solve(a_values, q, lower, upper, x0, y0, **kwargs)
-        record.append(dict(a=a_values.copy(), q=q.copy(), l=lower.copy(), u=upper.copy(),
-                           res=res))
+    def spy(qp, x0, y0, **kwargs):
+        res = solve(qp, x0, y0, **kwargs)
+        record.append(dict(a=qp.a.T.ravel()[mpc.structure.a_index], q=qp.q.copy(),
+                           l=qp.lower.copy(), u=qp.upper.copy(), res=res))
         return res
 
     mpc.solver.solve = spy
@@ -376,10 +377,10 @@ def _reference_solution(mpc: TofMpc, qp: dict) -> np.ndarray:
     import osqp
     import scipy.sparse as sp
 
-    a = sp.csc_matrix(mpc.a_mask.astype(float))
+    a = sp.csc_matrix(mpc.structure.a_mask.astype(float))
     a.data[:] = qp["a"]  # a_index is the CSC order of this pattern
     prob = osqp.OSQP()
-    prob.setup(sp.csc_matrix(mpc.p_upper), qp["q"], a, qp["l"], qp["u"], verbose=False,
+    prob.setup(sp.csc_matrix(mpc.structure.p_upper), qp["q"], a, qp["l"], qp["u"], verbose=False,
                eps_abs=1e-8, eps_rel=1e-8, max_iter=200000, polishing=True)
     res = prob.solve(raise_error=False)
     assert str(res.info.status) == "solved"
@@ -426,25 +427,23 @@ def test_command_keeps_the_plans_share_of_the_nominal_step():
     ramped nominal (adding only the plan's correction to the nominal step would pass 90 %
     of each ramp step), the plan's
     own acceleration when it departs the other way."""
-    from tipguard.control.tof_mpc import TofMpc
-
     v0 = np.array([1.5, 0.0, 0.2])
     dt = 0.01
     # a ramped brake: nominal 0.0075 m/s lower this cycle; over node_dt = 0.1 s the
     # nominal plan's first acceleration is −0.075 m/s²
     v_first = np.array([1.4925, 0.0, 0.2])
     u_nom = np.array([-0.075, 0.0, 0.0])
-    same = TofMpc._command_velocity(v0, v_first, u_nom, u_nom, dt)
+    same = command_velocity(v0, v_first, u_nom, u_nom, dt)
     np.testing.assert_allclose(same, v_first, atol=1e-15)  # plan = nominal: transparent
-    hold = TofMpc._command_velocity(v0, v_first, np.zeros(3), u_nom, dt)
+    hold = command_velocity(v0, v_first, np.zeros(3), u_nom, dt)
     np.testing.assert_allclose(hold, v0, atol=1e-15)  # plan holds: no step at all
-    half = TofMpc._command_velocity(v0, v_first, 0.5 * u_nom, u_nom, dt)
+    half = command_velocity(v0, v_first, 0.5 * u_nom, u_nom, dt)
     np.testing.assert_allclose(half, v0 + 0.5 * (v_first - v0), atol=1e-15)
     # the plan brakes harder than the nominal (same direction, w = 1): nominal + extra
-    hard = TofMpc._command_velocity(v0, v_first, np.array([-1.0, 0.0, 0.0]), u_nom, dt)
+    hard = command_velocity(v0, v_first, np.array([-1.0, 0.0, 0.0]), u_nom, dt)
     np.testing.assert_allclose(hard, v_first + dt * np.array([-1.0 + 0.075, 0.0, 0.0]))
     # the plan reverses a nominal acceleration (w = 0): its own acceleration
-    rev = TofMpc._command_velocity(v0, np.array([1.51, 0.0, 0.2]), np.array([-0.5, 0, 0]),
+    rev = command_velocity(v0, np.array([1.51, 0.0, 0.2]), np.array([-0.5, 0, 0]),
                                    np.array([0.1, 0.0, 0.0]), dt)
     np.testing.assert_allclose(rev, v0 + dt * np.array([-0.5, 0.0, 0.0]))
 
@@ -462,16 +461,16 @@ def test_stopping_reserve_rows_are_the_loads_of_a_stop_from_each_node(models):
     u = rng.normal(size=(mpc.n, mpc.nu)) * 0.3
     v0 = np.concatenate([cyc.previous.twist, cyc.previous.arm_qd])
 
-    def stop_loads(plan: np.ndarray) -> np.ndarray:
+    def stop_evaluated(plan: np.ndarray) -> np.ndarray:
         roll = plan_rollout(mpc, cyc, plan)
         return np.concatenate([
-            node_loads(mpc, cyc, roll, k, -np.concatenate([roll["xi"][k], roll["qd"][k]]) / 1.5)
+            node_loads(mpc, cyc, roll, k, -np.concatenate([roll.xi[k], roll.qd[k]]) / 1.5)
             for k in range(mpc.n)])
 
-    ev, _, lins = mpc.predict_loads(cyc, u)
-    mpc._load_model(ev, lins, u, cyc)
-    l_stop, c_stop = mpc._stop_model(v0)
-    expected = stop_loads(u)
+    ev = mpc.predict_loads(cyc, u).loads
+    model = affine_loads(mpc.horizon, mpc.predict_loads(cyc, u), u, 0.0, u[0])
+    l_stop, c_stop = stop_loads(mpc.horizon, model, v0, 1.5)
+    expected = stop_evaluated(u)
     plan = (c_stop + l_stop @ u.ravel())
     # the stop lowers some load by more than the test's tolerance: it has something to see
     assert np.max(np.abs(expected - ev.tof.ravel())) > 200.0
@@ -482,14 +481,15 @@ def test_stopping_reserve_rows_are_the_loads_of_a_stop_from_each_node(models):
     stop_plan = np.zeros_like(u)
     v = v0.copy()
     for j in range(mpc.n):
-        stop_plan[j] = -v / (1.5 + mpc.dts[j])
-        v = v + mpc.dts[j] * stop_plan[j]
-    ev, _, lins = mpc.predict_loads(cyc, stop_plan)
-    mpc._load_model(ev, lins, stop_plan, cyc)
-    l_stop, c_stop = mpc._stop_model(v0)
+        stop_plan[j] = -v / (1.5 + mpc.horizon.dts[j])
+        v = v + mpc.horizon.dts[j] * stop_plan[j]
+    pred = mpc.predict_loads(cyc, stop_plan)
+    ev = pred.loads
+    l_stop, c_stop = stop_loads(mpc.horizon, affine_loads(mpc.horizon, pred, stop_plan, 0.0,
+                                                          stop_plan[0]), v0, 1.5)
     np.testing.assert_allclose(c_stop + l_stop @ stop_plan.ravel(), ev.tof.ravel(),
                                atol=1e-6 * np.max(np.abs(expected)))
-    fd = central_jacobian(stop_loads, stop_plan)
+    fd = central_jacobian(stop_evaluated, stop_plan)
     assert np.max(np.abs(fd - l_stop)) < 1e-3 * max(1.0, np.max(np.abs(fd)))
 
 
@@ -530,9 +530,9 @@ def test_stopping_reserve_slows_the_gain_of_speed_a_stop_could_not_shed(models):
     (the command becomes the next reference)."""
     models[1].set_payload(600.0)
     rest = Command([0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0])
-    ev, _, _ = make_mpc(models, tof_min=(1500.0,) * 4, tof_opt=(3000.0,) * 4).predict_loads(
+    ev = make_mpc(models, tof_min=(1500.0,) * 4, tof_opt=(3000.0,) * 4).predict_loads(
         cycle_at(DOWNHILL_Q, rest, rest, payload=600.0,
-                 rotation=rotation_from_angles(*DOWNHILL_ROT)), np.zeros((10, 7)))
+                 rotation=rotation_from_angles(*DOWNHILL_ROT)), np.zeros((10, 7))).loads
     assert 750.0 < ev.tof[0, 2:].min() and ev.tof[0, 2:].max() < 1200.0  # as described
 
     def speed_after(v_x: float, stop_time: float, v_start: float = 0.0) -> float:
@@ -635,24 +635,31 @@ def test_fallback_stand_in_is_used_while_no_worse_than_now(models):
     min(0.5 TOF_min, its node-1 load) per wheel. A wheel resting at 600 N (below 750 N)
     that the stand-in keeps there is bridged; one it takes from 600 to 500 N, or from
     900 N across 750 N, latches the stop (fault)."""
-    from types import SimpleNamespace
-
     models[1].set_payload(0.0)
     nominal = Command([0.3, 0.0, 0.0], [0.0] * 4)
+    cycle = cycle_at(SAFE_Q, nominal, nominal, payload=0.0, twist=nominal.twist)
 
     def fallback(wheel_rr: np.ndarray):
         mpc = make_mpc(models, tof_min=(1500.0,) * 4, tof_opt=(3000.0,) * 4)
-        assert mpc.compute(cycle_at(SAFE_Q, nominal, nominal, payload=0.0,
-                                    twist=nominal.twist)).fault is None
+        assert mpc.compute(cycle).fault is None
         tof = np.full((mpc.n, 4), 5000.0)
         tof[:, 2] = wheel_rr
-        return mpc._fallback("injected", SimpleNamespace(tof=tof), mpc._u_prev,
-                             np.asarray(nominal.twist), np.zeros(4), {})
+        real = mpc.predict_loads
 
+        def predicted(*args):
+            p = real(*args)
+            return dataclasses.replace(p, loads=dataclasses.replace(p.loads, tof=tof))
+
+        mpc.predict_loads = predicted
+        mpc.solver.solve = lambda *args, **kwargs: QpResult(False, "injected", None, None)
+        return mpc.compute(cycle)
+
+    reason = "QP not solved: injected"
     level = fallback(np.full(10, 600.0))
-    assert level.fault is None and level.limited and level.info["fallback"] == "injected"
-    assert fallback(np.linspace(600.0, 500.0, 10)).fault == "injected"
-    assert fallback(np.linspace(900.0, 700.0, 10)).fault == "injected"
+    assert level.fault is None and level.limited and level.plan.fallback == reason
+    assert level.info["fallback"] == reason
+    assert fallback(np.linspace(600.0, 500.0, 10)).fault == reason
+    assert fallback(np.linspace(900.0, 700.0, 10)).fault == reason
     assert fallback(np.linspace(900.0, 760.0, 10)).fault is None
 
 

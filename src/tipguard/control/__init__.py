@@ -19,7 +19,7 @@ from tipguard.errors import ValidationError
 
 #: controller name -> (module, controller class, config class)
 CONTROLLERS: dict[str, tuple[str, str, str]] = {
-    "tof_mpc": ("tipguard.control.tof_mpc", "TofMpc", "TofMpcConfig"),
+    "tof_mpc": ("tipguard.control.mpc", "TofMpc", "TofMpcConfig"),
     "tof_gradient": ("tipguard.control.tof_gradient", "TofGradient", "TofGradientConfig"),
     "passthrough": ("tipguard.control.passthrough", "Passthrough", "PassthroughConfig"),
     "itom_gradient": ("tipguard.control.itom_gradient", "ItomGradient", "ItomGradientConfig"),

@@ -22,7 +22,7 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from typing import Any, ClassVar, Protocol, get_type_hints, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -481,6 +481,17 @@ class ControllerConfig:
 
     name: ClassVar[str] = "base"
 
+    @classmethod
+    def preset_keys(cls) -> dict[str, Any]:
+        """Preset key -> its type: the fields (a config grouped in sections overrides
+        this with the sections' keys)."""
+        hints = get_type_hints(cls)
+        return {f.name: hints[f.name] for f in fields(cls)}
+
+    def preset_values(self) -> dict[str, Any]:
+        """Preset key -> value of this config."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
     def __post_init__(self) -> None:
         for key, n in (("tof_min", 4), ("tof_opt", 4), ("v_max", 3), ("a_max", 3),
                        ("stop_decel", 3)):
@@ -594,6 +605,26 @@ class ControllerContext:
 
 
 @dataclass(frozen=True)
+class CycleMargins:
+    """The load margins a controller keeps in one cycle.
+
+    Attributes:
+        tof_min: TOF_min,i per wheel [N], (4,): the preset's, or as the supervisor moved
+            it (sized margins, measured-load correction, the relief of a planned lift).
+        tof_opt: TOF_opt,i per wheel [N], (4,), moved with ``tof_min``.
+        start_load_offset: TOF_i(payload on the tool) − TOF_i(payload planned with) at
+            the current state [N], (4,): non-zero during a planned lift only. A
+            controller that judges whether to start a motion from rest (tof_mpc's start
+            inhibit) judges it with the payload that is on the tool: the stop it
+            prepares comes before the grip; the plan itself keeps the announced payload.
+    """
+
+    tof_min: FloatArray
+    tof_opt: FloatArray
+    start_load_offset: FloatArray
+
+
+@dataclass(frozen=True)
 class Cycle:
     """One control cycle as a controller sees it.
 
@@ -603,12 +634,15 @@ class Cycle:
         previous: the command sent the cycle before — the actuators' reference; the
             first cycle after a reset uses the measured velocities.
         orientation: (φ, θ, ψ) of eq. 8 from ``obs.rotation`` [rad].
+        margins: the margins of this cycle; None: the controller's own
+            (``Controller.margins``).
     """
 
     obs: Observation
     nominal: Command
     previous: Command
     orientation: FloatArray
+    margins: CycleMargins | None = None
 
 
 @dataclass(frozen=True)
@@ -620,7 +654,9 @@ class ControlOutput:
         limited: True when the command was changed to protect the loads.
         fault: reason when the controller could not produce a trustworthy command.
         plan_min_loads: predicted smallest wheel load per horizon node [N], if any.
-        info: diagnostics (solver status, iterations, active constraints, ...).
+        info: diagnostics for the supervisor's ``Decision`` (solver status,
+            iterations, ...).
+        plan: the controller's typed result, if it has one (tof_mpc: its ``Plan``).
     """
 
     command: Command
@@ -628,6 +664,7 @@ class ControlOutput:
     fault: str | None = None
     plan_min_loads: FloatArray | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    plan: Any = None
 
 
 class Controller(ABC):
@@ -651,12 +688,13 @@ class Controller(ABC):
         self.tof_opt = np.asarray(config.tof_opt, dtype=float)
         self.v_max = np.asarray(config.v_max, dtype=float)
         self.a_max = np.asarray(config.a_max, dtype=float)
-        #: TOF_i(payload on the tool) − TOF_i(payload planned with) at the current state
-        #: [N], (4,): set by the supervisor during a planned lift, zeros otherwise. A
-        #: controller that judges whether to start a motion from rest (tof_mpc, eq. M4)
-        #: judges it with the payload that is on the tool: the stop it prepares comes
-        #: before the grip; the plan itself keeps the announced payload.
-        self.start_load_offset = np.zeros(4)
+
+    def margins(self, cycle: Cycle) -> CycleMargins:
+        """The margins of ``cycle``: those it carries, else the controller's own
+        ``tof_min`` / ``tof_opt`` (no start-load offset)."""
+        if cycle.margins is not None:
+            return cycle.margins
+        return CycleMargins(self.tof_min, self.tof_opt, np.zeros(N_WHEELS))
 
     def reset(self) -> None:  # noqa: B027 - optional hook, default: stateless
         """Forget internal state (warm starts, filters)."""

@@ -25,7 +25,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from tipguard.control.base import ControllerConfig, check_range, static_wheel_load
+from tipguard.control.base import ControllerConfig, Cycle, check_range, static_wheel_load
 from tipguard.control.tof_gradient import GradientConfig, GradientScheme, MeasureEvaluation
 from tipguard.errors import ValidationError
 from tipguard.physics.moments import itom_jacobians, tipover_moments
@@ -78,7 +78,7 @@ class ItomGradient(GradientScheme):
     name: ClassVar[str] = "itom_gradient"
     config_class: ClassVar[type[ControllerConfig]] = ItomGradientConfig
 
-    def targets(self) -> tuple[np.ndarray, np.ndarray]:
+    def targets(self, cycle: Cycle) -> tuple[np.ndarray, np.ndarray]:
         """(itom_min, itom_opt) per edge [N·m], relative ones derived once (eq. S2)."""
         cached = getattr(self, "_targets", None)
         if cached is None:

@@ -15,7 +15,6 @@ Lookup order (ARCHITECTURE.md): a given existing path first, then the repo-root
 
 from __future__ import annotations
 
-import dataclasses
 import tomllib
 import types
 import typing
@@ -100,8 +99,8 @@ def _coerce(path: Any, name: str, value: Any, tp: Any) -> Any:
 
 def config_from_mapping(config_class: type, data: dict[str, Any], path: Any = "<dict>") -> Any:
     """Build ``config_class`` from a flat mapping with strict keys and types."""
-    hints = typing.get_type_hints(config_class)
-    allowed = {f.name for f in dataclasses.fields(config_class)}
+    hints = config_class.preset_keys()
+    allowed = set(hints)
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         if key not in allowed:
@@ -226,7 +225,7 @@ def _budget_fields(controller: Any) -> dict[str, float]:
     if controller not in CONTROLLERS:
         return {}  # load_preset names the bad controller
     _, config_class = controller_classes(controller)
-    names = {f.name for f in dataclasses.fields(config_class)}
+    names = config_class.preset_keys()
     return {k: v for k, v in ITERATION_BUDGET.items() if k in names}
 
 

@@ -125,9 +125,10 @@ class GradientScheme(Controller):
         super().__init__(config, context)
         self._gains()  # a gain_arm that does not fit the arm fails here, before the run
 
-    def targets(self) -> tuple[np.ndarray, np.ndarray]:
-        """(minimum, optimum) of the measure per component."""
-        return self.tof_min, self.tof_opt
+    def targets(self, cycle: Cycle) -> tuple[np.ndarray, np.ndarray]:
+        """(minimum, optimum) of the measure per component in ``cycle``."""
+        margins = self.margins(cycle)
+        return margins.tof_min, margins.tof_opt
 
     def measure(self, orientation: np.ndarray, xi: np.ndarray, xi_dot: np.ndarray,
                 wrench: np.ndarray) -> MeasureEvaluation:
@@ -232,7 +233,7 @@ class GradientScheme(Controller):
         u_nom = np.array(u_nom_l)
         xi_nom, qd_nom = np.array(u_nom_l[:3]), np.array(u_nom_l[3:])
         value, grad, arm_accel = self._linearise(cycle, u_nom)
-        p_min, p_opt = self.targets()
+        p_min, p_opt = self.targets(cycle)
         info: dict[str, Any] = {"measure": value}
         # the correction direction: for the chassis the acceleration a command change
         # causes (its only authority at ψ̇ = 0), for the arm its posture and velocity

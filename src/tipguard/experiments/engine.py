@@ -15,7 +15,6 @@ bad run cannot hide the others.
 
 from __future__ import annotations
 
-import dataclasses
 import multiprocessing as mp
 import os
 import tempfile
@@ -74,8 +73,8 @@ def write_preset_with_overrides(
     """
     src, data = preset_mapping(controller)  # a base chain resolved: the copy stands alone
     _, config = load_preset(src)
-    effective = {f.name: list(v) if isinstance(v := getattr(config, f.name), tuple) else v
-                 for f in dataclasses.fields(config)}
+    effective = {k: list(v) if isinstance(v, tuple) else v
+                 for k, v in config.preset_values().items()}
     data.update(broadcast_overrides(effective, overrides))
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

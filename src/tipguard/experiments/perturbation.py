@@ -80,7 +80,7 @@ from numpy.typing import NDArray
 
 from tipguard.control.base import angles_from_rotation
 from tipguard.control.base import rotation_from_angles as _rot
-from tipguard.control.tof_mpc import QpResult
+from tipguard.control.mpc import QpResult
 from tipguard.errors import ValidationError, check_vector
 from tipguard.errors import check_real as _real
 from tipguard.experiments.runner import plant_config_kwargs, variant_robot_xml

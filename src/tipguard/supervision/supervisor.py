@@ -35,6 +35,7 @@ from tipguard.control.base import (
     ControllerContext,
     ControlOutput,
     Cycle,
+    CycleMargins,
     LoadEvaluation,
     LoadModel,
     angles_from_rotation,
@@ -422,7 +423,6 @@ class Supervisor:
             except Exception as exc:  # never raise in the loop
                 self.latch.trip(f"load feedback failed: {type(exc).__name__}: {exc}")
                 return self._stop(None, nominal)
-        cycle = Cycle(obs, nominal, self._previous, orientation)
         # a planned lift: the controller plans with the announced payload on the tool
         # (Observation.payload_planned); the load feedback above and the Decision's
         # predicted loads below keep the payload that is on it. The lift lasts while the
@@ -430,7 +430,7 @@ class Supervisor:
         # upper bound (planned_lift_mass; a log announced and on the tool is no longer
         # lifted).
         # Whether to start a chassis motion from rest is judged with the payload on the
-        # tool (Controller.start_load_offset): the stop a start must allow comes before
+        # tool (CycleMargins.start_load_offset): the stop a start must allow comes before
         # the grip
         planned = float(obs.payload_planned) if self.config.planned_lift else 0.0
         lifting = planned > self._payload
@@ -445,11 +445,13 @@ class Supervisor:
                 self.arm.set_payload(self._payload)
                 self.latch.trip(f"load prediction failed: {type(exc).__name__}: {exc}")
                 return self._stop(None, nominal)
-            self.controller.start_load_offset = np.asarray(now, dtype=float) - then
-            margins = (self.controller.tof_min, self.controller.tof_opt)
             relief = (1.0 - self.planned_lift_margin) * self.tof_min0
-            self.controller.tof_min = margins[0] - relief
-            self.controller.tof_opt = margins[1] - relief
+            margins = CycleMargins(self.controller.tof_min - relief,
+                                   self.controller.tof_opt - relief,
+                                   np.asarray(now, dtype=float) - then)
+            cycle = Cycle(obs, nominal, self._previous, orientation, margins)
+        else:
+            cycle = Cycle(obs, nominal, self._previous, orientation)
         t0 = time.perf_counter()
         try:
             out = self.controller.compute(cycle)
@@ -459,8 +461,6 @@ class Supervisor:
         finally:
             if lifting:
                 self.arm.set_payload(self._payload)
-                self.controller.tof_min, self.controller.tof_opt = margins
-                self.controller.start_load_offset = np.zeros(4)
         solve_ms = (time.perf_counter() - t0) * 1e3
         cmd = out.command
         if out.fault is None and not (_all_finite(cmd.twist) and _all_finite(cmd.arm_qd)

@@ -1,0 +1,119 @@
+"""``tof_mpc``: linear time-varying MPC on the analytic wheel loads (TOF, eq. 112).
+
+One cycle is problem → QP → plan → command:
+
+- ``controller``: ``TofMpc``, the cycle (``Problem`` → ``CycleQp`` → ``Plan``), the
+  fallback for an unsolved QP;
+- ``config``: ``TofMpcConfig``, the preset keys in sections (horizon, cost, rows,
+  solving, real-time policy, fault policy);
+- ``horizon``: the prediction grid and the node states of a plan;
+- ``linear_model``: the nonlinear loads of a plan and their affine model;
+- ``layout``: where each variable block and row family sits;
+- ``rows``: the row families, one function each; ``cost``: the objective;
+- ``qp``: the fixed structure, the cycle's assembly and the change of variables;
+- ``solver``: OSQP (and any ``qpsolvers`` backend) behind one interface;
+- ``plan``: ``Plan`` and the command law.
+
+**The QP.** Over N intervals the plan is u_j = (ξ̇_j, q̈_j) (``horizon``), the loads
+at nodes 1..N are affine in it about the reference plan (``linear_model``), and
+
+    min  Σ_k Δt_{k-1} [ |ξ_k − ξ_k^nom|²_{W_ξ} + |q̇_k − q̇_k^nom|²_{W_q̇} ]
+         + Σ_j Δt_j |u_j − u_j^nom|²_{W_u} + Σ_k ρ_k 1ᵀs_k + ½ μ |s|²
+         + ½ w_σ Σ_k Δt_{k-1} |t_k|² + ρ_q Σ s_q
+    s.t. TOF_k + s_k + t_k ≥ τ_k = min(TOF_opt, max(TOF_k^nom − δ, TOF_min)),
+         0 ≤ t_k ≤ τ_k − b_k,  b_k = TOF_min (or min(TOF_min, TOF_1^ref) with
+         ``relax_to_reference``), so s_k = max(0, b_k − TOF_k) at the optimum,
+         ξ_k ∈ box_ξ,  q̇_k ∈ box_q̇,  q_min − s_q ≤ q_k ≤ q_max + s_q,
+         |ξ̇_j| ≤ a_max,  |q̈_j| ≤ q̈_max,  s, t, s_q ≥ 0,
+
+with (ξ^nom, q̇^nom, u^nom) the nominal rate-limited by a_max and q̈_max (what the drives
+can follow): without an active load row the plan is that nominal exactly. Loads in the
+QP are in kN. ½ Σ t² is σ of eq. 114 restricted to the loads below TOF_opt and to the
+shortfall the plan causes beyond the nominal's own, so a nominal that keeps its loads
+above TOF_opt is not touched. Direction selectivity (``selective``): the velocity boxes
+are the hull of {0, reference, nominal} per component: a motion that raises the lightest
+load (retract, lower, slow down) passes; only what lowers it is limited.
+
+**Dynamic factor** (``dynamic_factor`` κ, eq. M1). The chassis rides on its suspension:
+a step in the load transfer (a brake onset, the end of a yaw acceleration) makes its
+roll/pitch mode overshoot the rigid model's new load (a lightly damped mode's step
+response peaks at 1 + e^{−πζ/√(1−ζ²)}: 1.5–1.7 for ζ = 0.1–0.2). The load change a
+change of acceleration causes is counted 1 + κ times, relative to the acceleration the
+last plan is executing u_cur::
+
+    TOF_k(u) = c_k + L_k u + κ A_k (u_{k−1} − u_cur),   A_k = [∂TOF_k/∂ξ̇, ∂TOF_k/∂q̈]
+
+(the direct terms only) — the dynamic factor φ of the crane standards (EN 13001-2) in
+the same role, affine in u, so the QP keeps its sparsity.
+
+**Stopping reserve** (``stop_time`` T_s > 0, eq. M2). Tracking the loads of the plan is
+not enough for a machine that barely stands: driving downhill raises the uphill wheels'
+loads while it accelerates, and the brake that must follow unloads them again. Every
+node k also carries the loads the machine would have if it began to stop there, every
+velocity decaying as u = −v_k / T_s, on the same linearisation::
+
+    TOF_k^stop(u) = TOF_k(u) − A_k u_{k−1} − A_k⁺ v_k(u) / T_s
+                  ≥ min(TOF_min − (1 − f_s) TOF_min^preset, TOF_k^stop(u_ref))
+
+soft, with slacks penalised like the TOF_min slacks. *One-sided* (A_k⁺): in wheel i's row
+only the components whose stop unloads it count, so the QP cannot raise a reserve by a
+motion whose stop would load the wheel. *No worse than now*: where the reference plan is
+already below the floor the bound is its own value (braking harder always raises
+TOF^stop, so an absolute floor would brake a wheel already short of its reserve); the
+reserve only slows the gain of speed it could not shed. *Off while the nominal brakes*
+a chassis component: the brake itself is what the TOF_min rows limit.
+
+**Stop priority** (``hold_decel`` a_h > 0, eq. M3). The selective hull lets the plan hold
+a motion the nominal slows, and where every brake unloads a wheel already below TOF_min
+the exact penalty makes holding the optimum. Where the nominal slows chassis component c
+its velocity at node k is boxed to
+
+    |ξ_k,c| ≤ max(min(|ξ^nom_c|⁺, r_1), r_k),   r_k = max(0, |ξ_0,c| − a_h,c t_k),
+
+a hard row: the first interval slows at least at a_h (the part the command executes),
+later nodes need not drop below the nominal. The operator's stop is always executed, at
+least at a_h (the load rows take the slack), and faster where the loads allow it.
+
+**Start inhibit** (``start_floor_fraction`` f_c > 0, eq. M4). With eq. M3 a stop can
+always be made at a_h, so a motion is worth starting only if that stop will keep the
+wheels loaded. For a chassis component at rest (|ξ_0,c| < 1 mm/s or mrad/s) the loads of
+starting it and stopping it at a_h, one-sided like eq. M2,
+
+    TOF_1^start = TOF_1(u_ref) − H_1 u_ref,0 + Σ_c min(0, −H_1,ic s_c a_h,c)
+
+are compared with the floor max(TOF_min,i − (1 − f_c) TOF_min,i^preset, f_c
+TOF_min,i^preset) (it rises with the load feedback's margin, a measured load above the
+model's never lowers it), with a hysteresis of ``rows.START_HYSTERESIS_N``. While a wheel
+is short every resting chassis component the nominal would start stays at 0 — all of
+them: a turn on the spot, whose rigid-model loads hardly move, scrubs the tyres of a
+machine resting light on a wheel. A motion already under way is left to the other rows
+(an inhibit toggled at speed makes the drive creep in pulses that rock the chassis).
+
+**Deep tier** (``deep_floor_fraction`` f_d > 0, eq. M5). The L1 + ½ μ s² penalty is
+nearly linear in the shortfall, so a plan may buy a later gain with a deep dip now (start
+a slew whose reaction unloads a light wheel at once because the slewed arm loads it a
+second later). Each load row's shortfall is split at the deep floor d_i = TOF_min,i −
+(1 − f_d) TOF_min,i^preset,
+
+    TOF_k + s_k + s'_k + t_k ≥ τ_k,   0 ≤ s_k ≤ (1 − f_d) TOF_min^preset,   s'_k ≥ 0,
+
+s' penalised ρ'_k 1ᵀs'_k + ½ μ |s'_k|²: a convex, piecewise-linear penalty whose slope
+steps from ρ_k + μ s to ρ'_k below d_i. Keep ρ' moderate (≈ 5-10 ρ): the multipliers of
+the active rows grow with it and ADMM slows. In the QP s' = (ρ/ρ') z, so z costs ρ_k like
+s and OSQP's dual tolerance eps_rel ‖q‖∞ is unchanged (with s' at ρ' itself the looser
+tolerance lets a warm-started "hold" pass as optimal).
+
+**Faults.** A QP that is not solved (infeasible, solver error, CPU time over
+``time_limit_ms``) is a fault; an iteration-limit, deadline or "inaccurate" iterate is
+used only if it passes the hard-row check (``accept_inaccurate``, ``constraint_tol``).
+The last plan, shifted, stands in for a few cycles (``fallback_cycles``).
+"""
+
+from __future__ import annotations
+
+from tipguard.control.mpc.config import TofMpcConfig
+from tipguard.control.mpc.controller import TofMpc
+from tipguard.control.mpc.plan import Plan
+from tipguard.control.mpc.solver import CHUNK_ITERATIONS, QpResult
+
+__all__ = ["CHUNK_ITERATIONS", "Plan", "QpResult", "TofMpc", "TofMpcConfig"]

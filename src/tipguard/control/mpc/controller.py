@@ -1,0 +1,341 @@
+"""``TofMpc``: one cycle as problem → QP → plan → command (package docstring)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from tipguard.control.base import (
+    Controller,
+    ControllerConfig,
+    ControllerContext,
+    ControlOutput,
+    Cycle,
+    CycleMargins,
+    per_joint,
+)
+from tipguard.control.mpc import rows as fam
+from tipguard.control.mpc.config import TofMpcConfig
+from tipguard.control.mpc.cost import constant_gradient, hessian, tracking_gradient
+from tipguard.control.mpc.horizon import Horizon, mv
+from tipguard.control.mpc.layout import RowLayout, VariableLayout
+from tipguard.control.mpc.linear_model import (
+    AffineLoads,
+    Prediction,
+    affine_loads,
+    predict,
+    stop_loads,
+)
+from tipguard.control.mpc.plan import Plan, command_velocity, held_down
+from tipguard.control.mpc.qp import Qp, QpStructure
+from tipguard.control.mpc.solver import OsqpSolver, QpResult, QpSolver, QpsolversSolver
+from tipguard.observation import Command
+
+#: the stand-in plan's "no worse than now": a node may be this much below node 1 [N]
+FALLBACK_TOL_N = 1.0
+#: a nominal component smaller than this takes the direction of the motion [m/s, rad/s]
+NO_DIRECTION = 1e-6
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One cycle's problem data, before any model is evaluated.
+
+    Attributes:
+        xi0, qd0: the reference velocities (the command sent last cycle, within the
+            limits); v0 = (ξ_0, q̇_0); q0: the measured joint positions.
+        nominal: the operator's command within the velocity limits.
+        u_nom: the nominal, rate-limited by a_max and q̈_max, as a plan (N, nu).
+        u_ref: the reference plan (the last plan shifted; the nominal plan at start).
+        u_cur: the acceleration being executed (the last plan's first interval).
+        margins: the cycle's TOF_min, TOF_opt and start-load offset.
+        direction: the sign of each component the operator asks for (else of the
+            motion), (nu,); braking: the nominal slows a chassis component.
+    """
+
+    xi0: np.ndarray
+    qd0: np.ndarray
+    v0: np.ndarray
+    q0: np.ndarray
+    nominal: Command
+    u_nom: np.ndarray
+    u_ref: np.ndarray
+    u_cur: np.ndarray
+    margins: CycleMargins
+    direction: np.ndarray
+    braking: bool
+
+
+@dataclass(frozen=True)
+class CycleQp:
+    """A cycle's QP with what the command needs from its rows: the velocity hull the
+    command is clipped to (lo, hi) (nu,) and the stop priority's node-1 caps (3,)."""
+
+    qp: Qp
+    box_lo: np.ndarray
+    box_hi: np.ndarray
+    cap1: np.ndarray
+
+
+class TofMpc(Controller):
+    """Linear time-varying MPC keeping TOF_i ≥ TOF_min,i over the horizon (package doc)."""
+
+    name: ClassVar[str] = "tof_mpc"
+    config_class: ClassVar[type[ControllerConfig]] = TofMpcConfig
+
+    def __init__(self, config: TofMpcConfig, context: ControllerContext) -> None:
+        super().__init__(config, context)
+        config = self.config  # with margins relative to the machine derived
+        assert isinstance(config, TofMpcConfig)
+        self.cfg = config
+        nq = context.nq
+        self.nq = nq
+        self.horizon = Horizon.build(config.horizon, context.control_dt, nq)
+        n, nu = self.horizon.n, self.horizon.nu
+        stop, deep = config.rows.stop_time > 0.0, config.rows.deep_floor_fraction > 0.0
+        self.variables = VariableLayout.build(n, nu, nq, stop, deep)
+        self.row_layout = RowLayout.build(n, nu, nq, stop, deep)
+        arm = context.arm
+        self.q_min = np.asarray(arm.q_min, dtype=float)
+        self.q_max = np.asarray(arm.q_max, dtype=float)
+        self.qd_max = np.asarray(arm.qd_max, dtype=float)
+        self.qdd_max = np.asarray(arm.qdd_max, dtype=float)
+        self.hold_decel = np.asarray(config.rows.hold_decel, dtype=float)
+        self.preset_tof_min = np.asarray(config.tof_min, dtype=float)
+        cost = config.cost
+        self.w_v = np.concatenate([cost.w_twist, per_joint("w_arm", cost.w_arm, nq)])
+        self.w_u = np.concatenate([cost.w_accel, per_joint("w_arm_accel", cost.w_arm_accel, nq)])
+        deep_scale = cost.rho_slack / cost.rho_deep
+        self.deep_width = fam.deep_tier_width(self.preset_tof_min,
+                                              config.rows.deep_floor_fraction, n)
+        p_u = hessian(self.horizon, self.variables, cost, self.w_v, self.w_u, deep_scale)
+        self.structure = QpStructure.build(self.horizon, self.variables, self.row_layout, p_u,
+                                           constant_gradient(self.horizon, self.variables,
+                                                             cost), deep_scale)
+        self.hard_rows = self.row_layout.hard
+        self.solver: QpSolver = self._make_solver()
+        self.reset()
+
+    def _make_solver(self) -> QpSolver:
+        cfg = self.cfg
+        if cfg.solving.solver == "osqp":
+            return OsqpSolver(self.structure, cfg.solving, cfg.realtime,
+                              cfg.faults.accept_inaccurate)
+        return QpsolversSolver(self.structure, cfg.solving.solver.split(":", 1)[1],
+                               cfg.realtime)
+
+    def reset(self) -> None:
+        #: the last cycle's plan (None after a reset): reference and warm start
+        self.last: Plan | None = None
+        #: start inhibit (eq. M4): the wheels short of the start floor last cycle
+        self.start_short = np.zeros(4, dtype=bool)
+        self.converged = False  # a solve has converged since reset (start-up over)
+        self.failures = 0  # consecutive cycles without a solved QP
+
+    @property
+    def n(self) -> int:
+        """N, the horizon's intervals."""
+        return self.horizon.n
+
+    @property
+    def nu(self) -> int:
+        """Inputs per interval, 3 + nq."""
+        return self.horizon.nu
+
+    def predict_loads(self, cycle: Cycle, u: np.ndarray, xi0: np.ndarray | None = None,
+                      qd0: np.ndarray | None = None) -> Prediction:
+        """The nonlinear loads at nodes 1..N of the plan u (N, nu) from the cycle's state
+        (reference velocities: the command sent last cycle, or ``xi0``, ``qd0``)."""
+        xi0 = cycle.previous.twist if xi0 is None else np.asarray(xi0, dtype=float)
+        qd0 = cycle.previous.arm_qd if qd0 is None else np.asarray(qd0, dtype=float)
+        return predict(self.context, self.horizon, cycle, u, xi0, qd0)
+
+    @property
+    def a_limits(self) -> np.ndarray:
+        """(a_max, q̈_max) per input (nu,)."""
+        return np.concatenate([self.a_max, self.qdd_max])
+
+    # ----------------------------------------------------------------- problem
+    def problem(self, cycle: Cycle) -> Problem:
+        """The cycle's problem data (``Problem``)."""
+        xi0 = np.clip(cycle.previous.twist, -self.v_max, self.v_max)
+        qd0 = np.clip(cycle.previous.arm_qd, -self.qd_max, self.qd_max)
+        nominal = Command(np.clip(cycle.nominal.twist, -self.v_max, self.v_max),
+                          np.clip(cycle.nominal.arm_qd, -self.qd_max, self.qd_max))
+        v0 = np.concatenate([xi0, qd0])
+        target = np.concatenate([nominal.twist, nominal.arm_qd])
+        u_nom = self.horizon.rate_limited(np.concatenate([xi0.copy(), qd0.copy()]), target,
+                                          self.a_limits)
+        last = self.last
+        u_ref = (u_nom.copy() if last is None
+                 else self.horizon.shifted(last.u, self.cfg.horizon.first_interval_control))
+        return Problem(
+            xi0, qd0, v0, np.asarray(cycle.obs.arm_q, dtype=float), nominal, u_nom, u_ref,
+            u_nom[0] if last is None else last.u[0], self.margins(cycle),
+            np.sign(np.where(np.abs(target) > NO_DIRECTION, target, v0)),
+            bool(np.any(np.abs(nominal.twist) < np.abs(xi0) - fam.AT_REST)))
+
+    # ----------------------------------------------------------------- QP
+    def cycle_qp(self, problem: Problem, prediction: Prediction, model: AffineLoads,
+                 u_ref: np.ndarray) -> CycleQp:
+        """The row families of this cycle, assembled into its QP."""
+        cfg, horizon, n = self.cfg, self.horizon, self.horizon.n
+        margins = problem.margins
+        held = None
+        if cfg.rows.start_floor_fraction > 0.0:
+            f_c = cfg.rows.start_floor_fraction
+            start_floor = np.maximum(fam.floor(margins, self.preset_tof_min, f_c),
+                                     f_c * self.preset_tof_min)
+            held, self.start_short = fam.start_inhibit(
+                model, prediction.loads.tof[0], u_ref[0], problem.xi0, problem.direction[:3],
+                self.hold_decel, start_floor, margins, self.start_short)
+        target = fam.sigma_target(model, problem.u_nom, margins, cfg.cost.sigma_deadband,
+                                  prediction.loads.tof[0] if cfg.rows.relax_to_reference
+                                  else None)
+        xi_lo, xi_hi, qd_lo, qd_hi = fam.velocity_hull(
+            problem.xi0, problem.qd0, problem.nominal, self.v_max, self.qd_max,
+            cfg.rows.selective, held)
+        hold = self.hold_decel if cfg.rows.selective else np.zeros(3)
+        lo_k, hi_k, cap1 = fam.stop_priority(horizon, problem.xi0, problem.nominal.twist,
+                                             hold, xi_lo, xi_hi)
+        families = {"load": target.load}
+        families["xi"], families["qd"] = fam.velocity_boxes(lo_k, hi_k, qd_lo, qd_hi,
+                                                            problem.xi0, problem.qd0, n)
+        families["qlo"], families["qhi"] = fam.joint_limits(horizon, problem.q0, problem.qd0,
+                                                            self.q_min, self.q_max)
+        families["u"] = fam.acceleration_boxes(self.a_max, self.qdd_max, n)
+        deep = self.variables.sd.stop > self.variables.sd.start
+        families["s_bounds"] = fam.Rows(0.0, self.deep_width if deep else fam.INF)
+        families["t_bounds"] = fam.Rows(0.0, target.shortfall)
+        families["sq"] = fam.Rows(0.0, fam.INF)
+        if deep:
+            families["sd"] = fam.Rows(0.0, fam.INF)
+        if cfg.rows.stop_time > 0.0 and not problem.braking:
+            # eq. M2 while the operator is not braking (a brake is the load rows' job:
+            # the reserve would ask it to be harder)
+            l_s, c_s = stop_loads(horizon, model, problem.v0, cfg.rows.stop_time,
+                                  problem.direction)
+            families["stop"] = fam.stopping_reserve(
+                l_s, c_s, u_ref, fam.floor(margins, self.preset_tof_min,
+                                           cfg.rows.stop_floor_fraction))
+            families["ss"] = fam.Rows(0.0, fam.INF)
+        q_plan = tracking_gradient(horizon, self.w_v, self.w_u, problem.v0, problem.u_nom)
+        return CycleQp(self.structure.assemble(families, q_plan, problem.v0),
+                       np.concatenate([xi_lo, qd_lo]), np.concatenate([xi_hi, qd_hi]), cap1)
+
+    def violation(self, qp: Qp, x: np.ndarray) -> float:
+        """The largest violation of the hard rows (velocity and acceleration boxes) by
+        x beyond OSQP's own relative criterion eps_rel ‖A x‖∞; the load and joint rows
+        are soft by construction (slacks), and the command is clipped to the boxes."""
+        hard = self.hard_rows
+        ax_all = mv(qp.a, x)
+        ax = ax_all[hard]
+        scale = self.cfg.solving.eps_rel * float(np.max(np.abs(ax_all)))
+        resid = np.concatenate([np.maximum(qp.lower[hard] - ax - scale, 0.0),
+                                np.maximum(ax - qp.upper[hard] - scale, 0.0)])
+        return float(resid.max())
+
+    # ----------------------------------------------------------------- the cycle
+    def compute(self, cycle: Cycle) -> ControlOutput:
+        problem = self.problem(cycle)
+        u_ref = problem.u_ref
+        result: QpResult | None = None
+        for _ in range(self.cfg.horizon.sqp_iterations):
+            prediction = self.predict_loads(cycle, u_ref, problem.xi0, problem.qd0)
+            model = affine_loads(self.horizon, prediction, u_ref,
+                                 self.cfg.rows.dynamic_factor, problem.u_cur)
+            cqp = self.cycle_qp(problem, prediction, model, u_ref)
+            last = self.last
+            x0 = self.structure.warm_start(u_ref, problem.v0, None if last is None else last.x)
+            result = self.solver.solve(cqp.qp, x0, None if last is None else last.y,
+                                       startup=not self.converged)
+            if not result.ok or result.x is None:
+                return self._fallback(f"QP not solved: {result.status}", problem, prediction,
+                                      u_ref, cqp, result)
+            worst = self.violation(cqp.qp, result.x)
+            if not np.all(np.isfinite(result.x)) or worst > self.cfg.faults.constraint_tol:
+                return self._fallback(f"QP solution violates constraints by {worst:.3g}",
+                                      problem, prediction, u_ref, cqp, result)
+            u_ref = self.structure.plan_of(result.x, problem.v0)
+        assert result is not None and result.x is not None
+        return self._accept(problem, model, cqp, result, u_ref)
+
+    def _accept(self, problem: Problem, model: AffineLoads, cqp: CycleQp, result: QpResult,
+                u: np.ndarray) -> ControlOutput:
+        """The solved plan (``Plan``) and its command."""
+        var = self.variables
+        x = result.x
+        assert x is not None
+        slack = x[var.s]
+        if var.sd.stop > var.sd.start:
+            slack = slack + self.structure.deep_scale * x[var.sd]  # s + s'
+        plan = Plan(u, x, result.y, result.status, result.iterations, result.solve_time_ms,
+                    model.at(u), model.at(problem.u_nom), slack, x[var.t])
+        self.last = plan
+        self.converged = self.converged or result.status == "solved"
+        self.failures = 0
+        first = self.nominal_first(problem)
+        v1 = x[: self.horizon.nu]  # the plan's node-1 velocities
+        command = self.plan_command(problem, plan, cqp, first, v1)
+        dev = np.abs(np.concatenate([command.twist - first[:3], command.arm_qd - first[3:]]))
+        tof_opt = np.asarray(problem.margins.tof_opt, dtype=float)
+        limited = bool(dev.max() > 1e-4) and (
+            bool(np.any(plan.nominal_loads < tof_opt[None, :] - 1.0))
+            or bool(np.any(slack > 1e-4)) or bool(np.any(plan.shortfall > 1e-4)))
+        return ControlOutput(command, limited=limited, plan_min_loads=plan.loads.min(axis=1),
+                             info=plan.diagnostics(), plan=plan)
+
+    def nominal_first(self, problem: Problem) -> np.ndarray:
+        """v^nom(Δt_c): the nominal rate-limited over one control period (nu,)."""
+        dt = self.horizon.dt_cmd
+        xi0, qd0, nominal = problem.xi0, problem.qd0, problem.nominal
+        twist = xi0 + np.clip((nominal.twist - xi0) / dt, -self.a_max, self.a_max) * dt
+        arm = qd0 + np.clip((nominal.arm_qd - qd0) / dt, -self.qdd_max, self.qdd_max) * dt
+        return np.concatenate([twist, arm])
+
+    def plan_command(self, problem: Problem, plan: Plan, cqp: CycleQp, first: np.ndarray,
+                     v1: np.ndarray) -> Command:
+        """The command of a plan (``tipguard.control.mpc.plan``), within the drive limits
+        (±Δt_c a_max around v_0) and the velocity boxes."""
+        dt_cmd = self.horizon.dt_cmd
+        v0 = problem.v0
+        v_cmd = command_velocity(v0, first, plan.u[0], problem.u_nom[0], dt_cmd)
+        v_cmd = held_down(v_cmd, v0, plan.u[0], v1, cqp.cap1, self.hold_decel, dt_cmd)
+        step = dt_cmd * self.a_limits
+        v_cmd = np.clip(v_cmd, v0 - step, v0 + step)
+        v_cmd = np.clip(v_cmd, cqp.box_lo, cqp.box_hi)
+        return self.clip_command(v_cmd[:3], v_cmd[3:])
+
+    def _fallback(self, reason: str, problem: Problem, prediction: Prediction,
+                  u_ref: np.ndarray, cqp: CycleQp, result: QpResult) -> ControlOutput:
+        """An unsolved QP: the last plan shifted by one period (``u_ref``, whose loads
+        were just evaluated on the current state) stands in for up to
+        ``fallback_cycles`` cycles while its loads stay ≥ min(``fallback_load_fraction``
+        × TOF_min, its own first-node load) per wheel — a wheel already below that floor
+        is no worse at any later node (a machine resting low keeps its task through a
+        single time-out); otherwise the fault (the supervisor latches the controlled
+        stop)."""
+        policy = self.cfg.faults
+        self.failures += 1
+        tof = np.asarray(prediction.loads.tof, dtype=float)
+        floor = policy.fallback_load_fraction * np.asarray(problem.margins.tof_min, dtype=float)
+        bound = np.minimum(floor, tof[0] - FALLBACK_TOL_N)  # no worse than now
+        last = self.last
+        plan = Plan(u_ref, None if last is None else last.x, None if last is None else last.y,
+                    result.status, result.iterations, result.solve_time_ms, tof,
+                    fallback=reason, fallback_cycle=self.failures)
+        usable = (last is not None and self.failures <= policy.fallback_cycles
+                  and bool(np.all(np.isfinite(tof))) and bool(np.all(tof >= bound[None, :])))
+        if not usable:
+            info = {k: v for k, v in plan.diagnostics().items()
+                    if k not in ("fallback", "fallback_cycle")}
+            self.reset()
+            return ControlOutput(Command.stop(self.nq), fault=reason, info=info, plan=plan)
+        v_cmd = problem.v0 + self.horizon.dt_cmd * u_ref[0]
+        v_cmd = np.clip(v_cmd, cqp.box_lo, cqp.box_hi)
+        self.last = plan  # the next cycle shifts it again (the solver stays warm)
+        return ControlOutput(self.clip_command(v_cmd[:3], v_cmd[3:]), limited=True,
+                             plan_min_loads=tof.min(axis=1), info=plan.diagnostics(),
+                             plan=plan)

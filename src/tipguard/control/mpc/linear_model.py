@@ -1,0 +1,174 @@
+"""The wheel loads of a plan: nonlinear prediction and the affine model the QP uses.
+
+The loads at node k = 1..N (end of interval k-1, accelerations u_{k-1}) are linearised
+about the reference plan (the last solution shifted, rolled out from the current state):
+
+    TOF_k ≈ TOF̄_k + G_ξ δξ_k + G_q δq_k + G_q̇ δq̇_k + G_ψ δψ_k + H_ξ̇ δξ̇_{k-1} + H_q̈ δq̈_{k-1},
+    G_ξ = ∂TOF/∂ξ + ∂TOF/∂F ∂F/∂ξ,   G_q = ∂TOF/∂F ∂F/∂q,   G_q̇ = ∂TOF/∂F ∂F/∂q̇,
+    G_ψ = ∂TOF/∂ψ + ∂TOF/∂F ∂F/∂ψ,   H_ξ̇ = ∂TOF/∂ξ̇ + ∂TOF/∂F ∂F/∂ξ̇,   H_q̈ = ∂TOF/∂F ∂F/∂q̈,
+
+with F = ^{B_M}F the arm wrench on the chassis (eq. 62, pinocchio derivatives) and
+∂TOF/∂(·) from the casadi Function of eqs. 64-111. With the node states of
+``tipguard.control.mpc.horizon`` this is TOF (4N) = c + L u [N].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from tipguard.control.base import (
+    N_WHEELS,
+    ControllerContext,
+    Cycle,
+    LoadEvaluation,
+    rotation_from_angles,
+)
+from tipguard.control.mpc.horizon import Horizon, NodeStates, mv
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """The nonlinear loads of a plan from the cycle's state.
+
+    Attributes:
+        loads: loads and Jacobians at nodes 1..N (``LoadEvaluation``, leading axis N).
+        states: the node states.
+        lins: per node, the arm linearisation its wrench was taken from.
+    """
+
+    loads: LoadEvaluation
+    states: NodeStates
+    lins: list[Any]
+
+
+def _arm_wrenches(context: ControllerContext, horizon: Horizon, orientation: np.ndarray,
+                  states: NodeStates, u: np.ndarray) -> tuple[np.ndarray, list[Any]]:
+    """Wrench per node, first-order from the nearest earlier linearisation node."""
+    arm = context.arm
+    lins = []
+    for m in horizon.lin_nodes:
+        rot = rotation_from_angles(orientation[0], orientation[1], states.psi[m])
+        lins.append(arm.linearise(states.q[m], states.qd[m], u[m, 3:], rot, states.xi[m],
+                                  u[m, :3]))
+    wrench = np.zeros((horizon.n, 6))
+    per_node = []
+    for k in range(horizon.n):
+        li = horizon.lin_of_node[k]
+        m = horizon.lin_nodes[li]
+        lin = lins[li]
+        if k == m:
+            wrench[k] = lin.wrench
+        else:
+            wrench[k] = (lin.wrench + lin.d_q @ (states.q[k] - states.q[m])
+                         + lin.d_qd @ (states.qd[k] - states.qd[m])
+                         + lin.d_qdd @ (u[k, 3:] - u[m, 3:])
+                         + lin.d_xi @ (states.xi[k] - states.xi[m])
+                         + lin.d_xi_dot @ (u[k, :3] - u[m, :3])
+                         + lin.d_orientation[:, 2] * (states.psi[k] - states.psi[m]))
+        per_node.append(lin)
+    return wrench, per_node
+
+
+def predict(context: ControllerContext, horizon: Horizon, cycle: Cycle, u: np.ndarray,
+            xi0: np.ndarray, qd0: np.ndarray) -> Prediction:
+    """Nonlinear loads at nodes 1..N of the plan u (N, 3+nq) from (ξ_0, q̇_0) and the
+    cycle's measured joint positions and heading."""
+    states = horizon.rollout(xi0, np.asarray(cycle.obs.arm_q, dtype=float), qd0,
+                             float(cycle.orientation[2]), u)
+    wrench, lins = _arm_wrenches(context, horizon, cycle.orientation, states, u)
+    o = np.repeat(cycle.orientation[None, :], horizon.n, axis=0)
+    o[:, 2] = states.psi
+    ev = context.loads.evaluate_many(o, states.xi, u[:, :3], wrench)
+    return Prediction(ev, states, lins)
+
+
+@dataclass(frozen=True)
+class AffineLoads:
+    """TOF (4N) = c + L u about the reference plan [N], u flattened (N·nu).
+
+    Attributes:
+        l_mat: L (4N, N·nu), with the dynamic factor κ (eq. M1) on the direct terms.
+        c: c (4N,), with κ.
+        rigid_l, rigid_c: L and c of the rigid model (no κ): the stopping reserve and
+            the start inhibit are built from it.
+        direct: A_k = [H_ξ̇, H_q̈] = ∂TOF_k/∂u_{k−1}, (N, 4, nu).
+    """
+
+    l_mat: np.ndarray
+    c: np.ndarray
+    rigid_l: np.ndarray
+    rigid_c: np.ndarray
+    direct: np.ndarray
+
+    def at(self, u: np.ndarray) -> np.ndarray:
+        """The model's loads c + L u of the plan u (N, nu), (N, 4) [N]."""
+        return (self.c + mv(self.l_mat, u.reshape(-1))).reshape(-1, N_WHEELS)
+
+
+def affine_loads(horizon: Horizon, prediction: Prediction, u_ref: np.ndarray,
+                 kappa: float, u_cur: np.ndarray) -> AffineLoads:
+    """The affine loads about ``u_ref`` (module docstring), with the dynamic factor κ of
+    eq. M1 on the direct acceleration terms about ``u_cur`` (the acceleration being
+    executed, (nu,)): TOF_k(u) = c_k + L_k u + κ A_k (u_{k−1} − u_cur)."""
+    n, nu = horizon.n, horizon.nu
+    ev, lins = prediction.loads, prediction.lins
+    d_w = ev.d_wrench  # (n, 4, 6)
+    w_q = np.stack([lin.d_q for lin in lins])
+    w_qd = np.stack([lin.d_qd for lin in lins])
+    w_qdd = np.stack([lin.d_qdd for lin in lins])
+    w_xi = np.stack([lin.d_xi for lin in lins])
+    w_xid = np.stack([lin.d_xi_dot for lin in lins])
+    w_psi = np.stack([lin.d_orientation[:, 2] for lin in lins])
+    g_xi = ev.d_xi + np.einsum("kiw,kwc->kic", d_w, w_xi)
+    g_q = np.einsum("kiw,kwc->kic", d_w, w_q)
+    g_qd = np.einsum("kiw,kwc->kic", d_w, w_qd)
+    g_psi = ev.d_orientation[:, :, 2] + np.einsum("kiw,kw->ki", d_w, w_psi)
+    h_xid = ev.d_xi_dot + np.einsum("kiw,kwc->kic", d_w, w_xid)
+    h_qdd = np.einsum("kiw,kwc->kic", d_w, w_qdd)
+    sv, sq = horizon.sv, horizon.sq
+    lmat = np.zeros((n, N_WHEELS, n, nu))
+    lmat[:, :, :, :3] += g_xi[:, :, None, :] * sv[:, None, :, None]
+    lmat[:, :, :, 2] += g_psi[:, :, None] * sq[:, None, :]
+    lmat[:, :, :, 3:] += (g_q[:, :, None, :] * sq[:, None, :, None]
+                          + g_qd[:, :, None, :] * sv[:, None, :, None])
+    idx = np.arange(n)
+    lmat[idx, :, idx, :3] += h_xid
+    lmat[idx, :, idx, 3:] += h_qdd
+    flat = lmat.reshape(N_WHEELS * n, n * nu)  # a view of lmat
+    c = ev.tof.reshape(-1) - mv(flat, u_ref.reshape(-1))
+    direct = np.concatenate([h_xid, h_qdd], axis=2)
+    if kappa <= 0.0:
+        return AffineLoads(flat, c, flat, c, direct)
+    rigid = flat.copy()  # κ amends lmat (and so flat) in place
+    lmat[idx, :, idx, :3] += kappa * h_xid
+    lmat[idx, :, idx, 3:] += kappa * h_qdd
+    c_k = c - kappa * (np.einsum("kic,c->ki", h_xid, u_cur[:3])
+                       + np.einsum("kic,c->ki", h_qdd, u_cur[3:])).reshape(-1)
+    return AffineLoads(flat, c_k, rigid, c, direct)
+
+
+def stop_loads(horizon: Horizon, model: AffineLoads, v0: np.ndarray, stop_time: float,
+               direction: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The stopping-reserve loads TOF^stop (4N) = c_s + L_s u of eq. M2 [N]: the loads at
+    node k's state with the accelerations −v_k / T_s instead of u_{k−1}, from the rigid
+    model; v0 = (ξ_0, q̇_0),
+
+        TOF_k^stop(u) = TOF_k(u) − A_k u_{k−1} − A_k⁺ v_k(u) / T_s,
+        v_k(u) = v_0 + Σ_{j<k} Δt_j u_j.
+
+    With ``direction`` (the sign of each velocity component, (nu,)) only the components
+    whose stop unloads wheel i count in its row (A⁺: A_k,ic d_c > 0), so no motion can
+    raise a reserve by the stop it would need."""
+    n, nu = horizon.n, horizon.nu
+    h = model.direct
+    inv_t = 1.0 / stop_time
+    l_stop = model.rigid_l.reshape(n, N_WHEELS, n, nu).copy()
+    idx = np.arange(n)
+    l_stop[idx, :, idx, :] -= h  # the plan's own accelerations do not count
+    h_stop = h if direction is None else h * (h * direction[None, None, :] > 0.0)
+    l_stop -= inv_t * h_stop[:, :, None, :] * horizon.sv[:, None, :, None]
+    c_stop = model.rigid_c - inv_t * np.einsum("kic,c->ki", h_stop, v0).reshape(-1)
+    return l_stop.reshape(N_WHEELS * n, n * nu), c_stop

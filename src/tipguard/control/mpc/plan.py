@@ -1,0 +1,97 @@
+"""``Plan``: what one cycle of ``tof_mpc`` decided, and the command it sends.
+
+The command sent one control period Δt_c ahead keeps the share w of the nominal's own
+step that the plan keeps of the nominal's first-interval acceleration, per component::
+
+    w = clip(u_0 / u_0^nom, 0, 1)   (w = 1 where |u_0^nom| is negligible)
+    v_c = v_0 + w (v^nom(Δt_c) − v_0) + Δt_c (u_0 − w u_0^nom)
+
+(clipped to ±Δt_c a_max around v_0 and to the velocity boxes), with v^nom(Δt_c) the
+nominal rate-limited over one control period: exactly the nominal when the plan is the
+nominal plan (w = 1), v_0 when the plan holds a motion the nominal changes (u_0 = 0,
+w = 0), and v_0 + Δt_c u_0 when it departs the other way. Because the plan's first
+interval is ``node_dt`` (ten control periods) long, sending v^nom(Δt_c) + Δt_c (u_0 −
+u_0^nom) instead would let a nominal that ramps in small steps each cycle (a ramped
+brake) through almost unchanged whatever the plan said.
+
+A chassis component held down by the stop priority (eq. M3) slows at the plan's own
+rate, and at least at a_h, once the plan's node-1 velocity is at (or, within ADMM's
+tolerance, past) its cap: the nominal's step (a ramped stop's next value) is then not
+followed at up to a_max.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+#: the node-1 velocity counts as at its stop-priority cap this close below it [m/s, rad/s]
+AT_CAP = 1e-3
+
+
+@dataclass(frozen=True)
+class Plan:
+    """One cycle's plan.
+
+    Attributes:
+        u: accelerations u_j (N, 3+nq) — the next cycle's reference, shifted.
+        x, y: the solver's primal (velocity variables) and dual iterate: its warm start.
+        status, iterations, qp_time_ms: the solve (status, ADMM iterations, wall ms).
+        loads: the affine model's loads of the plan at nodes 1..N [N], (N, 4).
+        nominal_loads: the same model's loads of the rate-limited nominal [N], (N, 4).
+        slack: s (+ s' with the deep tier) per load row [kN], (4N,).
+        shortfall: t, the σ shortfall per load row [kN], (4N,).
+        fallback: the reason an unsolved QP was stood in for by the last plan, shifted;
+            None for a solved plan. fallback_cycle: consecutive stand-ins so far.
+    """
+
+    u: np.ndarray
+    x: np.ndarray | None
+    y: np.ndarray | None
+    status: str
+    iterations: int
+    qp_time_ms: float
+    loads: np.ndarray
+    nominal_loads: np.ndarray | None = None
+    slack: np.ndarray | None = None
+    shortfall: np.ndarray | None = None
+    fallback: str | None = None
+    fallback_cycle: int = 0
+
+    def diagnostics(self) -> dict[str, Any]:
+        """The plan's figures for the supervisor's ``Decision.info``."""
+        info: dict[str, Any] = {"status": self.status, "iterations": self.iterations,
+                                "qp_time_ms": self.qp_time_ms}
+        if self.fallback is not None:
+            info.update(fallback=self.fallback, fallback_cycle=self.fallback_cycle)
+            return info
+        assert self.slack is not None and self.shortfall is not None
+        info.update(slack_kN=float(self.slack.max()),
+                    sigma_shortfall_kN=float(self.shortfall.max()),
+                    plan_loads=self.loads, nominal_plan_loads=self.nominal_loads)
+        return info
+
+
+def command_velocity(v0: np.ndarray, v_first: np.ndarray, u0: np.ndarray,
+                     u0_nom: np.ndarray, dt_cmd: float) -> np.ndarray:
+    """v_c of the module docstring: the plan's share w of the nominal's step."""
+    big = np.abs(u0_nom) > 1e-9
+    w = np.ones_like(u0)
+    w[big] = np.clip(u0[big] / u0_nom[big], 0.0, 1.0)
+    return v0 + w * (v_first - v0) + dt_cmd * (u0 - w * u0_nom)
+
+
+def held_down(v_cmd: np.ndarray, v0: np.ndarray, u0: np.ndarray, v1: np.ndarray,
+              cap1: np.ndarray, hold_decel: np.ndarray, dt_cmd: float) -> np.ndarray:
+    """``v_cmd`` with each chassis component at its stop-priority cap (``cap1``, NaN:
+    none; ``v1`` the plan's node-1 velocities) slowed at the plan's own rate u_0, and at
+    least at a_h (module docstring)."""
+    at_cap = np.isfinite(cap1) & (np.abs(v1[:3]) > cap1 - AT_CAP)
+    own = v0[:3] + dt_cmd * u0[:3]
+    slower = np.sign(v0[:3]) * np.maximum(np.abs(v0[:3]) - dt_cmd * hold_decel, 0.0)
+    own = np.where(v0[:3] > 0.0, np.minimum(own, slower), np.maximum(own, slower))
+    out = v_cmd.copy()
+    out[:3] = np.where(at_cap, own, v_cmd[:3])
+    return out

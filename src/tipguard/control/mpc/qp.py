@@ -1,0 +1,162 @@
+"""The QP of one cycle: fixed structure, per-cycle values, and the change of variables.
+
+The problem is written in the plan's accelerations u (``tipguard.control.mpc.rows``,
+``tipguard.control.mpc.cost``); the solver works on the node velocities
+v_k = (ξ_{k+1}, q̇_{k+1}), u = T_u v + u_off with u_j = (v_j − v_{j−1}) / Δt_j and
+v_{−1} = (ξ_0, q̇_0): the same QP, with a diagonal tracking Hessian, on which ADMM
+converges in tens of iterations instead of hundreds (the prefix sums of u make the
+tracking Hessian dense and ill-conditioned). The sparsity pattern of A (velocity form)
+is fixed: the load and stopping-reserve rows of node k depend on the intervals j ≤ k.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tipguard.control.base import N_WHEELS
+from tipguard.control.mpc.horizon import Horizon, mv
+from tipguard.control.mpc.layout import RowLayout, VariableLayout
+from tipguard.control.mpc.rows import INF, Rows
+
+
+@dataclass(frozen=True)
+class Qp:
+    """One cycle's QP in the solver's variables: min ½ xᵀP x + qᵀx, l ≤ A x ≤ u.
+
+    Attributes:
+        a: A (dense, rows × variables); the solver takes the values of its fixed
+            sparsity pattern (``QpStructure.a_index``).
+        q, lower, upper: the linear cost and the row bounds.
+    """
+
+    a: np.ndarray
+    q: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+
+@dataclass(frozen=True)
+class QpStructure:
+    """What does not change between cycles.
+
+    Attributes:
+        horizon, variables, rows: the grid and the layouts.
+        a_const: the constant coefficients of A in u (the load and reserve rows' plan
+            block is filled each cycle).
+        p_u: P in u (dense); p_upper: the upper triangle of P in v (the solver's).
+        a_mask: the sparsity pattern of A in v; a_index: its entries in CSC order
+            (flat indices into Aᵀ).
+        q_const: the constant linear cost (slack penalties).
+        deep_scale: c = ρ/ρ' of the deep tier.
+    """
+
+    horizon: Horizon
+    variables: VariableLayout
+    rows: RowLayout
+    a_const: np.ndarray
+    p_u: np.ndarray
+    p_upper: np.ndarray
+    a_mask: np.ndarray
+    a_index: np.ndarray
+    q_const: np.ndarray
+    deep_scale: float
+
+    @classmethod
+    def build(cls, horizon: Horizon, variables: VariableLayout, rows: RowLayout,
+              p_u: np.ndarray, q_const: np.ndarray, deep_scale: float) -> QpStructure:
+        a, mask = _constant_rows(horizon, variables, rows, deep_scale)
+        n, nu = horizon.n, horizon.nu
+        d_n = np.diag(1.0 / horizon.dts) - np.diag(1.0 / horizon.dts[1:], -1)
+        t_full = np.eye(variables.size)
+        t_full[: n * nu, : n * nu] = np.kron(d_n, np.eye(nu))
+        p_v = t_full.T @ p_u @ t_full
+        mask_v = (mask.astype(float) @ np.abs(t_full)) != 0.0
+        return cls(horizon, variables, rows, a, p_u, np.triu(p_v), mask_v,
+                   np.flatnonzero(mask_v.T), q_const, deep_scale)
+
+    def to_velocity(self, a_u: np.ndarray) -> np.ndarray:
+        """a @ T_u for the block-bidiagonal T_u = kron(D, I) (no BLAS, O(rows·N·nu)):
+        column block j is a_j/Δt_j − a_{j+1}/Δt_{j+1}."""
+        n, nu = self.horizon.n, self.horizon.nu
+        blocks = a_u.reshape(a_u.shape[0], n, nu) / self.horizon.dts[None, :, None]
+        out = blocks.copy()
+        out[:, :-1, :] -= blocks[:, 1:, :]
+        return out.reshape(a_u.shape[0], n * nu)
+
+    def assemble(self, families: dict[str, Rows], q_plan: np.ndarray, v0: np.ndarray) -> Qp:
+        """The cycle's QP in the solver's variables from its row families (keyed by the
+        ``RowLayout`` field they fill) and the plan block's linear cost (in u)."""
+        n, nu = self.horizon.n, self.horizon.nu
+        a_u = self.a_const.copy()
+        lower_u = np.full(self.rows.size, -INF)
+        upper_u = np.full(self.rows.size, INF)
+        for key, family in families.items():
+            rows = getattr(self.rows, key)
+            if family.coefficients is not None:
+                a_u[rows, : n * nu] = family.coefficients
+            lower_u[rows] = family.lower
+            upper_u[rows] = family.upper
+        q_u = self.q_const.copy()
+        q_u[: n * nu] += q_plan
+        # u = T_u v + u_off: u_off is −v_0/Δt_0 in the first interval only
+        z_off = -v0 / self.horizon.dts[0]
+        a_v = a_u.copy()
+        a_v[:, : n * nu] = self.to_velocity(a_u[:, : n * nu])
+        shift = mv(a_u[:, :nu], z_off)
+        g = q_u + mv(self.p_u[:, :nu], z_off)
+        q_v = g.copy()
+        q_v[: n * nu] = self.to_velocity(g[None, : n * nu])[0]
+        return Qp(a_v, q_v, lower_u - shift, upper_u - shift)
+
+    def plan_of(self, x: np.ndarray, v0: np.ndarray) -> np.ndarray:
+        """The accelerations u (N, nu) of a solution x (velocity variables)."""
+        n, nu = self.horizon.n, self.horizon.nu
+        v_blocks = x[: n * nu].reshape(n, nu)
+        return np.diff(np.vstack([v0[None, :], v_blocks]), axis=0) / self.horizon.dts[:, None]
+
+    def warm_start(self, u_ref: np.ndarray, v0: np.ndarray, x_prev: np.ndarray | None
+                   ) -> np.ndarray:
+        """The solver's start (velocity variables) from the reference plan, the slacks
+        from the last solution."""
+        x = np.zeros(self.variables.size) if x_prev is None else x_prev.copy()
+        x[: self.horizon.n * self.horizon.nu] = self.horizon.velocities(v0, u_ref).reshape(-1)
+        return x
+
+
+def _constant_rows(horizon: Horizon, var: VariableLayout, rows: RowLayout,
+                   deep_scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """The constant coefficients of A in u and the pattern of the per-cycle ones."""
+    n, nu, nq = horizon.n, horizon.nu, horizon.nq
+    a = np.zeros((rows.size, var.size))
+    mask = np.zeros_like(a, dtype=bool)
+    stop, deep = rows.stop.stop > rows.stop.start, var.sd.stop > var.sd.start
+    for k in range(n):
+        cols = np.arange((k + 1) * nu)  # node k+1 depends on intervals j <= k
+        for i in range(N_WHEELS):
+            r, w = rows.load.start + 4 * k + i, 4 * k + i
+            mask[r, cols] = True
+            a[r, var.s.start + w] = 1.0
+            a[r, var.t.start + w] = 1.0
+            if deep:
+                a[r, var.sd.start + w] = deep_scale
+            if stop:
+                mask[rows.stop.start + w, cols] = True
+                a[rows.stop.start + w, var.ss.start + w] = 1.0
+    plan_cols = np.arange(n) * nu
+    for k in range(n):
+        for c in range(3):
+            a[rows.xi.start + 3 * k + c, plan_cols + c] = horizon.sv[k]
+        for c in range(nq):
+            a[rows.qd.start + nq * k + c, plan_cols + 3 + c] = horizon.sv[k]
+            a[rows.qlo.start + nq * k + c, plan_cols + 3 + c] = horizon.sq[k]
+            a[rows.qhi.start + nq * k + c, plan_cols + 3 + c] = horizon.sq[k]
+            a[rows.qlo.start + nq * k + c, var.sq.start + c] = 1.0
+            a[rows.qhi.start + nq * k + c, var.sq.start + c] = -1.0
+    a[rows.u, var.v] = np.eye(n * nu)
+    a[rows.st, var.s.start: var.t.stop] = np.eye(2 * N_WHEELS * n)
+    a[rows.sq, var.sq] = np.eye(nq)
+    a[rows.ss, var.ss] = np.eye(var.ss.stop - var.ss.start)
+    a[rows.sd, var.sd] = np.eye(var.sd.stop - var.sd.start)
+    return a, mask | (a != 0.0)

@@ -1,0 +1,182 @@
+"""The row families of ``tof_mpc``'s QP, one function each (package docstring, M1-M5).
+
+Each family returns its rows as data: the bounds (and, for the load-dependent rows,
+the coefficients on the plan's block of variables, in the accelerations u); the QP
+(``tipguard.control.mpc.qp``) puts them in place. Loads in the QP are in kN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tipguard.control.base import N_WHEELS, CycleMargins
+from tipguard.control.mpc.horizon import Horizon, mv
+from tipguard.control.mpc.linear_model import AffineLoads
+from tipguard.observation import Command
+
+KN = 1e-3  # loads in the QP in kN
+INF = 1e30  # OSQP's infinity
+#: start inhibit (eq. M4): a wheel short of the start floor is released only this far
+#: above it [N]
+START_HYSTERESIS_N = 200.0
+#: a chassis component slower than this is at rest [m/s, rad/s]
+AT_REST = 1e-3
+
+
+@dataclass(frozen=True)
+class Rows:
+    """Bounds of one row family, and its coefficients on the plan block (N·nu columns,
+    in u) where they change every cycle (None: constant, set up once)."""
+
+    lower: np.ndarray | float
+    upper: np.ndarray | float
+    coefficients: np.ndarray | None = None
+
+
+def floor(margins: CycleMargins, preset_tof_min: np.ndarray, fraction: float) -> np.ndarray:
+    """TOF_min,i − (1 − fraction) TOF_min,i^preset [N] (4,): a floor that moves with the
+    load feedback's correction and the sized margins like TOF_min does."""
+    return np.asarray(margins.tof_min, dtype=float) - (1.0 - fraction) * preset_tof_min
+
+
+@dataclass(frozen=True)
+class SigmaTarget:
+    """The load rows TOF_k + s_k (+ s'_k) + t_k ≥ τ_k and the bound 0 ≤ t_k ≤ τ_k − b_k.
+
+    Attributes:
+        load: the load rows (coefficients L in kN).
+        shortfall: upper bounds of t (τ − b) [kN].
+    """
+
+    load: Rows
+    shortfall: np.ndarray
+
+
+def sigma_target(model: AffineLoads, u_nom: np.ndarray, margins: CycleMargins,
+                 deadband: float, relax_to: np.ndarray | None) -> SigmaTarget:
+    """τ_k = min(TOF_opt, max(TOF_k^nom − δ, TOF_min)) and b_k = TOF_min, or
+    min(TOF_min, TOF_1^ref) with ``relax_to`` (the reference plan's node-1 loads [N]):
+    s = max(0, b − TOF) at the optimum, ½ w_σ Σ t² is σ of eq. 114 restricted to the
+    loads below TOF_opt and to the shortfall the plan causes beyond the nominal's own."""
+    n = model.c.size // N_WHEELS
+    lk = model.l_mat * KN
+    ck = model.c * KN
+    tof_min = np.tile(margins.tof_min, n) * KN
+    bound = tof_min if relax_to is None else np.minimum(tof_min, np.tile(relax_to * KN, n))
+    nominal_loads = ck + mv(lk, u_nom.reshape(-1))
+    tof_opt = np.minimum(np.tile(margins.tof_opt, n) * KN,
+                         np.maximum(nominal_loads - deadband * KN, tof_min))
+    return SigmaTarget(Rows(tof_opt - ck, INF, lk), tof_opt - bound)
+
+
+def stopping_reserve(l_stop: np.ndarray, c_stop: np.ndarray, u_ref: np.ndarray,
+                     reserve_floor: np.ndarray) -> Rows:
+    """Eq. M2: TOF^stop + s_s ≥ min(floor, TOF^stop(u_ref)) — no worse than the
+    reference plan where it is already below the floor."""
+    n = c_stop.size // N_WHEELS
+    bound = np.minimum(np.tile(reserve_floor, n), c_stop + mv(l_stop, u_ref.reshape(-1)))
+    return Rows((bound - c_stop) * KN, INF, l_stop * KN)
+
+
+def velocity_hull(xi0: np.ndarray, qd0: np.ndarray, nominal: Command, v_max: np.ndarray,
+                  qd_max: np.ndarray, selective: bool, held: np.ndarray | None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(ξ_lo, ξ_hi, q̇_lo, q̇_hi): the drive limits, with ``selective`` the hull of
+    {0, reference, nominal} per component (a motion is slowed or held, never sped up or
+    reversed), and the chassis components ``held`` by the start inhibit at rest."""
+    if selective:
+        xi_lo = np.minimum(0.0, np.minimum(xi0, nominal.twist))
+        xi_hi = np.maximum(0.0, np.maximum(xi0, nominal.twist))
+        qd_lo = np.minimum(0.0, np.minimum(qd0, nominal.arm_qd))
+        qd_hi = np.maximum(0.0, np.maximum(qd0, nominal.arm_qd))
+    else:
+        xi_lo, xi_hi = -v_max, v_max
+        qd_lo, qd_hi = -qd_max, qd_max
+    if held is not None and held.any():
+        xi_hi = np.where(held, np.minimum(xi_hi, np.maximum(xi0, 0.0)), xi_hi)
+        xi_lo = np.where(held, np.maximum(xi_lo, np.minimum(xi0, 0.0)), xi_lo)
+    return (np.maximum(xi_lo, -v_max), np.minimum(xi_hi, v_max),
+            np.maximum(qd_lo, -qd_max), np.minimum(qd_hi, qd_max))
+
+
+def stop_priority(horizon: Horizon, xi0: np.ndarray, nominal_twist: np.ndarray,
+                  hold_decel: np.ndarray, xi_lo: np.ndarray, xi_hi: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eq. M3: where the nominal slows chassis component c, its velocity at node k is
+    boxed to |ξ_k,c| ≤ max(min(|ξ^nom_c|⁺, r_1), r_k), r_k = max(0, |ξ_0,c| − a_h,c t_k).
+
+    Returns the per-node boxes (ξ_lo,k, ξ_hi,k) (N, 3) and the node-1 cap |ξ_1,c| where
+    it applies (NaN elsewhere), (3,)."""
+    n = horizon.n
+    lo_k, hi_k = np.tile(xi_lo, (n, 1)), np.tile(xi_hi, (n, 1))
+    cap1 = np.full(3, np.nan)
+    if not hold_decel.any():
+        return lo_k, hi_k, cap1
+    side = np.sign(xi0)
+    mag0 = np.abs(xi0)
+    nom = side * np.asarray(nominal_twist, dtype=float)  # ξ^nom on ξ_0's side
+    slows = (mag0 > 0.0) & (nom < mag0 - AT_REST)
+    ramp = np.maximum(mag0[None, :] - horizon.times[1:, None] * hold_decel, 0.0)
+    cap = np.maximum(np.minimum(np.maximum(nom, 0.0), ramp[0])[None, :], ramp)
+    for c in np.flatnonzero(slows & (hold_decel > 0.0)):
+        if side[c] > 0.0:
+            hi_k[:, c] = np.minimum(hi_k[:, c], cap[:, c])
+        else:
+            lo_k[:, c] = np.maximum(lo_k[:, c], -cap[:, c])
+        cap1[c] = cap[0, c]
+    return lo_k, hi_k, cap1
+
+
+def velocity_boxes(xi_lo_k: np.ndarray, xi_hi_k: np.ndarray, qd_lo: np.ndarray,
+                   qd_hi: np.ndarray, xi0: np.ndarray, qd0: np.ndarray, n: int
+                   ) -> tuple[Rows, Rows]:
+    """The ξ_k and q̇_k boxes (rows S_v u ∈ box − v_0), (chassis, arm)."""
+    return (Rows((xi_lo_k - xi0[None, :]).reshape(-1), (xi_hi_k - xi0[None, :]).reshape(-1)),
+            Rows(np.tile(qd_lo - qd0, n), np.tile(qd_hi - qd0, n)))
+
+
+def joint_limits(horizon: Horizon, q0: np.ndarray, qd0: np.ndarray, q_min: np.ndarray,
+                 q_max: np.ndarray) -> tuple[Rows, Rows]:
+    """q_min − s_q ≤ q_k ≤ q_max + s_q (rows S_q u ∓ s_q), (lower rows, upper rows)."""
+    q_free = q0[None, :] + horizon.times[1:, None] * qd0[None, :]  # (n, nq)
+    qmin = np.where(np.isfinite(q_min), q_min, -INF)
+    qmax = np.where(np.isfinite(q_max), q_max, INF)
+    return (Rows((qmin[None, :] - q_free).reshape(-1), INF),
+            Rows(-INF, (qmax[None, :] - q_free).reshape(-1)))
+
+
+def acceleration_boxes(a_max: np.ndarray, qdd_max: np.ndarray, n: int) -> Rows:
+    """|ξ̇_j| ≤ a_max, |q̈_j| ≤ q̈_max."""
+    a_lim = np.tile(np.concatenate([a_max, qdd_max]), n)
+    return Rows(-a_lim, a_lim)
+
+
+def deep_tier_width(tof_min_preset: np.ndarray, fraction: float, n: int) -> np.ndarray:
+    """Eq. M5: s ≤ (1 − f_d) TOF_min^preset per load row [kN]; the rest is s'."""
+    return np.tile((1.0 - fraction) * tof_min_preset, n) * KN
+
+
+def start_inhibit(model: AffineLoads, loads_1: np.ndarray, u_ref_0: np.ndarray,
+                  xi0: np.ndarray, sign: np.ndarray, hold_decel: np.ndarray,
+                  start_floor: np.ndarray, margins: CycleMargins, short: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. M4: the chassis components held at rest, (3,) bool, and the wheels short of
+    the start floor (4,) bool (the hysteresis state of the next cycle).
+
+    The loads of a start and a stop at a_h: the reference plan's node-1 loads
+    ``loads_1`` [N] with its first accelerations replaced by −s_c a_h,c (``sign`` s_c:
+    the sign of the nominal's ξ_c, else of ξ_0,c), one-sided (only the terms that unload
+    a wheel count), from the rigid model, plus the margins' start-load offset (a planned
+    lift: the payload on the tool), against ``start_floor``; a wheel once short
+    (``short``) is released only ``START_HYSTERESIS_N`` above it. While a wheel is short,
+    every resting component the nominal would start is held."""
+    h = model.direct[0, :, :3]  # (4, 3): ∂TOF_1/∂ξ̇
+    stop_terms = -h * (sign * hold_decel)[None, :]
+    loads = (np.asarray(loads_1, dtype=float) - h @ np.asarray(u_ref_0[:3], dtype=float)
+             + np.minimum(stop_terms, 0.0).sum(axis=1)
+             + np.asarray(margins.start_load_offset, dtype=float))
+    now_short = loads < start_floor + START_HYSTERESIS_N * short
+    resting = np.abs(xi0) < AT_REST
+    return np.full(3, bool(now_short.any())) & (sign != 0.0) & resting, now_short
