@@ -87,6 +87,9 @@ class TofMpc(Controller):
 
     def __init__(self, config: TofMpcConfig, context: ControllerContext) -> None:
         super().__init__(config, context)
+        #: TOF_min^preset of the floors (eqs. M2, M4, M5) [N]: the preset's value as
+        #: written (the margins it derives for the machine are ``self.tof_min``)
+        self.preset_tof_min = np.asarray(config.tof_min, dtype=float)
         config = self.config  # with margins relative to the machine derived
         assert isinstance(config, TofMpcConfig)
         self.cfg = config
@@ -103,7 +106,6 @@ class TofMpc(Controller):
         self.qd_max = np.asarray(arm.qd_max, dtype=float)
         self.qdd_max = np.asarray(arm.qdd_max, dtype=float)
         self.hold_decel = np.asarray(config.rows.hold_decel, dtype=float)
-        self.preset_tof_min = np.asarray(config.tof_min, dtype=float)
         cost = config.cost
         self.w_v = np.concatenate([cost.w_twist, per_joint("w_arm", cost.w_arm, nq)])
         self.w_u = np.concatenate([cost.w_accel, per_joint("w_arm_accel", cost.w_arm_accel, nq)])
