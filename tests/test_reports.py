@@ -60,8 +60,9 @@ def test_only_the_command_channels_in_use_get_a_panel() -> None:
 def test_a_preset_with_overrides_is_labelled_by_its_name() -> None:
     assert preset_label("tof_mpc") == "tof_mpc"
     assert preset_label("/tmp/x/tof_mpc_robust.toml") == "tof_mpc_robust"
-    assert preset_label("/tmp/x/tof_mpc-deadline_fraction=0.0-time_limit_ms=1e4.toml") \
-        == "tof_mpc (with overrides)"
+    assert preset_label("/tmp/x/tof_mpc-deadline_fraction=0.0-time_limit_ms=10000.0-"
+                        "cold_time_limit_ms=100000.0.toml") == "tof_mpc (repeatable)"
+    assert preset_label("/tmp/x/tof_mpc-tof_min=2000.0.toml") == "tof_mpc (with overrides)"
 
 
 @pytest.mark.parametrize(("load", "expected"), [

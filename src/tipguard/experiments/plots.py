@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from tipguard.control.presets import ITERATION_BUDGET
 from tipguard.experiments.metrics import RunResult, lift_mask
 from tipguard.experiments.validation import LIFT_RUN_PAYLOAD, ValidationReport
 from tipguard.physics.loads import TERM_NAMES, WHEEL_NAMES
@@ -71,11 +72,15 @@ def preset_label(controller: Any) -> str:
     """The preset name of a controller given by name or path.
 
     A preset written with overrides (``<name>-<key>=<value>-….toml``) is labelled by its
-    base name and the word "with overrides".
+    base name and "repeatable" when the overrides are the iteration budget of
+    ``--repeatable``, else "with overrides".
     """
     stem = Path(str(controller)).stem
-    name, sep, _ = stem.partition("-")
-    return f"{name} (with overrides)" if sep and "=" in stem else stem
+    name, sep, rest = stem.partition("-")
+    if not (sep and "=" in rest):
+        return stem
+    keys = {part.partition("=")[0] for part in rest.split("-") if "=" in part}
+    return f"{name} ({'repeatable' if keys <= set(ITERATION_BUDGET) else 'with overrides'})"
 
 
 def _spans(mask: np.ndarray, t: np.ndarray, dt: float) -> list[tuple[float, float]]:
