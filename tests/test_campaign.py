@@ -14,6 +14,7 @@ from tipguard.errors import ValidationError
 from tipguard.experiments.campaign import (
     HAZARDOUS_SCENARIOS,
     QUICK_DURATIONS,
+    REACH_AND_DRIVE_SCENARIOS,
     STANDING_MIN_LOAD_N,
     CampaignConfig,
     build_variant_plant,
@@ -88,7 +89,7 @@ def test_variants_are_reproducible_and_cycle_the_scenarios() -> None:
     again = CampaignConfig(variants=9, seed=4)
     assert [cfg.variant(v) for v in range(9)] == [again.variant(v) for v in range(9)]
     assert [cfg.variant(v)[0] for v in range(9)] == \
-        [HAZARDOUS_SCENARIOS[v % 7] for v in range(9)]
+        [HAZARDOUS_SCENARIOS[v % len(HAZARDOUS_SCENARIOS)] for v in range(9)]
     assert cfg.variant(0)[1] != CampaignConfig(seed=5).variant(0)[1]
     chunk = CampaignConfig(variants=4, seed=4, first_variant=5)
     assert [chunk.variant(v) for v in chunk.indices] == [cfg.variant(v) for v in range(5, 9)]
@@ -386,7 +387,7 @@ def test_variants_that_cannot_stand_are_redrawn() -> None:
     """The draw with index 22 (downhill_brake) of seed 0 is drawn with a wheel off the ground at
     rest (measured: 0 N at t = 0); the conditioned draw stands, and is reproducible."""
 
-    cfg = CampaignConfig()
+    cfg = CampaignConfig(scenarios=REACH_AND_DRIVE_SCENARIOS)
     name, drawn = cfg.variant(22)
     scenario = intensify(load_scenario(name), cfg.severity)
     assert rest_min_load(build_variant_plant(scenario, drawn)) < STANDING_MIN_LOAD_N
@@ -408,7 +409,7 @@ def test_variants_lifted_by_their_disturbance_alone_are_redrawn() -> None:
     but the pull alone lifts a wheel of the idle machine (measured: at 2.67 s, every
     command zero): with ``idle`` it is redrawn, and the kept draw survives idle."""
 
-    cfg = CampaignConfig()
+    cfg = CampaignConfig(scenarios=REACH_AND_DRIVE_SCENARIOS)
     name, drawn = cfg.variant(33)
     assert name == "tool_snag"
     scenario = intensify(load_scenario(name), cfg.severity)
@@ -431,7 +432,7 @@ def test_a_draw_that_barely_stands_is_redrawn() -> None:
     """The draw with index 148 (downhill_brake, 9.9° extra slope) of seed 0 settles with every wheel
     above 1 N but lifts one within 0.15 s of standing idle (measured): redrawn."""
 
-    cfg = CampaignConfig()
+    cfg = CampaignConfig(scenarios=REACH_AND_DRIVE_SCENARIOS)
     name, drawn = cfg.variant(148)
     scenario = intensify(load_scenario(name), cfg.severity)
     assert rest_min_load(build_variant_plant(scenario, drawn)) >= STANDING_MIN_LOAD_N
@@ -444,7 +445,7 @@ def test_conditioning_once_per_variant_gives_the_per_job_draws() -> None:
     them with no redraw key."""
     from tipguard.experiments.campaign import conditioned_variants
 
-    cfg = CampaignConfig(variants=13, first_variant=22)
+    cfg = CampaignConfig(variants=13, first_variant=22, scenarios=REACH_AND_DRIVE_SCENARIOS)
     done = conditioned_variants(cfg, workers=2)
     assert set(done) == set(cfg.indices)
     for v in (22, 33, 34):

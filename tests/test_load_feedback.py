@@ -157,22 +157,20 @@ def test_filter_is_the_exact_first_order_discretisation(models):
        st.floats(0.0, 1.0), st.floats(0.0, 1.0), st.sampled_from([0.0, 0.3, 1.0]))
 def test_correction_invariants(models, residuals, gain, lead, hold):
     """c ≤ γ max(d, 0) + 0 (a rise is never credited beyond γ, nor in advance),
-    c = d where d ≤ 0 without lead, |c| ≤ c_max, and the lead and the oscillation
-    allowance (L5, never negative) only lower c."""
-    fb = _constant_feedback(models, positive_gain=gain, lead_time=lead, max_correction=3000.0,
+    c = d where d ≤ 0 without lead (however large: no bound hides a measured loss), and
+    the lead and the oscillation allowance (L5, never negative) only lower c."""
+    fb = _constant_feedback(models, positive_gain=gain, lead_time=lead,
                             oscillation_hold=hold)
-    plain = _constant_feedback(models, positive_gain=gain, max_correction=3000.0)
+    plain = _constant_feedback(models, positive_gain=gain)
     for k, r in enumerate(residuals):
         res = _update(fb, _strut_obs(0.01 * k, r))
         ref = _update(plain, _strut_obs(0.01 * k, r))
         d = res.filtered
         assert np.all(res.correction <= gain * np.maximum(d, 0.0) + 1e-9)
-        assert np.all(np.abs(res.correction) <= 3000.0 + 1e-9)
         assert np.all(res.correction <= ref.correction + 1e-9)
         assert np.all(res.allowance >= 0.0) and (hold > 0.0 or not res.allowance.any())
         low = d <= 0.0
-        np.testing.assert_allclose(ref.correction[low], np.maximum(d[low], -3000.0),
-                                   atol=1e-9)
+        np.testing.assert_allclose(ref.correction[low], d[low], atol=1e-9)
 
 
 def _swing(models, amplitude: float, seconds: float, noise: float = 0.0, **cfg):
@@ -218,7 +216,7 @@ def test_without_strut_sensors_the_feedback_is_inactive(models):
 
 # --------------------------------------------------------------------------- validation
 @pytest.mark.parametrize("field,value", [("time_constant", 0.0), ("positive_gain", 1.5),
-                                         ("max_correction", -1.0), ("lead_time", 5.0),
+                                         ("lead_time", 5.0),
                                          ("time_constant", math.nan), ("positive_gain", True),
                                          ("oscillation_hold", 6.0),
                                          ("oscillation_deadband", -1.0),

@@ -87,8 +87,9 @@ def test_the_shipped_presets_keep_1500_n_on_the_shipped_machine() -> None:
         assert sup.config.warn_margin == pytest.approx(1500.0, abs=0.5)
     lf = Supervisor(machine, arm, "tof_mpc").load_feedback.config
     assert lf.oscillation_deadband == pytest.approx(150.0, abs=0.1)
-    assert lf.max_correction == pytest.approx(static_wheel_load(
-        Supervisor(machine, arm, "tof_mpc").context))
+    assert not hasattr(lf, "max_correction")  # the measured correction is never bounded
+    assert Supervisor(machine, arm, "tof_mpc").measured_truth.config.floor == \
+        pytest.approx(750.0, abs=0.5)
 
 
 def test_a_light_machine_gets_a_margin_it_can_hold() -> None:

@@ -317,7 +317,8 @@ def test_lift_off_and_report(tmp_path: Path, passthrough_preset) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["side_slope_slew", "diagonal_reach_turn", "overreach_pickup",
                                   "downhill_brake", "turn_at_speed", "kerb_strike",
-                                  "tool_snag"])
+                                  "tool_snag", "tool_into_ground", "downhill_unfold",
+                                  "support_released"])
 def test_every_scenario_lifts_a_wheel_with_passthrough(name: str, passthrough_preset) -> None:
     r = run_scenario(name, passthrough_preset, progress=False)
     assert r.summary["lifted"], r.summary

@@ -376,7 +376,8 @@ def test_planned_lift_stops_the_chassis_at_the_operators_rate(models):
     0.1 m/s²). The empty machine can take the operator's stop: the supervisor slows at
     the nominal's rate (a_max = 1 m/s², 0.8 m/s → 0 in 0.8 s), each step's loads with
     the payload on the tool (none) ≥ TOF_min. Where those loads would not keep TOF_min
-    (the same stop with the 600 kg on the tool), the controller's command stands."""
+    (the same stop with the 600 kg on the tool), the controller's command stands — and
+    the operator's stop is still honoured at ``stop_decel_min``."""
     from tipguard.control.base import rotation_from_angles
 
     machine, arm = models
@@ -405,7 +406,10 @@ def test_planned_lift_stops_the_chassis_at_the_operators_rate(models):
     assert lift[79] < 0.02 and lift[-1] < 0.005, (lift[79], lift[-1])
     assert np.all(np.diff(np.concatenate([[0.8], lift])) >= -0.01 - 1e-9)  # ≤ a_max
     np.testing.assert_allclose(lift, free, atol=0.02)
-    assert held[-1] > 0.8 - 0.1 * 1.0 - 0.05, held[-1]  # braked only at ≈ hold_decel
+    # the log already on the tool: the plan would brake at hold_decel (0.1 m/s²); the
+    # operator's stop is honoured at the declared minimum, stop_decel_min
+    assert held[-1] <= 0.8 - cfg.stop_decel_min[0] * 1.0 + 1e-9, held[-1]
+    assert held[-1] > lift[-1] + 0.2, held[-1]  # slower than the empty machine
     sup = Supervisor(machine, arm, cfg)
     sup._previous = Command([0.8, 0.0, 0.0], [0.0] * 4)
     own = Command([0.799, 0.0, 0.0], [0.0] * 4)

@@ -410,6 +410,14 @@ class ControllerConfig:
             (NaN/stale data) [m/s², m/s², rad/s²]; with a valid observation it decelerates
             at λ a_max, the largest λ ∈ [0.1, 1] that keeps the predicted loads ≥ TOF_min
             (``tipguard.control.safety``).
+        stop_decel_min: the smallest deceleration with which every supervised command
+            honours an operator's slow-down or stop, and the controlled stop's floor
+            [m/s², m/s², rad/s²], each in (0, a_max]: whenever the nominal ξ_j is slower
+            than the command sent last cycle (|ξ_nom,j| < |ξ_prev,j|, or of the other
+            sign), |ξ_j| falls by at least this × Δt per cycle towards it, whatever the
+            controller asks (``tipguard.control.safety.honour_slowdown``); a controller
+            may brake faster where the loads allow. From v_max = 1.5 m/s at 0.5 m/s² a
+            machine is at rest within 2.25 m (plus the actuation lag).
         stale_periods: an observation older than this many control periods behind the
             supervisor clock is stale [-].
         payload_estimator: the supervisor built from this preset runs a
@@ -438,6 +446,24 @@ class ControllerConfig:
             payloads are ignored (the baselines; tof_gradient, whose σ gradient then
             holds a downhill drive it would have to brake, lifts and tips in
             overreach_pickup with it).
+        measured_floor_ratio: N_f / TOF_min [-], 0 to 10 (N_f = this × the mean
+            TOF_min,i: 750 N on the shipped machine): where the observation carries strut
+            forces, a wheel measured below N_f, or falling towards it within
+            ``measured_lead``, is at risk (``tipguard.supervision.measured_truth``, eq. W2): the
+            level is at least "limit" and that wheel is the limiting wheel, whatever the
+            model predicts.
+        measured_lead: T_L of eq. W2 [s], 0 to 2.
+        release_floor_ratio: r_r of eq. L6 [-], 0 to 1: with the load feedback, the
+            loads the model predicts without a measured surplus c_i > 0 (what a wheel
+            keeps if an external support or pull vanishes at once) are kept
+            ≥ r_r TOF_min,i + c_i (the swing of the release on top).
+        measured_stop: an at-risk wheel also stops the command components that lower it,
+            the direction learned from the measured response (eq. W3). Off for
+            ``passthrough`` (it reports, never acts).
+        tool_clearance: h_c [m], 0 to 2: the height above the ground plane the tool's
+            working point keeps; an arm command that lowers it is scaled (one factor for
+            every joint) to approach it (``tipguard.supervision.tool_clearance``, eq. C1). 0: off
+            (``passthrough``).
         planned_lift_mass_error: e_p [-], 0 to 1: during a planned lift the controller
             plans with (1 + e_p) × the announced payload, the upper bound of a mass that
             is itself an estimate (a log's mass judged from its size; the campaign
@@ -450,8 +476,6 @@ class ControllerConfig:
             relative margin gives (a light machine still keeps this much).
         tof_opt_ratio: TOF_opt,i / TOF_min,i of a relative margin [-], 1 to 100.
         warn_ratio: warn_margin / TOF_min of a relative margin [-], 0 to 100.
-        load_feedback_cap_share: c_max of eq. L3 as a share of the static wheel load W̄
-            [-], 0.01 to 10: the largest correction the load feedback applies.
         load_feedback_deadband_ratio: δ_n of eq. L5 as a share of TOF_min [-], 0 to 10:
             load dips up to this are sensor noise.
     """
@@ -462,6 +486,7 @@ class ControllerConfig:
     v_max: tuple[float, ...] = (1.5, 0.5, 0.6)
     a_max: tuple[float, ...] = (1.0, 0.5, 0.8)
     stop_decel: tuple[float, ...] = (0.5, 0.3, 0.4)
+    stop_decel_min: tuple[float, ...] = (0.5, 0.3, 0.3)
     stale_periods: int = 5
     payload_estimator: bool = False
     load_feedback: bool = False
@@ -472,11 +497,15 @@ class ControllerConfig:
     tracking_monitor: bool = True
     planned_lift: bool = False
     planned_lift_mass_error: float = 0.0
+    measured_floor_ratio: float = 0.5
+    measured_lead: float = 0.3
+    release_floor_ratio: float = 0.5
+    measured_stop: bool = True
+    tool_clearance: float = 0.15
     margin_share: float = 0.0
     margin_floor_n: float = 0.0
     tof_opt_ratio: float = 2.0
     warn_ratio: float = 1.0
-    load_feedback_cap_share: float = 1.0
     load_feedback_deadband_ratio: float = 0.1
 
     name: ClassVar[str] = "base"
@@ -494,7 +523,7 @@ class ControllerConfig:
 
     def __post_init__(self) -> None:
         for key, n in (("tof_min", 4), ("tof_opt", 4), ("v_max", 3), ("a_max", 3),
-                       ("stop_decel", 3)):
+                       ("stop_decel", 3), ("stop_decel_min", 3)):
             object.__setattr__(self, key, _as_tuple(key, getattr(self, key), n))
         check_range("tof_min", self.tof_min, 0.0, 1e6, unit="N")
         check_range("tof_opt", self.tof_opt, 0.0, 1e6, unit="N")
@@ -505,10 +534,16 @@ class ControllerConfig:
         check_range("a_max", self.a_max, 0.0, 20.0, lo_open=True, unit="m/s², rad/s²")
         check_range("stop_decel", self.stop_decel, 0.0, 20.0, lo_open=True,
                     unit="m/s², rad/s²")
+        check_range("stop_decel_min", self.stop_decel_min, 0.0, 20.0, lo_open=True,
+                    unit="m/s², rad/s²")
+        if any(m > a for m, a in zip(self.stop_decel_min, self.a_max, strict=True)):
+            raise ValidationError("stop_decel_min", self.stop_decel_min,
+                                  f"each <= a_max = {self.a_max} m/s², rad/s²")
         if not isinstance(self.stale_periods, int) or isinstance(self.stale_periods, bool):
             raise ValidationError("stale_periods", self.stale_periods, "an integer 1..1000")
         check_range("stale_periods", self.stale_periods, 1, 1000)
-        for key in ("payload_estimator", "load_feedback", "tracking_monitor", "planned_lift"):
+        for key in ("payload_estimator", "load_feedback", "tracking_monitor", "planned_lift",
+                    "measured_stop"):
             if not isinstance(getattr(self, key), bool):
                 raise ValidationError(key, getattr(self, key), "true or false")
         check_range("load_feedback_tau", self.load_feedback_tau, 0.01, 10.0, unit="s")
@@ -516,11 +551,14 @@ class ControllerConfig:
         check_range("load_feedback_gain", self.load_feedback_gain, 0.0, 1.0)
         check_range("load_feedback_lead", self.load_feedback_lead, 0.0, 2.0, unit="s")
         check_range("load_feedback_hold", self.load_feedback_hold, 0.0, 5.0, unit="s")
+        check_range("measured_floor_ratio", self.measured_floor_ratio, 0.0, 10.0)
+        check_range("measured_lead", self.measured_lead, 0.0, 2.0, unit="s")
+        check_range("release_floor_ratio", self.release_floor_ratio, 0.0, 1.0)
+        check_range("tool_clearance", self.tool_clearance, 0.0, 2.0, unit="m")
         check_range("margin_share", self.margin_share, 0.0, 0.9)
         check_range("margin_floor_n", self.margin_floor_n, 0.0, 1e6, unit="N")
         check_range("tof_opt_ratio", self.tof_opt_ratio, 1.0, 100.0)
         check_range("warn_ratio", self.warn_ratio, 0.0, 100.0)
-        check_range("load_feedback_cap_share", self.load_feedback_cap_share, 0.01, 10.0)
         check_range("load_feedback_deadband_ratio", self.load_feedback_deadband_ratio,
                     0.0, 10.0)
 

@@ -4,8 +4,9 @@ On a fault (NaN or stale observation, a failed or timed-out QP, a controller err
 supervisor stops the machine in a defined way and stays stopped until ``reset()``:
 
 - arm: joint velocity commands 0 (hold the arm);
-- chassis: each component of the twist ξ ramps to 0 at a deceleration a = λ a_max with
-  the largest λ ∈ [λ_floor, 1] whose predicted loads keep TOF_i ≥ TOF_min,i. The loads
+- chassis: each component of the twist ξ ramps to 0 at a deceleration
+  a_j = max(λ a_max,j, a_min,j) with the largest λ ∈ [λ_floor, 1] whose predicted loads
+  keep TOF_i ≥ TOF_min,i (a_min = ``stop_decel_min``, the declared floor). The loads
   are affine in ξ̇ (terms 7, 8, 11 directly, eqs. 92-99 and 108-111, and through the arm
   reaction ∂^{B_M}F/∂ξ̇), so TOF(λ) = TOF(0) + λ (TOF(1) − TOF(0)) is exact and the
   feasible λ is an interval. When no λ is feasible the one with the largest smallest
@@ -14,6 +15,18 @@ supervisor stops the machine in a defined way and stays stopped until ``reset()`
 
 The stop never sends the nominal command and never re-sends a stale one: each cycle's
 stop command is computed from the previous *stop* command, ramping down.
+
+Every stop of the operator honoured (``honour_slowdown``). Outside a fault the operator's
+own slow-down or stop is honoured by every controller at no less than the declared
+a_min: per twist component j, whenever the nominal is slower than the command sent last
+cycle (|ξ_nom,j| < |ξ_prev,j|, or of the other sign),
+
+    |ξ_j,k| ≤ max(|ξ_prev,j| − a_min,j Δt, |ξ_nom,j|)   (sign of ξ_prev,j; ξ_nom,j of
+                                                         the other sign counts as 0)
+
+so a controller that would hold a speed to protect a wheel (a gradient scheme in a turn,
+where braking briefly unloads the inner rear wheel) still brings the machine to rest:
+from 1.5 m/s at 0.5 m/s² within 2.25 m. A controller braking faster is left as it is.
 """
 
 from __future__ import annotations
@@ -99,7 +112,31 @@ def stop_deceleration(context: ControllerContext, config: ControllerConfig,
     feasible = np.nonzero(worst >= 0.0)[0]
     k = int(feasible[-1]) if feasible.size else int(np.argmax(worst))
     lam = float(lambdas[k])
-    return lam * a_max, tof0 + lam * slope
+    decel = np.maximum(lam * a_max, np.minimum(np.asarray(config.stop_decel_min,
+                                                          dtype=float), a_max))
+    # TOF is affine in ξ̇: the loads at the floored deceleration, component by component
+    loads = tof0 + d_tof_d_xidot @ (-np.sign(xi) * moving * decel)
+    return decel, loads
+
+
+def honour_slowdown(command: Command, nominal: Command, previous: Command,
+                    decel_min: np.ndarray, control_dt: float) -> Command:
+    """The command with every twist component the operator slows (|ξ_nom,j| <
+    |ξ_prev,j|, or the other sign) brought towards the nominal at no less than
+    ``decel_min`` [m/s², m/s², rad/s²] (module docstring); the arm command unchanged.
+    Returns ``command`` itself when nothing is clipped."""
+    prev = np.asarray(previous.twist, dtype=float)
+    nom = np.asarray(nominal.twist, dtype=float)
+    cmd = np.asarray(command.twist, dtype=float)
+    sign = np.sign(prev)
+    along_nom = nom * sign  # the nominal along the previous command's direction
+    slowing = (sign != 0.0) & (along_nom < np.abs(prev))
+    bound = np.maximum(np.abs(prev) - np.asarray(decel_min, dtype=float) * control_dt,
+                       np.maximum(along_nom, 0.0))
+    over = slowing & (cmd * sign > bound)
+    if not over.any():
+        return command
+    return Command(np.where(over, sign * bound, cmd), command.arm_qd)
 
 
 def stop_step(context: ControllerContext, config: ControllerConfig, obs: Observation | None,
@@ -117,5 +154,5 @@ def hold_command(n_arm: int) -> Command:
     return Command.stop(n_arm)
 
 
-__all__ = ["LAMBDA_FLOOR", "FaultLatch", "StopStep", "hold_command", "stop_deceleration",
-           "stop_step"]
+__all__ = ["LAMBDA_FLOOR", "FaultLatch", "StopStep", "hold_command", "honour_slowdown",
+           "stop_deceleration", "stop_step"]

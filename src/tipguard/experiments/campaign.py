@@ -81,16 +81,25 @@ from tipguard.supervision.estimation import PayloadEstimator
 from tipguard.supervision.robust import RobustSupervisor
 from tipguard.supervision.uncertainty import UncertaintyBounds
 
-#: the shipped hazardous scenarios (each lifts a wheel with passthrough as written)
-HAZARDOUS_SCENARIOS: tuple[str, ...] = (
+#: hazards of driving and reaching (each lifts a wheel with passthrough as written)
+REACH_AND_DRIVE_SCENARIOS: tuple[str, ...] = (
     "diagonal_reach_turn", "downhill_brake", "kerb_strike", "overreach_pickup",
     "side_slope_slew", "tool_snag", "turn_at_speed",
 )
+#: hazards of contact and of forces the model does not contain: the tool driven into the
+#: ground, a posture nobody commanded, a support or pull that vanishes at once
+CONTACT_SCENARIOS: tuple[str, ...] = (
+    "tool_into_ground", "downhill_unfold", "support_released",
+)
+#: the shipped hazardous scenarios, the campaign's default
+HAZARDOUS_SCENARIOS: tuple[str, ...] = REACH_AND_DRIVE_SCENARIOS + CONTACT_SCENARIOS
 #: ``--quick`` slices [s]: the nominal passthrough lift-off time + 1.5 s (measured:
-#: 3.92, 4.67, 2.69, 8.28, 3.47, 6.43, 6.05 s), or the whole scenario
+#: 3.92, 4.67, 2.69, 8.28, 3.47, 6.43, 6.05 s; 1.8, 4.2, 5.2 s for the contact
+#: scenarios), or the whole scenario
 QUICK_DURATIONS: dict[str, float] = {
     "diagonal_reach_turn": 5.5, "downhill_brake": 6.2, "kerb_strike": 4.2,
     "overreach_pickup": 9.0, "side_slope_slew": 5.0, "tool_snag": 8.0, "turn_at_speed": 7.5,
+    "tool_into_ground": 3.5, "downhill_unfold": 7.0, "support_released": 7.0,
 }
 #: the unsupervised reference run of every variant
 REFERENCE = "passthrough"

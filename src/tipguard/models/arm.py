@@ -29,6 +29,7 @@ from tipguard.physics.arm import (
     ARM_ROOT_BODY,
     MOUNT_SITE,
     PAYLOAD_BODY,
+    TOOL_TIP_SITE,
     ArmModel,
 )
 
@@ -168,5 +169,10 @@ def load_arm(path: str | Path | None = None, *, gravity: float | None = None,
     chassis = _mj_id(mj, mujoco.mjtObj.mjOBJ_BODY, "chassis", "body")
     mount = np.array(mj.site_pos[site]) - np.array(mj.body_ipos[chassis])
     pay = _mj_id(mj, mujoco.mjtObj.mjOBJ_BODY, PAYLOAD_BODY, "body")
+    tip = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, TOOL_TIP_SITE)
+    tool = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_BODY, desc.tool)
+    tool_tip = (np.array(mj.site_pos[tip]) if tip >= 0 and int(mj.site_bodyid[tip]) == tool
+                else np.zeros(3))
     return ArmModel(model, mount, q_min, q_max, qd_max, qdd_max, float(mj.body_mass[pay]),
-                    joint_names=joints, tool_body=desc.tool, joint_damping=tuple(damping))
+                    joint_names=joints, tool_body=desc.tool, joint_damping=tuple(damping),
+                    tool_tip=tool_tip)

@@ -51,6 +51,8 @@ ARM_JOINTS: tuple[str, ...] = ("slew", "lift", "tilt", "extend")
 PAYLOAD_BODY = "payload"
 TOOL_BODY = "tool"
 MOUNT_SITE = "arm_mount"
+#: optional site on the ``tool`` body: the tool's working point (its lowest point)
+TOOL_TIP_SITE = "tool_tip"
 
 #: bulk density of the payload, a solid cube [kg/m³]
 PAYLOAD_DENSITY = 1000.0
@@ -114,7 +116,8 @@ class ArmModel:
                  q_max: FloatArray, qd_max: FloatArray, qdd_max: FloatArray,
                  payload_mass: float = 0.0, joint_names: tuple[str, ...] = ARM_JOINTS,
                  tool_body: str = TOOL_BODY,
-                 joint_damping: tuple[float, ...] | None = None) -> None:
+                 joint_damping: tuple[float, ...] | None = None,
+                 tool_tip: Any = (0.0, 0.0, 0.0)) -> None:
         self._pin = pin
         self.model = model
         self.data = model.createData()
@@ -138,6 +141,9 @@ class ArmModel:
         self._payload_placement = model.frames[fid].placement.copy()
         self._inertia_without_payload = model.inertias[self._payload_joint].copy()
         self._tool_frame = int(model.getFrameId(tool_body))
+        #: the tool's working point in the ``tool`` body frame (site ``tool_tip`` of the
+        #: MJCF if it has one, else the body origin) [m] (3,)
+        self.tool_tip = np.asarray(tool_tip, dtype=float).reshape(3)
         self._payload_mass = 0.0
         self._q = np.zeros(model.nq)
         self._q[6] = 1.0
@@ -205,6 +211,11 @@ class ArmModel:
         pin.forwardKinematics(self.model, self.data, qf)
         pin.updateFramePlacement(self.model, self.data, self._tool_frame)
         return self.data.oMf[self._tool_frame].translation + self.mount_in_chassis
+
+    def tool_tip_position(self, q: Any) -> FloatArray:
+        """The tool's working point ``tool_tip`` in {B_C} [m] (3,)."""
+        origin = self.tool_position(q)
+        return origin + self.data.oMf[self._tool_frame].rotation @ self.tool_tip
 
     def com_in_chassis(self, q: Any) -> FloatArray:
         """Arm COM (payload included) in {B_C} [m] (3,)."""

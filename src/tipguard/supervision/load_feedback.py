@@ -25,7 +25,7 @@ and held constant over the prediction horizon (the constant-disturbance model of
 offset-free MPC): a controller keeps TOF_i + c_i ≥ TOF_min,i, i.e. it works on the
 shifted margins TOF_min,i − c_i (and TOF_opt,i − c_i), with the correction::
 
-    c_i = min(e_i, 0) + γ max(e_i, 0),  clipped to |c_i| ≤ c_max                  (L3)
+    c_i = min(e_i, 0) + γ max(e_i, 0)                                           (L3)
 
     e_i = d_i + T_L min(ḋ_i, 0),   ḋ_k = ḋ_{k−1} + α ((d_k − d_{k−1})/Δt − ḋ_{k−1})    (L4)
 
@@ -35,6 +35,9 @@ correction; it matters when the model's error moves load between wheels (a kerb 
 the chassis: one diagonal pair gains what the other loses): a one-sided correction
 (γ = 0) then leaves the gaining wheels at their too-low model values, and the QP trades
 a phantom violation there against the real one. γ = 0 only ever tightens the margins.
+The correction is not bounded: the measurement is the truth the model is corrected to,
+and a bounded correction would hide exactly the large errors it exists for (a tool
+pressed into the ground, the model vouching for 10 kN on a wheel in the air).
 T_L = ``lead_time`` (L4): a *falling* residual is extrapolated T_L ahead (ḋ filtered
 with the same α), which makes up for the filter lag and anticipates a load loss the
 model cannot explain (a wheel climbing a kerb, a tool being pulled); a rising one is not
@@ -86,7 +89,6 @@ class LoadFeedbackConfig:
         time_constant: τ of the residual filter (L2) [s], 0.01 to 10.
         positive_gain: γ of (L3), the share of an under-prediction that is credited [-],
             0 to 1 (0: the feedback only tightens margins).
-        max_correction: c_max of (L3) [N], > 0: the largest correction applied.
         lead_time: T_L of (L4) [s], 0 to 2: a falling residual is extrapolated this far.
         oscillation_hold: T_H of (L5) [s], 0 to 5: how long a load dip below its mean is
             held as a margin (0: no oscillation allowance).
@@ -98,7 +100,6 @@ class LoadFeedbackConfig:
 
     time_constant: float = 0.15
     positive_gain: float = 1.0
-    max_correction: float = 8000.0
     lead_time: float = 0.0
     oscillation_hold: float = 0.0
     oscillation_deadband: float = 150.0
@@ -107,7 +108,6 @@ class LoadFeedbackConfig:
     def __post_init__(self) -> None:
         for name, lo, hi, unit in (("time_constant", 0.01, 10.0, "s"),
                                    ("positive_gain", 0.0, 1.0, ""),
-                                   ("max_correction", 1.0, 1e6, "N"),
                                    ("lead_time", 0.0, 2.0, "s"),
                                    ("oscillation_hold", 0.0, 5.0, "s"),
                                    ("oscillation_deadband", 0.0, 1e4, "N"),
@@ -217,7 +217,7 @@ class LoadFeedback:
         lead = d + cfg.lead_time * np.minimum(self._rate, 0.0)
         c = np.minimum(lead, 0.0) + cfg.positive_gain * np.maximum(lead, 0.0)
         allowance = self._allowance(measured)
-        c = np.clip(c - allowance, -cfg.max_correction, cfg.max_correction)
+        c = c - allowance
         self.last = LoadResidual(measured, model, d.copy(), c, allowance)
         return self.last
 

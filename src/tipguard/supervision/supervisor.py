@@ -41,17 +41,29 @@ from tipguard.control.base import (
     angles_from_rotation,
     check_range,
     machine_config,
-    static_wheel_load,
 )
 from tipguard.control.presets import load_preset
-from tipguard.control.safety import FaultLatch, stop_step
+from tipguard.control.safety import FaultLatch, honour_slowdown, stop_step
 from tipguard.errors import ValidationError
 from tipguard.observation import Command, Observation
 from tipguard.physics.arm import ArmModel
 from tipguard.physics.loads import TERM_NAMES
 from tipguard.supervision.estimation import PayloadEstimator, corrected_observation
+from tipguard.supervision.external_force import (
+    force_response,
+    release_shift,
+    tool_force_share,
+)
 from tipguard.supervision.load_feedback import LoadFeedback, LoadFeedbackConfig
+from tipguard.supervision.measured_truth import (
+    MeasuredTruth,
+    MeasuredTruthConfig,
+    WheelRisk,
+    posture_jacobian,
+    stop_lowering,
+)
 from tipguard.supervision.plausibility import PlausibilityLimits
+from tipguard.supervision.tool_clearance import ToolClearanceConfig, clearance_scale
 from tipguard.supervision.tracking import TrackingLimits, TrackingMonitor
 from tipguard.supervision.uncertainty import sized_margins
 
@@ -165,6 +177,16 @@ class Supervisor:
         #: the bounds a planned lift's mass is planned with (``planned_lift_mass``)
         self.lift_uncertainty = uncertainty
         self.load_feedback = self._build_load_feedback(load_feedback)
+        self.measured_truth = MeasuredTruth(3 + self.context.nq, MeasuredTruthConfig(
+            floor=self.config.measured_floor_ratio * float(np.mean(self.config.tof_min)),
+            lead_time=self.config.measured_lead),
+            self.control_dt)
+        self._d_wrench: FloatArray | None = None  # ∂TOF/∂^{B_M}F, constant (eqs. 59-61)
+        #: the last estimate of the force on the tool f̂ (eq. X2) [N], {B_C} axes
+        self._tool_force = np.zeros(3)
+        self._clearance = ToolClearanceConfig(clearance=self.config.tool_clearance)
+        self._load_sensor = LoadFeedback(self.machine, self.arm, self.context.loads,
+                                         control_dt=self.control_dt)
         self.correct_attitude = bool(correct_attitude)
         self.plausibility = plausibility if plausibility is not None else PlausibilityLimits()
         self.tracking = self._build_tracking(tracking)
@@ -174,6 +196,7 @@ class Supervisor:
         self._change_names = TWIST_NAMES + (self._joint_names or tuple(
             f"arm_{j}" for j in range(self.context.nq)))
         self._a_max = tuple(float(x) for x in self.config.a_max)
+        self._decel_min = np.asarray(self.config.stop_decel_min, dtype=float)
         self._plaus_bounds = self._plausibility_bounds()
         self._reset_state()
 
@@ -202,7 +225,6 @@ class Supervisor:
                 positive_gain=float(cfg.load_feedback_gain),
                 lead_time=float(cfg.load_feedback_lead),
                 oscillation_hold=float(cfg.load_feedback_hold),
-                max_correction=cfg.load_feedback_cap_share * static_wheel_load(self.context),
                 oscillation_deadband=cfg.load_feedback_deadband_ratio
                 * float(np.mean(cfg.tof_min)))
         if isinstance(spec, LoadFeedbackConfig):
@@ -232,6 +254,8 @@ class Supervisor:
         self._clock: float | None = None
         self._payload: float | None = None
         self._offset: FloatArray | None = None
+        self._residual: Any = None  # this cycle's LoadResidual of the load feedback
+        self._risk: WheelRisk | None = None  # this cycle's measured wheel risk
 
     def reset(self) -> None:
         """Clear the fault latch and restart from the measured state next cycle."""
@@ -243,6 +267,7 @@ class Supervisor:
             self.load_feedback.reset()
         if self.tracking is not None:
             self.tracking.reset()
+        self.measured_truth.reset()
         self._reset_state()
 
     @property
@@ -417,12 +442,14 @@ class Supervisor:
             self._previous = self.controller.clip_command(obs.twist, obs.arm_qd)
         orientation = angles_from_rotation(obs.rotation)
         orientation_list = orientation.tolist()  # taken before the controller runs
-        if self.load_feedback is not None:
-            try:
+        self._residual = self._risk = None
+        try:
+            if self.load_feedback is not None:
                 self._apply_load_feedback(obs, orientation_list)
-            except Exception as exc:  # never raise in the loop
-                self.latch.trip(f"load feedback failed: {type(exc).__name__}: {exc}")
-                return self._stop(None, nominal)
+            self._risk = self._measure_truth(obs, orientation_list)
+        except Exception as exc:  # never raise in the loop
+            self.latch.trip(f"load feedback failed: {type(exc).__name__}: {exc}")
+            return self._stop(None, nominal)
         # a planned lift: the controller plans with the announced payload on the tool
         # (Observation.payload_planned); the load feedback above and the Decision's
         # predicted loads below keep the payload that is on it. The lift lasts while the
@@ -470,6 +497,7 @@ class Supervisor:
             self.latch.trip(out.fault)
             return self._stop(obs, nominal, solve_ms, out.info)
         stop_loads = None  # the candidate's loads of _stop_before_the_lift, if it is sent
+        limited = out.limited
         if lifting:
             cmd = self._along_the_path(cmd, nominal)
             try:
@@ -478,6 +506,24 @@ class Supervisor:
             except Exception as exc:  # never raise in the loop
                 self.latch.trip(f"load prediction failed: {type(exc).__name__}: {exc}")
                 return self._stop(obs, nominal, solve_ms, out.info)
+        # every slow-down or stop of the operator honoured at >= stop_decel_min
+        honoured = honour_slowdown(cmd, nominal, self._previous, self._decel_min,
+                                   self.control_dt)
+        if honoured is not cmd:
+            cmd, stop_loads = honoured, None
+        if self.config.tool_clearance > 0.0:
+            lam = clearance_scale(self.arm, obs.arm_q, cmd.arm_qd, self.machine.z_c,
+                                  self._clearance)
+            if lam < 1.0:
+                cmd, stop_loads, limited = Command(cmd.twist, lam * cmd.arm_qd), None, True
+        if self._risk is not None and self._risk.any and self.config.measured_stop:
+            try:
+                held = self._stop_lowering(cmd, obs, orientation)
+            except Exception as exc:  # never raise in the loop
+                self.latch.trip(f"load prediction failed: {type(exc).__name__}: {exc}")
+                return self._stop(obs, nominal, solve_ms, out.info)
+            if held is not cmd:
+                cmd, stop_loads, limited = held, None, True
         try:
             predicted = out.info.get("predicted")
             if isinstance(predicted, LoadEvaluation) and cmd is out.command:
@@ -493,7 +539,7 @@ class Supervisor:
         self._previous = cmd
         info = ({k: v for k, v in out.info.items() if k != "predicted"}
                 if "predicted" in out.info else dict(out.info))
-        return self._decision(cmd, predicted, "limit" if out.limited else None, nominal,
+        return self._decision(cmd, predicted, "limit" if limited else None, nominal,
                               solve_ms, None, out.plan_min_loads, info)
 
     # ---------------------------------------------------------------- helpers
@@ -602,16 +648,52 @@ class Supervisor:
         self.controller.tof_opt = self.tof_opt0 + (self.tof_min - self.tof_min0) + shift
 
     def _apply_load_feedback(self, obs: Observation, orientation: list[float]) -> None:
-        """Shift the controller's margins by the measured-load correction c (eq. L3):
-        TOF_min,i − c_i and TOF_opt,i − c_i (on top of any sized margins)."""
+        """Shift the controller's margins by the measured-load correction c (eq. L3),
+        TOF_min,i − c_i and TOF_opt,i − c_i (on top of any sized margins), never below
+        the release floor of ``tipguard.supervision.external_force`` (eq. L6: the loads
+        without the force on the tool, should it vanish at once). ``_offset`` (the
+        decision's reported loads) keeps c itself."""
         res = self.load_feedback.update(obs, orientation)
+        self._residual = res
         if res is None:  # no strut forces in this observation: the model alone
             if self._offset is not None:
                 self._set_controller_margins()
                 self._offset = None
             return
-        self._set_controller_margins(-res.correction)
-        self._offset = res.correction
+        c = res.correction
+        share = np.zeros(4)
+        if hasattr(self.arm, "tool_position"):  # an arm model with a tool point
+            if self._d_wrench is None:
+                self._d_wrench = np.asarray(self.context.loads.evaluate_tof(
+                    np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(6))[4], dtype=float)
+            response = force_response(self._d_wrench, self.arm.tool_position(obs.arm_q),
+                                      self.arm.mount_in_chassis)
+            self._tool_force, share = tool_force_share(c, response)
+        self._set_controller_margins(release_shift(c, share, self.tof_min,
+                                                   self.config.release_floor_ratio))
+        self._offset = c
+
+    def _measure_truth(self, obs: Observation, orientation: list[float]
+                       ) -> WheelRisk | None:
+        """This cycle's wheel risk from the strut-measured loads (``tipguard.
+        measured_truth``, eqs. W1-W3), or None without strut sensors."""
+        if self._residual is not None:
+            measured, model = self._residual.measured, self._residual.model
+        else:
+            measured = self._load_sensor.measured_loads(obs)
+            if measured is None:
+                return None
+            model = self._load_sensor.model_loads(obs, orientation)
+        x = self.measured_truth.coordinates(obs.twist, orientation[2], obs.arm_q)
+        return self.measured_truth.update(measured, model, x)
+
+    def _stop_lowering(self, cmd: Command, obs: Observation,
+                       orientation: FloatArray) -> Command:
+        """``stop_lowering`` (eq. W3) of the controller's command."""
+        assert self._risk is not None and self._previous is not None
+        jac = posture_jacobian(self.arm, self.context.loads, obs, orientation)
+        return stop_lowering(self.measured_truth, jac, cmd, self._previous, self._risk,
+                             np.asarray(self.arm.qdd_max, dtype=float), self.control_dt)
 
     def _motion(self, obs: Observation, command: Command,
                 previous: Command) -> tuple[list[float], list[float], list[float]]:
@@ -692,11 +774,20 @@ class Supervisor:
         if self._offset is not None:
             tof = tof + self._offset
             info["load_correction"] = self._offset.tolist()
+        risk = self._risk
+        at_risk = risk is not None and risk.any
+        if at_risk:  # measured truth first: never a load the measurement contradicts
+            tof = np.where(risk.at_risk, np.fmin(tof, risk.projected), tof)
+            info["measured_at_risk"] = [WHEELS[i] for i in np.flatnonzero(risk.at_risk)]
         margins = tof - self.tof_min
         if level is None:
             level = "warn" if float(margins.min()) < self.config.warn_margin else "ok"
+        if at_risk and level in ("ok", "warn"):
+            level = "limit"
         m_list = margins.tolist()
-        if _all_finite(margins):
+        if at_risk:
+            k = risk.worst
+        elif _all_finite(margins):
             k = m_list.index(min(m_list))  # first minimum, as np.argmin
         else:
             k = int(np.nanargmin(margins)) if np.any(np.isfinite(margins)) else 0

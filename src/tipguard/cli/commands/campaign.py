@@ -51,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = "\n".join(textwrap.wrap(_epilog(), 88))
     parser.add_argument("scenarios", nargs="*", metavar="SCENARIO",
-                        help="scenario names or paths (default: the 7 hazardous scenarios)")
+                        help="scenario names or paths (default: every shipped hazardous scenario)")
     parser.add_argument("--variants", type=int, default=30, metavar="N",
                         help="number of randomised variants (default 30)")
     parser.add_argument("--controllers", default="tof_mpc", metavar="A,B",
