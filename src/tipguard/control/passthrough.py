@@ -14,7 +14,13 @@ from tipguard.control.base import Controller, ControllerConfig, ControlOutput, C
 
 @dataclass(frozen=True)
 class PassthroughConfig(ControllerConfig):
-    """Only the shared keys (``ControllerConfig``): margins are reported, not enforced."""
+    """Only the shared keys (``ControllerConfig``): margins are reported, not enforced;
+    the supervisor's own interventions on the command — the stop of a motion that lowers
+    a measured light wheel, the tool clearance — are off by default (the unsupervised
+    reference). The operator's slow-downs are its own nominal, honoured as they are."""
+
+    measured_stop: bool = False
+    tool_clearance: float = 0.0
 
     name: ClassVar[str] = "passthrough"
 
