@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
 
 from tipguard.control.base import per_joint
 from tipguard.errors import ConfigError, ValidationError
-from tipguard.experiments.scenario import parse_scenario
+from tipguard.experiments.scenario import load_scenario, parse_scenario
 from tipguard.models.arm import load_arm
 from tipguard.models.machine_file import describe
 from tipguard.models.mjcf import (
@@ -138,3 +140,8 @@ def test_per_joint_preset_values_fit_any_arm() -> None:
     np.testing.assert_array_equal(per_joint("w_arm", (1.0, 2.0), 2), [1.0, 2.0])
     with pytest.raises(ValidationError, match="one per arm joint"):
         per_joint("w_arm", (1.0, 2.0, 3.0, 4.0), 6)
+@pytest.mark.parametrize("name", ["ur10_slope_reach", "ur10_slope_swing"])
+def test_the_shipped_ur10_scenarios_read(name: str) -> None:
+    s = load_scenario(name)
+    assert len(s.arm_q0) == 6 and s.arm_joints == UR10.arm_joints
+    assert Path(str(s.machine.model)).name == "tipguard_ur10.toml"

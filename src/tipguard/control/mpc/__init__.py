@@ -28,11 +28,13 @@ at nodes 1..N are affine in it about the reference plan (``linear_model``), and
 
 with (ξ^nom, q̇^nom, u^nom) the nominal rate-limited by a_max and q̈_max (what the drives
 can follow): without an active load row the plan is that nominal exactly. Loads in the
-QP are in kN. ½ Σ t² is σ of eq. 114 restricted to the loads below TOF_opt and to the
-shortfall the plan causes beyond the nominal's own, so a nominal that keeps its loads
-above TOF_opt is not touched. Direction selectivity (``selective``): the velocity boxes
-are the hull of {0, reference, nominal} per component: a motion that raises the lightest
-load (retract, lower, slow down) passes; only what lowers it is limited.
+QP are in units of the machine's margin, u = TOF_min / 1.5 (1 kN on the reference
+machine; ``rows.load_unit``), so its weights act alike on every machine. ½ Σ t² is σ of
+eq. 114 restricted to the loads below TOF_opt and to the shortfall the plan causes beyond
+the nominal's own, so a nominal that keeps its loads above TOF_opt is not touched.
+Direction selectivity (``selective``): the velocity boxes are the hull of {0, reference,
+nominal} per component: a motion that raises the lightest load (retract, lower, slow
+down) passes; only what lowers it is limited.
 
 **Dynamic factor** (``dynamic_factor`` κ, eq. M1). The chassis rides on its suspension:
 a step in the load transfer (a brake onset, the end of a yaw acceleration) makes its
@@ -83,11 +85,12 @@ starting it and stopping it at a_h, one-sided like eq. M2,
 
 are compared with the floor max(TOF_min,i − (1 − f_c) TOF_min,i^preset, f_c
 TOF_min,i^preset) (it rises with the load feedback's margin, a measured load above the
-model's never lowers it), with a hysteresis of ``rows.START_HYSTERESIS_N``. While a wheel
-is short every resting chassis component the nominal would start stays at 0 — all of
-them: a turn on the spot, whose rigid-model loads hardly move, scrubs the tyres of a
-machine resting light on a wheel. A motion already under way is left to the other rows
-(an inhibit toggled at speed makes the drive creep in pulses that rock the chassis).
+model's never lowers it), with a hysteresis of ``rows.START_HYSTERESIS_UNITS`` load
+units (200 N on the reference machine). While a wheel is short every resting chassis
+component the nominal would start stays at 0 — all of them: a turn on the spot, whose
+rigid-model loads hardly move, scrubs the tyres of a machine resting light on a wheel. A
+motion already under way is left to the other rows (an inhibit toggled at speed makes the
+drive creep in pulses that rock the chassis).
 
 **Deep tier** (``deep_floor_fraction`` f_d > 0, eq. M5). The L1 + ½ μ s² penalty is
 nearly linear in the shortfall, so a plan may buy a later gain with a deep dip now (start

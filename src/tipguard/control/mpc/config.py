@@ -98,9 +98,14 @@ class CostWeights:
         w_arm: tracking weights on q̇ − q̇^nom, one per arm joint (or equal values).
         w_accel: regularisation of ξ̇ − ξ̇^nom (smoothness), 3 numbers.
         w_arm_accel: regularisation of q̈ − q̈^nom, one per arm joint (or equal values).
+        The load weights are per QP load unit u = TOF_min / 1.5 (``rows.load_unit``; u =
+        1 kN at the reference machine's 1.5 kN margin): "/kN" below reads "/u" on any
+        machine, so the weights keep their effect whatever its size.
+
         w_sigma: weight of σ (eq. 114) below TOF_opt [1/(kN²·s)].
-        sigma_deadband: δ of the σ target τ = min(TOF_opt, max(TOF^nom − δ, TOF_min))
-            [N]: the nominal's own loads lie strictly inside (no degenerate active set).
+        sigma_deadband_ratio: δ / TOF_min of the σ target τ = min(TOF_opt, max(TOF^nom − δ,
+            TOF_min)) [-], 0 to 10: the nominal's own loads lie strictly inside (no
+            degenerate active set). 0.0667 = 100 N at a 1.5 kN margin.
         rho_slack: ρ, L1 penalty on TOF_min violations [1/kN]; with ``slack_quadratic``
             the marginal cost of a violation s is ρ_k + μ s (ρ_k = ρ (2 − (k−1)/(N−1)):
             35-65 /kN at 50 N by default), above the multipliers of the tracking terms
@@ -121,7 +126,7 @@ class CostWeights:
     w_accel: tuple[float, ...] = (0.5, 0.5, 0.5)
     w_arm_accel: tuple[float, ...] = (0.5,)
     w_sigma: float = 20.0
-    sigma_deadband: float = 100.0
+    sigma_deadband_ratio: float = 0.0667
     rho_slack: float = 30.0
     rho_joint: float = 100.0
     slack_quadratic: float = 100.0
@@ -134,7 +139,7 @@ class CostWeights:
         _per_joint(self, "w_arm")
         _per_joint(self, "w_arm_accel")
         check_range("w_sigma", self.w_sigma, 0.0, 1e8)
-        check_range("sigma_deadband", self.sigma_deadband, 0.0, 1e5, unit="N")
+        check_range("sigma_deadband_ratio", self.sigma_deadband_ratio, 0.0, 10.0)
         check_range("rho_slack", self.rho_slack, 0.0, 1e12, lo_open=True)
         check_range("rho_joint", self.rho_joint, 0.0, 1e12, lo_open=True)
         check_range("slack_quadratic", self.slack_quadratic, 0.0, 1e6)

@@ -106,12 +106,18 @@ class TofMpc(Controller):
         self.qd_max = np.asarray(arm.qd_max, dtype=float)
         self.qdd_max = np.asarray(arm.qdd_max, dtype=float)
         self.hold_decel = np.asarray(config.rows.hold_decel, dtype=float)
+        #: the QP's load unit u = TOF_min / 1.5 [N] (``rows.load_unit``) and the σ
+        #: deadband δ = ``sigma_deadband_ratio`` × TOF_min [N]: relative to the machine
+        self.load_unit = fam.load_unit(self.preset_tof_min)
+        self.sigma_deadband = config.cost.sigma_deadband_ratio * float(
+            np.mean(self.preset_tof_min))
         cost = config.cost
         self.w_v = np.concatenate([cost.w_twist, per_joint("w_arm", cost.w_arm, nq)])
         self.w_u = np.concatenate([cost.w_accel, per_joint("w_arm_accel", cost.w_arm_accel, nq)])
         deep_scale = cost.rho_slack / cost.rho_deep
         self.deep_width = fam.deep_tier_width(self.preset_tof_min,
-                                              config.rows.deep_floor_fraction, n)
+                                              config.rows.deep_floor_fraction, n,
+                                              self.load_unit)
         p_u = hessian(self.horizon, self.variables, cost, self.w_v, self.w_u, deep_scale)
         self.structure = QpStructure.build(self.horizon, self.variables, self.row_layout, p_u,
                                            constant_gradient(self.horizon, self.variables,
@@ -192,10 +198,10 @@ class TofMpc(Controller):
                                      f_c * self.preset_tof_min)
             held, self.start_short = fam.start_inhibit(
                 model, prediction.loads.tof[0], u_ref[0], problem.xi0, problem.direction[:3],
-                self.hold_decel, start_floor, margins, self.start_short)
-        target = fam.sigma_target(model, problem.u_nom, margins, cfg.cost.sigma_deadband,
+                self.hold_decel, start_floor, margins, self.start_short, self.load_unit)
+        target = fam.sigma_target(model, problem.u_nom, margins, self.sigma_deadband,
                                   prediction.loads.tof[0] if cfg.rows.relax_to_reference
-                                  else None)
+                                  else None, self.load_unit)
         xi_lo, xi_hi, qd_lo, qd_hi = fam.velocity_hull(
             problem.xi0, problem.qd0, problem.nominal, self.v_max, self.qd_max,
             cfg.rows.selective, held)
@@ -221,7 +227,7 @@ class TofMpc(Controller):
                                   problem.direction)
             families["stop"] = fam.stopping_reserve(
                 l_s, c_s, u_ref, fam.floor(margins, self.preset_tof_min,
-                                           cfg.rows.stop_floor_fraction))
+                                           cfg.rows.stop_floor_fraction), self.load_unit)
             families["ss"] = fam.Rows(0.0, fam.INF)
         q_plan = tracking_gradient(horizon, self.w_v, self.w_u, problem.v0, problem.u_nom)
         return CycleQp(self.structure.assemble(families, q_plan, problem.v0),
@@ -274,7 +280,8 @@ class TofMpc(Controller):
         if var.sd.stop > var.sd.start:
             slack = slack + self.structure.deep_scale * x[var.sd]  # s + s'
         plan = Plan(u, x, result.y, result.status, result.iterations, result.solve_time_ms,
-                    model.at(u), model.at(problem.u_nom), slack, x[var.t])
+                    model.at(u), model.at(problem.u_nom), slack * self.load_unit,
+                    x[var.t] * self.load_unit)
         self.last = plan
         self.converged = self.converged or result.status == "solved"
         self.failures = 0

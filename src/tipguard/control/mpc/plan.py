@@ -41,8 +41,8 @@ class Plan:
         status, iterations, qp_time_ms: the solve (status, ADMM iterations, wall ms).
         loads: the affine model's loads of the plan at nodes 1..N [N], (N, 4).
         nominal_loads: the same model's loads of the rate-limited nominal [N], (N, 4).
-        slack: s (+ s' with the deep tier) per load row [kN], (4N,).
-        shortfall: t, the σ shortfall per load row [kN], (4N,).
+        slack: s (+ s' with the deep tier) per load row [N], (4N,).
+        shortfall: t, the σ shortfall per load row [N], (4N,).
         fallback: the reason an unsolved QP was stood in for by the last plan, shifted;
             None for a solved plan. fallback_cycle: consecutive stand-ins so far.
     """
@@ -68,8 +68,8 @@ class Plan:
             info.update(fallback=self.fallback, fallback_cycle=self.fallback_cycle)
             return info
         assert self.slack is not None and self.shortfall is not None
-        info.update(slack_kN=float(self.slack.max()),
-                    sigma_shortfall_kN=float(self.shortfall.max()),
+        info.update(slack_n=float(self.slack.max()),
+                    sigma_shortfall_n=float(self.shortfall.max()),
                     plan_loads=self.loads, nominal_plan_loads=self.nominal_loads)
         return info
 

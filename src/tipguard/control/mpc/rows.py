@@ -2,7 +2,10 @@
 
 Each family returns its rows as data: the bounds (and, for the load-dependent rows,
 the coefficients on the plan's block of variables, in the accelerations u); the QP
-(``tipguard.control.mpc.qp``) puts them in place. Loads in the QP are in kN.
+(``tipguard.control.mpc.qp``) puts them in place. Loads in the QP are in units of the
+machine's margin, u = TOF_min / ``MARGIN_IN_UNITS`` (:func:`load_unit`: 1 kN at the
+reference machine's 1.5 kN margin, where the weights w_σ, ρ, μ were set), so the QP and
+its weights mean the same on a 0.5 t robot and a 6 t forwarder.
 """
 
 from __future__ import annotations
@@ -16,11 +19,17 @@ from tipguard.control.mpc.horizon import Horizon, mv
 from tipguard.control.mpc.linear_model import AffineLoads
 from tipguard.observation import Command
 
-KN = 1e-3  # loads in the QP in kN
+#: TOF_min in QP load units: u = TOF_min / 1.5 (module docstring)
+MARGIN_IN_UNITS = 1.5
 INF = 1e30  # OSQP's infinity
 #: start inhibit (eq. M4): a wheel short of the start floor is released only this far
-#: above it [N]
-START_HYSTERESIS_N = 200.0
+#: above it, in QP load units (0.2 u = 200 N at the reference margin)
+START_HYSTERESIS_UNITS = 0.2
+
+
+def load_unit(tof_min: np.ndarray) -> float:
+    """u = mean TOF_min,i / ``MARGIN_IN_UNITS`` [N]: the QP's load unit for a machine."""
+    return float(np.mean(np.asarray(tof_min, dtype=float))) / MARGIN_IN_UNITS
 #: a chassis component slower than this is at rest [m/s, rad/s]
 AT_REST = 1e-3
 
@@ -55,29 +64,31 @@ class SigmaTarget:
 
 
 def sigma_target(model: AffineLoads, u_nom: np.ndarray, margins: CycleMargins,
-                 deadband: float, relax_to: np.ndarray | None) -> SigmaTarget:
+                 deadband: float, relax_to: np.ndarray | None, unit: float) -> SigmaTarget:
     """τ_k = min(TOF_opt, max(TOF_k^nom − δ, TOF_min)) and b_k = TOF_min, or
     min(TOF_min, TOF_1^ref) with ``relax_to`` (the reference plan's node-1 loads [N]):
     s = max(0, b − TOF) at the optimum, ½ w_σ Σ t² is σ of eq. 114 restricted to the
-    loads below TOF_opt and to the shortfall the plan causes beyond the nominal's own."""
+    loads below TOF_opt and to the shortfall the plan causes beyond the nominal's own.
+    ``deadband`` δ and ``unit`` u [N]; the rows are in u."""
     n = model.c.size // N_WHEELS
-    lk = model.l_mat * KN
-    ck = model.c * KN
-    tof_min = np.tile(margins.tof_min, n) * KN
-    bound = tof_min if relax_to is None else np.minimum(tof_min, np.tile(relax_to * KN, n))
+    scale = 1.0 / unit
+    lk = model.l_mat * scale
+    ck = model.c * scale
+    tof_min = np.tile(margins.tof_min, n) * scale
+    bound = tof_min if relax_to is None else np.minimum(tof_min, np.tile(relax_to * scale, n))
     nominal_loads = ck + mv(lk, u_nom.reshape(-1))
-    tof_opt = np.minimum(np.tile(margins.tof_opt, n) * KN,
-                         np.maximum(nominal_loads - deadband * KN, tof_min))
+    tof_opt = np.minimum(np.tile(margins.tof_opt, n) * scale,
+                         np.maximum(nominal_loads - deadband * scale, tof_min))
     return SigmaTarget(Rows(tof_opt - ck, INF, lk), tof_opt - bound)
 
 
 def stopping_reserve(l_stop: np.ndarray, c_stop: np.ndarray, u_ref: np.ndarray,
-                     reserve_floor: np.ndarray) -> Rows:
+                     reserve_floor: np.ndarray, unit: float) -> Rows:
     """Eq. M2: TOF^stop + s_s ≥ min(floor, TOF^stop(u_ref)) — no worse than the
-    reference plan where it is already below the floor."""
+    reference plan where it is already below the floor (rows in the load unit u [N])."""
     n = c_stop.size // N_WHEELS
     bound = np.minimum(np.tile(reserve_floor, n), c_stop + mv(l_stop, u_ref.reshape(-1)))
-    return Rows((bound - c_stop) * KN, INF, l_stop * KN)
+    return Rows((bound - c_stop) / unit, INF, l_stop / unit)
 
 
 def velocity_hull(xi0: np.ndarray, qd0: np.ndarray, nominal: Command, v_max: np.ndarray,
@@ -153,15 +164,16 @@ def acceleration_boxes(a_max: np.ndarray, qdd_max: np.ndarray, n: int) -> Rows:
     return Rows(-a_lim, a_lim)
 
 
-def deep_tier_width(tof_min_preset: np.ndarray, fraction: float, n: int) -> np.ndarray:
-    """Eq. M5: s ≤ (1 − f_d) TOF_min^preset per load row [kN]; the rest is s'."""
-    return np.tile((1.0 - fraction) * tof_min_preset, n) * KN
+def deep_tier_width(tof_min_preset: np.ndarray, fraction: float, n: int,
+                    unit: float) -> np.ndarray:
+    """Eq. M5: s ≤ (1 − f_d) TOF_min^preset per load row [u]; the rest is s'."""
+    return np.tile((1.0 - fraction) * tof_min_preset, n) / unit
 
 
 def start_inhibit(model: AffineLoads, loads_1: np.ndarray, u_ref_0: np.ndarray,
                   xi0: np.ndarray, sign: np.ndarray, hold_decel: np.ndarray,
-                  start_floor: np.ndarray, margins: CycleMargins, short: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray]:
+                  start_floor: np.ndarray, margins: CycleMargins, short: np.ndarray,
+                  unit: float) -> tuple[np.ndarray, np.ndarray]:
     """Eq. M4: the chassis components held at rest, (3,) bool, and the wheels short of
     the start floor (4,) bool (the hysteresis state of the next cycle).
 
@@ -170,13 +182,13 @@ def start_inhibit(model: AffineLoads, loads_1: np.ndarray, u_ref_0: np.ndarray,
     the sign of the nominal's ξ_c, else of ξ_0,c), one-sided (only the terms that unload
     a wheel count), from the rigid model, plus the margins' start-load offset (a planned
     lift: the payload on the tool), against ``start_floor``; a wheel once short
-    (``short``) is released only ``START_HYSTERESIS_N`` above it. While a wheel is short,
-    every resting component the nominal would start is held."""
+    (``short``) is released only ``START_HYSTERESIS_UNITS`` load units ``unit`` [N] above
+    it. While a wheel is short, every resting component the nominal would start is held."""
     h = model.direct[0, :, :3]  # (4, 3): ∂TOF_1/∂ξ̇
     stop_terms = -h * (sign * hold_decel)[None, :]
     loads = (np.asarray(loads_1, dtype=float) - h @ np.asarray(u_ref_0[:3], dtype=float)
              + np.minimum(stop_terms, 0.0).sum(axis=1)
              + np.asarray(margins.start_load_offset, dtype=float))
-    now_short = loads < start_floor + START_HYSTERESIS_N * short
+    now_short = loads < start_floor + START_HYSTERESIS_UNITS * unit * short
     resting = np.abs(xi0) < AT_REST
     return np.full(3, bool(now_short.any())) & (sign != 0.0) & resting, now_short
