@@ -9,12 +9,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tipguard.control.base import ControllerConfig, ControllerContext, static_wheel_load
+from tipguard.cli import main
+from tipguard.control.base import ControllerConfig, ControllerContext, Cycle, static_wheel_load
+from tipguard.control.itom_gradient import ItomGradient, restoring_moment
 from tipguard.control.presets import load_preset
 from tipguard.control.rest_margins import MarginWarning, rest_margins, warn_if_not_held
+from tipguard.control.testing import make_observation
 from tipguard.errors import ConfigError
 from tipguard.models.arm import load_arm
+from tipguard.models.mjcf import machine_from_model
+from tipguard.observation import Command
 from tipguard.physics.machine import Machine
+from tipguard.supervision.supervisor import Supervisor
 
 
 class _PointArm:
@@ -76,8 +82,6 @@ def test_relative_margins_scale_with_the_machine(scale: float, share: float,
 
 
 def test_the_shipped_presets_keep_1500_n_on_the_shipped_machine() -> None:
-    from tipguard.models.mjcf import machine_from_model
-    from tipguard.supervision.supervisor import Supervisor
 
     machine, arm = machine_from_model(), load_arm()
     for name in ("tof_mpc", "tof_gradient", "passthrough", "fa_scaling", "itom_gradient"):
@@ -129,16 +133,20 @@ def test_newtons_over_a_relative_base_replace_it_and_both_in_one_file_is_an_erro
 def test_itom_margins_scale_with_the_restoring_moment() -> None:
     """itom_gradient's shipped margins: 3000 / 8000 N·m on the reference machine, the same
     shares of 4 W̄ min(w_f, w_r, l1, l2) (eq. S2) on a machine a sixth of its size."""
-    from tipguard.control.itom_gradient import ItomGradient, restoring_moment
-    from tipguard.models.mjcf import machine_from_model
+
+
+    def at_rest(nq: int) -> Cycle:
+        obs = make_observation(0.0, arm_q=np.zeros(nq), arm_qd=np.zeros(nq),
+                               arm_qdd=np.zeros(nq))
+        return Cycle(obs, Command.stop(nq), Command.stop(nq), np.zeros(3))
 
     _, cfg = load_preset("itom_gradient")
     ref = ControllerContext(machine_from_model(), load_arm())
-    lo, hi = ItomGradient(cfg, ref).targets()
+    lo, hi = ItomGradient(cfg, ref).targets(at_rest(4))
     np.testing.assert_allclose(lo, 3000.0, atol=2.0)
     np.testing.assert_allclose(hi, 8000.0, atol=2.0)
     small = _context(0.15)
-    lo_s, _ = ItomGradient(cfg, small).targets()
+    lo_s, _ = ItomGradient(cfg, small).targets(at_rest(1))
     expected = cfg.itom_min_share * 4.0 * static_wheel_load(small) * 0.875
     np.testing.assert_allclose(lo_s, expected, rtol=1e-12)
     assert restoring_moment(small) < 0.2 * restoring_moment(ref)
@@ -147,7 +155,6 @@ def test_itom_margins_scale_with_the_restoring_moment() -> None:
 def test_the_command_line_warns_before_a_run_whose_margin_is_not_held(tmp_path,
                                                                       capsys) -> None:
     """1500 N in newtons on the 0.56 t compact machine (rest loads ≈ 0.8-1.4 kN)."""
-    from tipguard.cli import main
 
     preset = tmp_path / "newtons.toml"
     preset.write_text('base = "tof_mpc"\ntof_min = [1500.0, 1500.0, 1500.0, 1500.0]\n'

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from tipguard.cli import main
-from tipguard.experiments.machine_report import machine_report
+from tipguard.experiments.machine_report import _min_load, machine_report
 from tipguard.models.arm import load_arm
+from tipguard.models.mjcf import machine_from_model
 
 
 def test_the_json_report_has_the_keys_and_its_figures_add_up(tmp_path: Path) -> None:
@@ -31,8 +32,6 @@ def test_the_json_report_has_the_keys_and_its_figures_add_up(tmp_path: Path) -> 
 
 def test_tilt_lift_off_is_where_the_lightest_load_vanishes() -> None:
     """At α* the lightest analytic load is zero; 1° before it every wheel carries load."""
-    from tipguard.experiments.machine_report import _min_load
-    from tipguard.models.mjcf import machine_from_model
 
     report = machine_report(None)
     machine, arm = machine_from_model(), load_arm()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
 
 import mujoco
@@ -117,8 +118,6 @@ arm_qd = { wrist_3 = -0.6 }
 
 
 def test_a_scenario_names_the_joints_of_any_arm() -> None:
-    import tomllib
-
     s = parse_scenario(tomllib.loads(SCENARIO))
     assert s.arm_joints == UR10.arm_joints
     np.testing.assert_allclose(s.arm_q0, np.radians([90.0, 0.0, -45.0, 0.0, 0.0, 0.0]))
