@@ -24,13 +24,14 @@ from tipguard.control.base import (
 )
 from tipguard.control.passthrough import PassthroughConfig
 from tipguard.control.presets import repeatable_text
-from tipguard.control.safety import honour_slowdown, stop_deceleration
+from tipguard.control.safety import SLIDE_TOLERANCE, honour_slowdown, stop_deceleration
 from tipguard.control.testing import make_observation
 from tipguard.errors import ValidationError
 from tipguard.experiments.runner import run_scenario
 from tipguard.experiments.scenario import TimelineEntry, load_scenario
 from tipguard.models import load_machine
-from tipguard.observation import Command
+from tipguard.observation import Command, Observation
+from tipguard.supervision.supervisor import Supervisor
 
 DT = 0.01
 speeds = st.floats(-2.0, 2.0, allow_nan=False)
@@ -128,3 +129,116 @@ def test_every_supervised_controller_stops_within_3_m_after_the_operators_stop(
     assert v0 > 0.8, v0  # moving when the operator stops
     assert distance <= 3.0, (distance, t_rest)
     assert not res.summary["tipped"]
+
+
+def test_a_stop_on_a_slide_follows_the_measured_motion():
+    """The machine slides sideways (measured v_y = −0.4 m/s against a command of 0) until
+    the tracking check latches the stop: the stop command takes v_y from the measurement
+    (the wheels steered along the slide) and brings it to 0 from there, at no less than
+    stop_decel_min; v_x, which the machine follows, ramps down from its command. While
+    the slide goes on, the stop's v_y stays within ``SLIDE_TOLERANCE`` of it."""
+    machine, arm = load_machine()
+    sup = Supervisor(machine, arm, "tof_gradient")
+    nominal = Command([1.0, 0.0, 0.0], np.zeros(4))
+    d = None
+    def sliding(k: int, v_x: float) -> Observation:  # a live sensor: never bit-identical
+        return make_observation(DT * k, twist=(v_x, -0.4, 0.0),
+                                arm_q=(0.0, 0.3, -0.5, 0.2 + 1e-6 * k))
+
+    for k in range(300):
+        d = sup.step(sliding(k, 1.0), nominal)
+        if d.fault:
+            break
+    assert d is not None and d.fault and "v_y" in d.fault
+    assert d.command.twist[1] == pytest.approx(-0.4, abs=0.5 * DT + 1e-9)  # one decel step
+    prev = d.command
+    for j in range(k + 1, k + 50):
+        d = sup.step(sliding(j, float(prev.twist[0])), nominal)
+        # still sliding: the stop's v_y stays within SLIDE_TOLERANCE of the slide
+        assert abs(d.command.twist[1] + 0.4) <= SLIDE_TOLERANCE[1] + 0.5 * DT
+        assert d.command.twist[0] <= prev.twist[0] - 0.5 * DT + 1e-9
+        prev = d.command
+
+
+def test_a_stuck_sensor_is_never_followed():
+    """A frozen observation reporting 1 m/s latches "stuck": the stop ramps its own
+    command down and does not take the frozen velocity for the machine's motion."""
+    machine, arm = load_machine()
+    sup = Supervisor(machine, arm, "tof_gradient")
+    nominal = Command([1.0, 0.0, 0.0], np.zeros(4))
+    frozen = make_observation(0.0, twist=(1.0, 0.3, 0.0))
+    d = sup.step(frozen, nominal)
+    for k in range(1, 200):
+        d = sup.step(dataclasses.replace(frozen, time=DT * k), nominal)
+    assert d.fault and "stuck" in d.fault
+    assert d.command.twist[1] == 0.0 and d.command.twist[0] < 0.5
+
+
+ICE_THEN_GRIP = """
+[scenario]
+name = "ice_then_grip"
+description = "8 degree side slope, 400 kg out front-left: a steady turn uphill; ice, then grip."
+stands_for = "A forwarder turning uphill across a slope slides on an icy patch, then grips."
+duration = 9.0
+seed = 19
+
+[machine]
+payload_mass = 400.0
+
+[terrain]
+scene = "slope"
+slope_phi_deg = 8.0
+
+[arm]
+slew_deg = 60.0
+lift_deg = 40.0
+tilt_deg = -60.0
+extend_m = 0.5
+
+[[timeline]]
+t = 0.3
+twist = [0.0, 0.0, 0.0]
+
+[[timeline]]
+t = 1.5
+twist = [1.2, 0.0, 0.0]
+ramp = true
+
+[[timeline]]
+t = 2.5
+twist = [1.2, 0.0, 0.35]
+
+[[timeline]]
+t = 7.0
+twist = [1.2, 0.0, 0.35]
+
+[[timeline]]
+t = 8.0
+twist = [0.0, 0.0, 0.0]
+ramp = true
+
+[[events]]
+t = 2.8
+kind = "friction"
+mu = 0.08
+
+[[events]]
+t = 5.0
+kind = "friction"
+mu = 0.9
+"""
+
+
+@pytest.mark.slow
+def test_a_stop_latched_on_ice_does_not_trip_the_machine_when_the_tyres_grip(tmp_path):
+    """On ice the machine slides downhill sideways (≈ 1.4 m/s) and the tracking check
+    latches the stop; a stop commanding v_y = 0 against the slide lifted a wheel when
+    the tyres gripped (measured with tof_mpc: 0 N at 5.1 s). Following the slide, the
+    stop keeps every wheel down (contact forces)."""
+    path = tmp_path / "ice_then_grip.toml"
+    path.write_text(ICE_THEN_GRIP)
+    preset = tmp_path / "tof_mpc.toml"
+    preset.write_text(repeatable_text("tof_mpc"))
+    res = run_scenario(str(path), str(preset), progress=False)
+    assert res.meta.get("first_fault") and "v_y" in res.meta["first_fault"]
+    assert not res.summary["lifted"] and not res.summary["tipped"], res.summary

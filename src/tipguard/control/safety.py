@@ -16,6 +16,22 @@ supervisor stops the machine in a defined way and stays stopped until ``reset()`
 The stop never sends the nominal command and never re-sends a stale one: each cycle's
 stop command is computed from the previous *stop* command, ramping down.
 
+A stop that knows it is sliding (``follow_the_slide``). When the fault is that the
+machine does not follow its command (``tipguard.supervision.tracking``: a slide on ice,
+a locked wheel), the chassis is not where the stop command says: a stop that commanded
+v_y = 0 against a sideways slide would steer the wheels straight and, when the tyres
+grip again, arrest the slide at once — a lateral impulse at the contact patches that
+trips the machine over its downhill wheels. So each cycle the stop starts from the
+measured twist in every component that departs from the command by more than
+``SLIDE_TOLERANCE``::
+
+    ξ_start,j = ξ_meas,j   if |ξ_meas,j − ξ_prev,j| > tol_j,   else ξ_prev,j
+
+and decelerates it like any stop, at the largest rate the loads allow (≥ a_min): the
+wheels are steered along the motion the machine actually has, and the slide is taken
+out at a rate the loads allow once they grip, not at the grip's rate. A sensor fault
+(stuck, implausible, stale) never does this: its measurement is not the motion.
+
 Every stop of the operator honoured (``honour_slowdown``). Outside a fault the operator's
 own slow-down or stop is honoured by every controller at no less than the declared
 a_min: per twist component j, whenever the nominal is slower than the command sent last
@@ -40,6 +56,9 @@ from tipguard.observation import Command, Observation
 
 #: smallest deceleration fraction of a_max the stop uses even when the loads object
 LAMBDA_FLOOR = 0.1
+#: a measured chassis velocity this far from the command sent is a slide, in the stop
+#: of a machine that does not follow its command (v_x, v_y [m/s], ψ̇ [rad/s])
+SLIDE_TOLERANCE = (0.1, 0.1, 0.1)
 
 
 @dataclass(frozen=True)
@@ -149,10 +168,25 @@ def stop_step(context: ControllerContext, config: ControllerConfig, obs: Observa
     return StopStep(Command(new_twist, np.zeros(context.nq)), decel, loads)
 
 
+def follow_the_slide(previous: Command, measured_twist: np.ndarray,
+                     v_max: np.ndarray) -> Command:
+    """The stop's starting command when the machine slides (module docstring): each twist
+    component whose measured value departs from ``previous`` by more than
+    ``SLIDE_TOLERANCE`` is the measured one, clipped to ±v_max [m/s, m/s, rad/s]; the
+    arm command unchanged. ``previous`` itself when none departs."""
+    prev = np.asarray(previous.twist, dtype=float)
+    meas = np.asarray(measured_twist, dtype=float)
+    away = np.abs(meas - prev) > np.asarray(SLIDE_TOLERANCE)
+    if not away.any():
+        return previous
+    v_max = np.asarray(v_max, dtype=float)
+    return Command(np.where(away, np.clip(meas, -v_max, v_max), prev), previous.arm_qd)
+
+
 def hold_command(n_arm: int) -> Command:
     """Zero twist, arm held (``Command.stop``)."""
     return Command.stop(n_arm)
 
 
-__all__ = ["LAMBDA_FLOOR", "FaultLatch", "StopStep", "hold_command", "honour_slowdown",
-           "stop_deceleration", "stop_step"]
+__all__ = ["LAMBDA_FLOOR", "SLIDE_TOLERANCE", "FaultLatch", "StopStep", "follow_the_slide",
+           "hold_command", "honour_slowdown", "stop_deceleration", "stop_step"]

@@ -43,7 +43,12 @@ from tipguard.control.base import (
     machine_config,
 )
 from tipguard.control.presets import load_preset
-from tipguard.control.safety import FaultLatch, honour_slowdown, stop_step
+from tipguard.control.safety import (
+    FaultLatch,
+    follow_the_slide,
+    honour_slowdown,
+    stop_step,
+)
 from tipguard.errors import ValidationError
 from tipguard.observation import Command, Observation
 from tipguard.physics.arm import ArmModel
@@ -743,6 +748,8 @@ class Supervisor:
             obs = None
         if self._previous is None and obs is not None:
             previous = self.controller.clip_command(obs.twist, np.zeros(nq))
+        elif obs is not None and self.tracking is not None and self.tracking.lost_tracking:
+            previous = follow_the_slide(previous, obs.twist, self.controller.v_max)
         step = stop_step(self.context, self.config, obs, previous, self.control_dt)
         self._previous = step.command
         loads = step.predicted_loads

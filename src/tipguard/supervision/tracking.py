@@ -113,6 +113,9 @@ class TrackingMonitor:
         self._same = 0
         self._commands: deque[np.ndarray] = deque(maxlen=self._steady_n + 1)
         self._err: np.ndarray | None = None
+        #: the last fault was a tracking error (the machine does not follow its command:
+        #: a slide, a locked wheel), not a stuck sensor
+        self.lost_tracking = False
 
     def _values(self, obs: Any) -> tuple[Any, ...]:
         return tuple(np.asarray(getattr(obs, f), dtype=float) for f in _VALUE_FIELDS)
@@ -161,6 +164,7 @@ class TrackingMonitor:
         over = np.flatnonzero(self._err > limit)
         if over.size:
             j = int(over[0])
+            self.lost_tracking = True
             names = ("v_x", "v_y", "psi_dot", *(f"arm_qd[{i}]" for i in range(u.size - 3)))
             return (f"machine does not follow its command: {names[j]} tracking error "
                     f"{float(self._err[j]):.3g} > {float(limit[j]):g} (commanded "
