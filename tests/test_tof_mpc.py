@@ -364,7 +364,7 @@ def _capture_qps(mpc: TofMpc) -> list[dict]:
 
     def spy(qp, x0, y0, **kwargs):
         res = solve(qp, x0, y0, **kwargs)
-        record.append(dict(a=qp.a.T.ravel()[mpc.structure.a_index], q=qp.q.copy(),
+        record.append(dict(a=qp.ax.copy(), q=qp.q.copy(),
                            l=qp.lower.copy(), u=qp.upper.copy(), res=res))
         return res
 
@@ -377,8 +377,8 @@ def _reference_solution(mpc: TofMpc, qp: dict) -> np.ndarray:
     import osqp
     import scipy.sparse as sp
 
-    a = sp.csc_matrix(mpc.structure.a_mask.astype(float))
-    a.data[:] = qp["a"]  # a_index is the CSC order of this pattern
+    a = mpc.structure.a_pattern.copy()
+    a.data[:] = qp["a"]  # the CSC values of this pattern
     prob = osqp.OSQP()
     prob.setup(sp.csc_matrix(mpc.structure.p_upper), qp["q"], a, qp["l"], qp["u"], verbose=False,
                eps_abs=1e-8, eps_rel=1e-8, max_iter=200000, polishing=True)

@@ -19,7 +19,7 @@ from tipguard.control.base import (
 from tipguard.control.mpc import rows as fam
 from tipguard.control.mpc.config import TofMpcConfig
 from tipguard.control.mpc.cost import constant_gradient, hessian, tracking_gradient
-from tipguard.control.mpc.horizon import Horizon, mv
+from tipguard.control.mpc.horizon import Horizon
 from tipguard.control.mpc.layout import RowLayout, VariableLayout
 from tipguard.control.mpc.linear_model import (
     AffineLoads,
@@ -189,6 +189,17 @@ class TofMpc(Controller):
     def cycle_qp(self, problem: Problem, prediction: Prediction, model: AffineLoads,
                  u_ref: np.ndarray) -> CycleQp:
         """The row families of this cycle, assembled into its QP."""
+        families, q_plan, box_lo, box_hi, cap1 = self.row_families(problem, prediction,
+                                                                   model, u_ref)
+        return CycleQp(self.structure.assemble(families, q_plan, problem.v0), box_lo,
+                       box_hi, cap1)
+
+    def row_families(self, problem: Problem, prediction: Prediction, model: AffineLoads,
+                     u_ref: np.ndarray) -> tuple[dict[str, fam.Rows], np.ndarray,
+                                                 np.ndarray, np.ndarray, np.ndarray]:
+        """This cycle's row families (keyed by ``RowLayout`` field), the plan block's
+        linear cost (in u), the velocity hull (lo, hi) (nu,) and the stop priority's
+        node-1 caps (3,)."""
         cfg, horizon, n = self.cfg, self.horizon, self.horizon.n
         margins = problem.margins
         held = None
@@ -230,15 +241,15 @@ class TofMpc(Controller):
                                            cfg.rows.stop_floor_fraction), self.load_unit)
             families["ss"] = fam.Rows(0.0, fam.INF)
         q_plan = tracking_gradient(horizon, self.w_v, self.w_u, problem.v0, problem.u_nom)
-        return CycleQp(self.structure.assemble(families, q_plan, problem.v0),
-                       np.concatenate([xi_lo, qd_lo]), np.concatenate([xi_hi, qd_hi]), cap1)
+        return (families, q_plan, np.concatenate([xi_lo, qd_lo]),
+                np.concatenate([xi_hi, qd_hi]), cap1)
 
     def violation(self, qp: Qp, x: np.ndarray) -> float:
         """The largest violation of the hard rows (velocity and acceleration boxes) by
         x beyond OSQP's own relative criterion eps_rel ‖A x‖∞; the load and joint rows
         are soft by construction (slacks), and the command is clipped to the boxes."""
         hard = self.hard_rows
-        ax_all = mv(qp.a, x)
+        ax_all = qp.times(x)
         ax = ax_all[hard]
         scale = self.cfg.solving.eps_rel * float(np.max(np.abs(ax_all)))
         resid = np.concatenate([np.maximum(qp.lower[hard] - ax - scale, 0.0),

@@ -109,13 +109,16 @@ class Horizon:
                      limit: np.ndarray) -> np.ndarray:
         """The plan (N, nu) that moves from v_0 towards ``target`` as fast as the
         acceleration limits allow: u_j = clip((target − v_j)/Δt_j, ±limit)."""
-        u = np.zeros((self.n, self.nu))
-        state = v0
-        for j in range(self.n):
-            a = np.clip((target - state) / self.dts[j], -limit, limit)
-            u[j] = a
-            state = state + self.dts[j] * a
-        return u
+        # elementwise in Python floats: the IEEE operations of the array form
+        # clip((target − v_j)/Δt_j, ±limit), v_{j+1} = v_j + Δt_j u_j, without its calls
+        rows = []
+        state = v0.tolist()
+        goal, hi = target.tolist(), limit.tolist()
+        for dt in self.dts.tolist():
+            a = [min(max((g - v) / dt, -m), m) for g, v, m in zip(goal, state, hi, strict=True)]
+            rows.append(a)
+            state = [v + dt * x for v, x in zip(state, a, strict=True)]
+        return np.array(rows)
 
     def shifted(self, u_prev: np.ndarray, first_interval_control: bool) -> np.ndarray:
         """The last plan shifted by one control period: the reference plan of this

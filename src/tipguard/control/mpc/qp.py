@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 from tipguard.control.base import N_WHEELS
 from tipguard.control.mpc.horizon import Horizon, mv
@@ -26,15 +27,42 @@ class Qp:
     """One cycle's QP in the solver's variables: min ½ xᵀP x + qᵀx, l ≤ A x ≤ u.
 
     Attributes:
-        a: A (dense, rows × variables); the solver takes the values of its fixed
-            sparsity pattern (``QpStructure.a_index``).
+        ax: the values of A on its fixed sparsity pattern, in CSC order
+            (``QpStructure.a_pattern``).
         q, lower, upper: the linear cost and the row bounds.
+        structure: the ``QpStructure`` it belongs to (pattern, P).
     """
 
-    a: np.ndarray
+    ax: np.ndarray
     q: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
+    structure: QpStructure
+
+    def matrix(self) -> sp.csc_matrix:
+        """A as a sparse matrix."""
+        pattern = self.structure.a_pattern
+        return sp.csc_matrix((self.ax, pattern.indices, pattern.indptr), shape=pattern.shape)
+
+    def times(self, x: np.ndarray) -> np.ndarray:
+        """A x, summed over the nonzeros of the fixed pattern (no matrix is built)."""
+        st = self.structure
+        return np.bincount(st.a_rows, weights=self.ax * x[st.a_cols], minlength=st.rows.size)
+
+
+@dataclass(frozen=True)
+class BlockScatter:
+    """Where a row family's per-cycle plan block lands in the CSC values of A.
+
+    Attributes:
+        rows: the family's rows.
+        positions: indices into the CSC values; sources: the matching flat indices into
+            the family's velocity-form block (rows × N·nu).
+    """
+
+    rows: slice
+    positions: np.ndarray
+    sources: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -46,8 +74,12 @@ class QpStructure:
         a_const: the constant coefficients of A in u (the load and reserve rows' plan
             block is filled each cycle).
         p_u: P in u (dense); p_upper: the upper triangle of P in v (the solver's).
-        a_mask: the sparsity pattern of A in v; a_index: its entries in CSC order
-            (flat indices into Aᵀ).
+        a_pattern: the sparsity pattern of A in v (CSC, values 1); a_rows, a_cols: the
+            row and column of each of its entries; ax_const: the constant values on it
+            (zeros where the per-cycle blocks go).
+        scatter: per load-dependent family (``load``, ``stop``), its ``BlockScatter``.
+        first_const: the constant coefficients of the first interval's columns in u
+            (rows × nu): the bounds' shift by u_off.
         q_const: the constant linear cost (slack penalties).
         deep_scale: c = ρ/ρ' of the deep tier.
     """
@@ -58,8 +90,12 @@ class QpStructure:
     a_const: np.ndarray
     p_u: np.ndarray
     p_upper: np.ndarray
-    a_mask: np.ndarray
-    a_index: np.ndarray
+    a_pattern: sp.csc_matrix
+    a_rows: np.ndarray
+    a_cols: np.ndarray
+    ax_const: np.ndarray
+    scatter: dict[str, BlockScatter]
+    first_const: np.ndarray
     q_const: np.ndarray
     deep_scale: float
 
@@ -73,42 +109,54 @@ class QpStructure:
         t_full[: n * nu, : n * nu] = np.kron(d_n, np.eye(nu))
         p_v = t_full.T @ p_u @ t_full
         mask_v = (mask.astype(float) @ np.abs(t_full)) != 0.0
-        return cls(horizon, variables, rows, a, p_u, np.triu(p_v), mask_v,
-                   np.flatnonzero(mask_v.T), q_const, deep_scale)
+        index = np.flatnonzero(mask_v.T)  # CSC order: column-major flat indices
+        row_of, col_of = index % rows.size, index // rows.size
+        a_v = a.copy()
+        a_v[:, : n * nu] = _to_velocity(horizon, a[:, : n * nu])
+        scatter = {}
+        for key in ("load", "stop"):
+            block = getattr(rows, key)
+            sel = np.flatnonzero((row_of >= block.start) & (row_of < block.stop)
+                                 & (col_of < n * nu))
+            scatter[key] = BlockScatter(block, sel, (row_of[sel] - block.start) * (n * nu)
+                                        + col_of[sel])
+        pattern = sp.csc_matrix(mask_v.astype(float))
+        return cls(horizon, variables, rows, a, p_u, np.triu(p_v), pattern, row_of, col_of,
+                   a_v.T.ravel()[index], scatter,
+                   np.ascontiguousarray(a[:, :nu]), q_const, deep_scale)
 
     def to_velocity(self, a_u: np.ndarray) -> np.ndarray:
-        """a @ T_u for the block-bidiagonal T_u = kron(D, I) (no BLAS, O(rows·N·nu)):
-        column block j is a_j/Δt_j − a_{j+1}/Δt_{j+1}."""
-        n, nu = self.horizon.n, self.horizon.nu
-        blocks = a_u.reshape(a_u.shape[0], n, nu) / self.horizon.dts[None, :, None]
-        out = blocks.copy()
-        out[:, :-1, :] -= blocks[:, 1:, :]
-        return out.reshape(a_u.shape[0], n * nu)
+        """a @ T_u (``_to_velocity``)."""
+        return _to_velocity(self.horizon, a_u)
 
     def assemble(self, families: dict[str, Rows], q_plan: np.ndarray, v0: np.ndarray) -> Qp:
         """The cycle's QP in the solver's variables from its row families (keyed by the
-        ``RowLayout`` field they fill) and the plan block's linear cost (in u)."""
-        n, nu = self.horizon.n, self.horizon.nu
-        a_u = self.a_const.copy()
+        ``RowLayout`` field they fill) and the plan block's linear cost (in u). The
+        per-cycle coefficients go straight into the CSC values of A; the first
+        interval's columns shift the bounds by u_off."""
+        nu = self.horizon.nu
+        ax = self.ax_const.copy()
+        first = self.first_const.copy()
         lower_u = np.full(self.rows.size, -INF)
         upper_u = np.full(self.rows.size, INF)
         for key, family in families.items():
             rows = getattr(self.rows, key)
             if family.coefficients is not None:
-                a_u[rows, : n * nu] = family.coefficients
+                where = self.scatter[key]
+                ax[where.positions] = self.to_velocity(family.coefficients).ravel()[
+                    where.sources]
+                first[rows] = family.coefficients[:, :nu]
             lower_u[rows] = family.lower
             upper_u[rows] = family.upper
         q_u = self.q_const.copy()
-        q_u[: n * nu] += q_plan
+        q_u[: self.horizon.n * nu] += q_plan
         # u = T_u v + u_off: u_off is −v_0/Δt_0 in the first interval only
         z_off = -v0 / self.horizon.dts[0]
-        a_v = a_u.copy()
-        a_v[:, : n * nu] = self.to_velocity(a_u[:, : n * nu])
-        shift = mv(a_u[:, :nu], z_off)
+        shift = mv(first, z_off)
         g = q_u + mv(self.p_u[:, :nu], z_off)
         q_v = g.copy()
-        q_v[: n * nu] = self.to_velocity(g[None, : n * nu])[0]
-        return Qp(a_v, q_v, lower_u - shift, upper_u - shift)
+        q_v[: self.horizon.n * nu] = self.to_velocity(g[None, : self.horizon.n * nu])[0]
+        return Qp(ax, q_v, lower_u - shift, upper_u - shift, self)
 
     def plan_of(self, x: np.ndarray, v0: np.ndarray) -> np.ndarray:
         """The accelerations u (N, nu) of a solution x (velocity variables)."""
@@ -123,6 +171,16 @@ class QpStructure:
         x = np.zeros(self.variables.size) if x_prev is None else x_prev.copy()
         x[: self.horizon.n * self.horizon.nu] = self.horizon.velocities(v0, u_ref).reshape(-1)
         return x
+
+
+def _to_velocity(horizon: Horizon, a_u: np.ndarray) -> np.ndarray:
+    """a @ T_u for the block-bidiagonal T_u = kron(D, I) (no BLAS, O(rows·N·nu)):
+    column block j is a_j/Δt_j − a_{j+1}/Δt_{j+1}."""
+    n, nu = horizon.n, horizon.nu
+    blocks = a_u.reshape(a_u.shape[0], n, nu) / horizon.dts[None, :, None]
+    out = blocks.copy()
+    out[:, :-1, :] -= blocks[:, 1:, :]
+    return out.reshape(a_u.shape[0], n * nu)
 
 
 def _constant_rows(horizon: Horizon, var: VariableLayout, rows: RowLayout,

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import scipy.sparse as sp
@@ -25,6 +25,10 @@ from tipguard.control.mpc.rows import INF
 CHUNK_ITERATIONS = 50
 #: the statuses of a chunk that stopped at its iteration count, to be continued
 _UNFINISHED = ("solved inaccurate", "maximum iterations reached")
+#: OSQP's polish status "failed" (1: polished, 0: not performed)
+POLISH_FAILED = -1
+#: the tolerance (eps_abs = eps_rel) an unpolished solution is refined to [-]
+REFINE_EPS = 1e-5
 #: statuses whose iterate may be used (with ``accept_inaccurate``; else "solved" only)
 _USABLE = ("solved", "solved inaccurate", "maximum iterations reached",
            "run time limit reached")
@@ -39,6 +43,8 @@ class QpResult:
         status: the solver's status, or "time-out: CPU time … ms > … ms".
         x, y: primal and dual iterate (None when not ok).
         iterations: ADMM iterations; solve_time_ms: wall time of update + solve [ms].
+        polish: OSQP's polish status of the iterate (1 polished, −1 failed, 0 none).
+        refined: a polish failure was refined (``OsqpSolver.solve``).
     """
 
     ok: bool
@@ -47,6 +53,8 @@ class QpResult:
     y: np.ndarray | None
     iterations: int = 0
     solve_time_ms: float = 0.0
+    polish: int = 0
+    refined: bool = False
 
 
 class QpSolver(Protocol):
@@ -81,11 +89,10 @@ class OsqpSolver:
         self.settings = settings
         self.realtime = realtime
         self.accept_inaccurate = accept_inaccurate
-        self.a_index = structure.a_index
         n_rows = structure.rows.size
         self.prob = osqp.OSQP()
         self.prob.setup(sp.csc_matrix(structure.p_upper), np.zeros(structure.variables.size),
-                        sp.csc_matrix(structure.a_mask.astype(float)),
+                        structure.a_pattern,
                         -np.ones(n_rows) * INF, np.ones(n_rows) * INF,
                         warm_starting=True, polishing=settings.polish, verbose=False,
                         eps_abs=settings.eps_abs, eps_rel=settings.eps_rel,
@@ -117,42 +124,84 @@ class OsqpSolver:
         points that depend on the machine's load. A run changes with the load only where
         the CPU deadline itself binds. Without a deadline (0) ``max_iter`` bounds a
         runaway solve. The wall time is reported in ``solve_time_ms``.
+
+        **Accuracy.** A "solved" iterate meets OSQP's tolerances eps_abs + eps_rel·‖·‖∞
+        on the primal and dual residuals; polishing then solves the KKT system of its
+        active set, which makes it exact. Where polishing fails, the iterate is only as
+        accurate as those (loose) tolerances: measured up to 0.04 m/s off in the first
+        node velocity and 0.16 kN past a load row. Such a solve is continued at
+        ``REFINE_EPS`` (within the same deadline and another ``max_iter``) and polished
+        again: every accepted "solved" iterate is then polished or converged to
+        ``REFINE_EPS``; one cut by the deadline is a "run time limit reached" iterate.
         """
         t0 = time.perf_counter()
         c0 = time.thread_time()
         cold = y0 is None
         limit = (self.realtime.cold_time_limit_ms if cold or startup
                  else self.realtime.time_limit_ms)
-        self.prob.update(q=qp.q, l=qp.lower, u=qp.upper, Ax=qp.a.T.ravel()[self.a_index])
+        self.prob.update(q=qp.q, l=qp.lower, u=qp.upper, Ax=qp.ax)
         if cold and x0 is not None:
             # a warm solve keeps OSQP's own last iterate (x, y consistent); a cold one
             # starts from the reference plan
             self.prob.warm_start(x=x0)
         fraction = self.realtime.deadline_fraction if self.accept_inaccurate else 0.0
         spent = (time.thread_time() - c0) * 1e3
-        deadline = spent + fraction * (limit - spent)  # CPU time since c0 [ms]
-        iterations, start = 0, spent
-        max_iter = self.settings.max_iter
-        while True:
-            size = min(CHUNK_ITERATIONS, max_iter - iterations)
-            if (fraction > 0.0 and iterations
-                    and spent + (spent - start) / iterations * size > deadline):
-                status = "run time limit reached"
-                break
-            self.prob.update_settings(max_iter=size)
-            res = self.prob.solve(raise_error=False)
-            iterations += int(res.info.iter)
-            spent = (time.thread_time() - c0) * 1e3
-            status = str(res.info.status)
-            if status not in _UNFINISHED or iterations >= max_iter:
-                break
+        clock = _Budget(c0, spent, spent + fraction * (limit - spent), fraction > 0.0)
+        status, res = self._chunks(clock, self.settings.max_iter)
+        refined = False
+        if status == "solved" and int(res.info.status_polish) == POLISH_FAILED:
+            # converged to eps but not polished: continue the same run to REFINE_EPS and
+            # polish again (an exact active set, or an iterate accurate to REFINE_EPS)
+            self.prob.update_settings(eps_abs=REFINE_EPS, eps_rel=REFINE_EPS)
+            status, res = self._chunks(clock, clock.iterations + self.settings.max_iter)
+            self.prob.update_settings(eps_abs=self.settings.eps_abs,
+                                      eps_rel=self.settings.eps_rel)
+            refined = True
         elapsed = (time.perf_counter() - t0) * 1e3
         accepted = _USABLE if self.accept_inaccurate else ("solved",)
-        if status in accepted and spent > limit:
-            status = _time_out(spent, limit)
+        if status in accepted and clock.spent > limit:
+            status = _time_out(clock.spent, limit)
         ok = status in accepted
         return QpResult(ok, status, np.array(res.x) if ok else None,
-                        np.array(res.y) if ok else None, iterations, elapsed)
+                        np.array(res.y) if ok else None, clock.iterations, elapsed,
+                        int(res.info.status_polish), refined)
+
+    def _chunks(self, clock: _Budget, max_iter: int) -> tuple[str, Any]:
+        """Run ADMM in chunks until it ends, ``max_iter`` iterations in all are done, or
+        the next chunk would pass the deadline: (status, OSQP's last result)."""
+        res = None
+        while True:
+            size = min(CHUNK_ITERATIONS, max_iter - clock.iterations)
+            # after the first chunk: stop if the next one, at this solve's mean CPU time
+            # per iteration so far, would pass the deadline
+            if (clock.deadline_on and clock.iterations and res is not None
+                    and clock.spent + clock.per_iteration() * size > clock.deadline):
+                return "run time limit reached", res
+            self.prob.update_settings(max_iter=size)
+            res = self.prob.solve(raise_error=False)
+            clock.iterations += int(res.info.iter)
+            clock.spent = (time.thread_time() - clock.c0) * 1e3
+            status = str(res.info.status)
+            if status not in _UNFINISHED or clock.iterations >= max_iter:
+                return status, res
+
+
+@dataclass
+class _Budget:
+    """The CPU-time account of one solve (``OsqpSolver.solve``) [ms since c0]."""
+
+    c0: float
+    start: float
+    deadline: float
+    deadline_on: bool
+    spent: float = 0.0
+    iterations: int = 0
+
+    def __post_init__(self) -> None:
+        self.spent = self.start
+
+    def per_iteration(self) -> float:
+        return (self.spent - self.start) / self.iterations
 
 
 class QpsolversSolver:
@@ -170,7 +219,8 @@ class QpsolversSolver:
 
         hi = qp.upper < INF / 10
         lo = qp.lower > -INF / 10
-        g = sp.csc_matrix(np.vstack([qp.a[hi], -qp.a[lo]]))
+        a = qp.matrix()
+        g = sp.vstack([a[hi], -a[lo]], format="csc")
         h = np.concatenate([qp.upper[hi], -qp.lower[lo]])
         t0 = time.perf_counter()
         c0 = time.thread_time()
