@@ -180,9 +180,9 @@ def test_stop_deceleration_respects_the_loads(models):
     arm.set_payload(500.0)
     cfg = PassthroughConfig(tof_min=(1000.0,) * 4, a_max=(2.0, 0.5, 0.8))
     ctx = ControllerContext(machine, arm, 0.01, LoadModel(machine))
-    from tipguard.control.base import rotation_from_angles
+    from tipguard.physics.orientation import rotation_ground_from_chassis
 
-    rot = rotation_from_angles(0.0, np.radians(8.0), 0.0)
+    rot = rotation_ground_from_chassis(0.0, np.radians(8.0), 0.0)
     obs = make_observation(0.0, rotation=rot, twist=(1.5, 0, 0),
                            arm_q=[0.0, 0.61, -0.35, 0.8], payload_mass=500.0)
     decel, loads = stop_deceleration(ctx, cfg, obs, np.array([1.5, 0.0, 0.0]))

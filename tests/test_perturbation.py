@@ -23,10 +23,10 @@ from tipguard.experiments.perturbation import (
     composed_slope,
     draw_perturbation,
     perturbed_plant_config,
-    rotation_from_angles,
     write_scene,
 )
 from tipguard.observation import Command, Observation
+from tipguard.physics.orientation import rotation_ground_from_chassis
 
 RANGES = PerturbationRanges()
 
@@ -110,11 +110,11 @@ def test_composed_slope_equals_the_rotated_normal(phi: float, theta: float, alph
     """Two ways: the normal of eq. 8 from the composed (Φ', Θ') equals the scenario ground
     rotation applied to the extra slope's normal built as an axis-angle rotation."""
     phi2, theta2 = composed_slope(phi, theta, alpha, beta)
-    n_composed = rotation_from_angles(phi2, theta2, 0.0)[:, 2]
+    n_composed = rotation_ground_from_chassis(phi2, theta2, 0.0)[:, 2]
     axis = np.array([-math.sin(beta), math.cos(beta), 0.0])  # tilts e_z towards beta
     k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
     r_extra = np.eye(3) + math.sin(alpha) * k + (1 - math.cos(alpha)) * k @ k
-    n_expected = rotation_from_angles(phi, theta, 0.0) @ r_extra @ np.array([0.0, 0.0, 1.0])
+    n_expected = rotation_ground_from_chassis(phi, theta, 0.0) @ r_extra @ np.array([0.0, 0.0, 1.0])
     np.testing.assert_allclose(n_composed, n_expected, atol=1e-12)
     if phi == 0.0 and theta == 0.0:
         assert math.acos(min(1.0, n_composed[2])) == pytest.approx(alpha, abs=1e-9)
@@ -175,7 +175,7 @@ def _obs(rotation: np.ndarray) -> Observation:
        st.floats(-0.05, 0.05), st.floats(-0.05, 0.05))
 def test_attitude_bias_adds_to_the_eq8_angles(phi: float, theta: float, psi: float,
                                               b_roll: float, b_pitch: float) -> None:
-    obs = biased_observation(_obs(rotation_from_angles(phi, theta, psi)), b_roll, b_pitch)
+    obs = biased_observation(_obs(rotation_ground_from_chassis(phi, theta, psi)), b_roll, b_pitch)
     np.testing.assert_allclose(angles_from_rotation(obs.rotation),
                                [phi + b_roll, theta + b_pitch, psi], atol=1e-9)
     np.testing.assert_allclose(obs.rotation @ obs.rotation.T, np.eye(3), atol=1e-12)

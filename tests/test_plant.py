@@ -12,13 +12,8 @@ import pytest
 
 from tipguard.errors import TipguardError, ValidationError
 from tipguard.observation import Command, Observation
-from tipguard.simulation.plant import (
-    GroundTruth,
-    Plant,
-    PlantConfig,
-    PlantDivergence,
-    ground_rotation,
-)
+from tipguard.physics.orientation import rotation_ground_from_chassis
+from tipguard.simulation.plant import GroundTruth, Plant, PlantConfig, PlantDivergence
 
 G = 9.8066
 M_BC, M_W, R_W, L1, L2, W, Z_C = 2200.0, 60.0, 0.35, 1.15, 1.15, 0.875, 0.45
@@ -103,7 +98,8 @@ def test_sloped_ground_loads_match_equal_spring_split(phi, theta, heading):
     plant.reset()
     gt = plant.ground_truth()
     assert gt.in_contact.all()
-    np.testing.assert_allclose(gt.ground_normal, ground_rotation(phi, theta)[:, 2])
+    normal = rotation_ground_from_chassis(phi, theta, 0.0)[:, 2]
+    np.testing.assert_allclose(gt.ground_normal, normal)
     analytic = equal_spring_split(gt.chassis_rotation, gt.wrench_arm_on_chassis)
     assert np.max(np.abs(gt.wheel_loads - analytic)) < 0.005 * gt.total_load / 4
     # total load = weight component along the ground normal

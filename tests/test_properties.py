@@ -16,11 +16,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from newton_euler import LOAD_INPUTS, MACHINE_PARAMS
-from tipguard.control.base import rotation_from_angles
 from tipguard.models import load_arm
 from tipguard.observation import Command, Observation
 from tipguard.physics.loads import wheel_loads
 from tipguard.physics.machine import Machine
+from tipguard.physics.orientation import rotation_ground_from_chassis
 from tipguard.physics.state import ChassisState
 
 CONTROLLERS = ("passthrough", "tof_mpc", "tof_gradient", "itom_gradient", "fa_scaling")
@@ -65,7 +65,7 @@ def clean_observations(draw) -> Observation:
     vx, wz = draw(f(-1.0, 1.0)), draw(f(-0.3, 0.3))
     q = [draw(f(-1.0, 1.0)), draw(f(0.0, 1.0)), draw(f(-1.5, 0.0)), draw(f(0.0, 1.0))]
     return Observation(
-        time=0.0, rotation=rotation_from_angles(phi, theta, psi),
+        time=0.0, rotation=rotation_ground_from_chassis(phi, theta, psi),
         angular_velocity=np.array([0.0, 0.0, wz]), linear_velocity=np.array([vx, 0.0, 0.0]),
         accel_body=np.zeros(3), angular_acceleration=np.zeros(3), arm_q=np.array(q),
         arm_qd=np.zeros(4), arm_qdd=np.zeros(4), payload_mass=draw(f(0.0, 500.0)),
@@ -269,7 +269,7 @@ def test_loads_sum_is_the_vertical_force_balance(params, inputs) -> None:
     the wheels, r_33 = cos Θ cos Φ of eq. 8 (computed here from the matrix)."""
     machine = Machine(**params)
     orientation, xi, xi_dot, wrench = inputs
-    r33 = rotation_from_angles(*orientation)[2, 2]
+    r33 = rotation_ground_from_chassis(*orientation)[2, 2]
     total = wheel_loads(machine, _state(orientation, xi, xi_dot), wrench).total
     expected = (machine.m_bc + 4 * machine.m_w) * machine.g * r33 - wrench[2]
     scale = (machine.m_bc + 4 * machine.m_w) * machine.g + np.abs(wrench).max()

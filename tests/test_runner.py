@@ -108,9 +108,10 @@ def test_lift_mask_runs(series, min_steps) -> None:
 @settings(max_examples=40, deadline=None)
 @given(phi=st.floats(-0.5, 0.5), theta=st.floats(-0.5, 0.5))
 def test_ground_normal_is_eq8_third_column(phi, theta) -> None:
-    from tipguard.simulation.plant import ground_rotation
-
-    np.testing.assert_allclose(ground_normal(phi, theta), ground_rotation(phi, theta)[:, 2],
+    c, s = np.cos, np.sin
+    r_y = np.array([[c(theta), 0.0, s(theta)], [0.0, 1.0, 0.0], [-s(theta), 0.0, c(theta)]])
+    r_x = np.array([[1.0, 0.0, 0.0], [0.0, c(phi), -s(phi)], [0.0, s(phi), c(phi)]])
+    np.testing.assert_allclose(ground_normal(phi, theta), r_y @ r_x @ [0.0, 0.0, 1.0],
                                atol=1e-12)
 
 

@@ -11,13 +11,14 @@ import mujoco
 import numpy as np
 import pytest
 
+from tipguard.models.mjcf import CORNERS
 from tipguard.observation import Command
-from tipguard.simulation.plant import SCENES, Plant, PlantConfig, ground_rotation
+from tipguard.physics.orientation import rotation_ground_from_chassis
+from tipguard.simulation.plant import SCENES, Plant, PlantConfig
 
 G = 9.8066
 MODELS = Path(str(resources.files("tipguard") / "models"))
 ROBOT = MODELS / "tipguard_machine.xml"
-WHEELS = ("fl", "fr", "rr", "rl")
 SCENE_CONFIGS = {
     "flat": {},
     "slope": {"slope_phi": 0.12, "slope_theta": -0.2},
@@ -42,15 +43,15 @@ def test_robot_names_and_masses():
     m = mujoco.MjModel.from_xml_path(str(ROBOT))
     names = {m.body(i).name for i in range(m.nbody)}
     expected = {"chassis", "slew", "boom", "jib", "telescope", "tool", "payload"}
-    for w in WHEELS:
+    for w in CORNERS:
         expected |= {f"susp_{w}", f"steer_{w}", f"wheel_{w}"}
     assert expected <= names
     for joint in ["root", "slew", "lift", "tilt", "extend"] + [
-        f"{k}_{w}" for w in WHEELS for k in ("susp", "steer", "drive")
+        f"{k}_{w}" for w in CORNERS for k in ("susp", "steer", "drive")
     ]:
         assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, joint) >= 0, joint
     actuators = {m.actuator(i).name for i in range(m.nu)}
-    assert actuators == {f"{k}_{w}" for w in WHEELS for k in ("steer", "drive")} | {
+    assert actuators == {f"{k}_{w}" for w in CORNERS for k in ("steer", "drive")} | {
         "slew", "lift", "tilt", "extend"}
     assert m.site("arm_mount").pos.tolist() == [0.5, 0.0, 0.25]
     assert m.body("chassis").mass[0] == 2200.0
@@ -58,7 +59,7 @@ def test_robot_names_and_masses():
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
     chassis = d.xipos[m.body("chassis").id]
-    for w, (sx, sy) in zip(WHEELS, [(1, 1), (1, -1), (-1, -1), (-1, 1)], strict=True):
+    for w, (sx, sy) in zip(CORNERS, [(1, 1), (1, -1), (-1, -1), (-1, 1)], strict=True):
         group = [m.body(f"{k}_{w}").id for k in ("susp", "steer", "wheel")]
         assert sum(m.body_mass[b] for b in group) == pytest.approx(60.0)
         centre = d.xipos[group[0]]
@@ -76,7 +77,7 @@ def test_robot_names_and_masses():
     inertia = rot @ np.diag(m.body("chassis").inertia) @ rot.T
     np.testing.assert_allclose(inertia, [[900, 30, -120], [30, 2000, 40], [-120, 40, 2300]],
                                atol=1e-6)
-    stiffness = {m.jnt_stiffness[m.joint(f"susp_{w}").id] for w in WHEELS}
+    stiffness = {m.jnt_stiffness[m.joint(f"susp_{w}").id] for w in CORNERS}
     assert len(stiffness) == 1  # equal springs: the D = 0.5 case
 
 
@@ -115,7 +116,7 @@ def test_slope_in_any_direction_and_settle_drift():
         plant = Plant(PlantConfig(scene="slope", slope_phi=phi, slope_theta=theta))
         obs = plant.reset()
         gt0 = plant.ground_truth()
-        normal = ground_rotation(phi, theta)[:, 2]
+        normal = rotation_ground_from_chassis(phi, theta, 0.0)[:, 2]
         assert gt0.tilt < 0.01
         np.testing.assert_allclose(obs.rotation[:, 2], normal, atol=0.01)
         for _ in range(100):
@@ -184,7 +185,7 @@ def test_independent_raw_mujoco_equal_spring_split():
     for i in range(d.ncon):
         c = d.contact[i]
         names = {m.geom(c.geom1).name, m.geom(c.geom2).name}
-        tyre = [k for k, w in enumerate(WHEELS) if f"tyre_{w}" in names]
+        tyre = [k for k, w in enumerate(CORNERS) if f"tyre_{w}" in names]
         assert tyre, names
         mujoco.mj_contactForce(m, d, i, f6)
         loads[tyre[0]] += f6[0] * abs(c.frame[2])

@@ -21,12 +21,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tipguard.control.base import LoadModel, rotation_from_angles
+from tipguard.control.base import LoadModel
 from tipguard.control.testing import PointMassArm, make_observation
 from tipguard.errors import ValidationError
 from tipguard.observation import Command, Observation
 from tipguard.physics.loads import TERM_NAMES, wheel_loads
 from tipguard.physics.machine import Machine
+from tipguard.physics.orientation import rotation_ground_from_chassis
 from tipguard.physics.state import ChassisState
 from tipguard.supervision.plausibility import PlausibilityLimits
 from tipguard.supervision.supervisor import Supervisor
@@ -68,7 +69,7 @@ def observations(draw) -> Observation:
     near = 1.0 + draw(f(-0.05, 0.05))  # the probed value relative to its border
     tilt_max = math.radians(LIMITS.max_tilt_deg)
     tilt = near * tilt_max if probe == "tilt" else draw(f(0.0, 0.9 * tilt_max))
-    rot = rotation_from_angles(tilt, 0.0, draw(f(-math.pi, math.pi)))
+    rot = rotation_ground_from_chassis(tilt, 0.0, draw(f(-math.pi, math.pi)))
     if probe == "rotation":  # a scaled rotation: |RᵀR − I| ≈ 2 s on the diagonal
         rot = rot * math.sqrt(1.0 + near * LIMITS.rotation_tol)
     scale = {"angular_velocity": LIMITS.angular_velocity,
@@ -210,7 +211,7 @@ def test_decision_loads_equal_predict_loads() -> None:
     n_limited = 0
     for k in range(120):
         t = 0.01 * k
-        rot = rotation_from_angles(math.radians(8.0), 0.02, 0.3 + 0.1 * t)
+        rot = rotation_ground_from_chassis(math.radians(8.0), 0.02, 0.3 + 0.1 * t)
         obs = make_observation(t, rotation=rot, twist=prev.twist, arm_q=q,
                                arm_qd=prev.arm_qd, payload_mass=400.0)
         nominal = Command([1.2, 0.0, -0.4 * math.sin(t)], [0.3, 0.2, -0.2, 0.3])

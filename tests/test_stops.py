@@ -16,12 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tipguard.control.base import (
-    ControllerConfig,
-    ControllerContext,
-    LoadModel,
-    rotation_from_angles,
-)
+from tipguard.control.base import ControllerConfig, ControllerContext, LoadModel
 from tipguard.control.passthrough import PassthroughConfig
 from tipguard.control.presets import repeatable_text
 from tipguard.control.safety import SLIDE_TOLERANCE, honour_slowdown, stop_deceleration
@@ -31,6 +26,7 @@ from tipguard.experiments.runner import run_scenario
 from tipguard.experiments.scenario import TimelineEntry, load_scenario
 from tipguard.models import load_machine
 from tipguard.observation import Command, Observation
+from tipguard.physics.orientation import rotation_ground_from_chassis
 from tipguard.supervision.supervisor import Supervisor
 
 DT = 0.01
@@ -77,7 +73,7 @@ def test_the_controlled_stop_never_brakes_below_the_declared_minimum():
     cfg = PassthroughConfig(tof_min=(9000.0,) * 4, tof_opt=(9000.0,) * 4,
                             stop_decel_min=(0.4, 0.3, 0.3))
     ctx = ControllerContext(machine, arm, DT, LoadModel(machine))
-    rot = rotation_from_angles(0.0, np.radians(12.0), 0.0)
+    rot = rotation_ground_from_chassis(0.0, np.radians(12.0), 0.0)
     obs = make_observation(0.0, rotation=rot, twist=(1.5, 0, 0),
                            arm_q=[0.0, 0.61, -0.35, 1.0], payload_mass=900.0)
     twist = np.array([1.5, 0.0, 0.0])

@@ -144,10 +144,10 @@ def test_construction_errors(models):
 def test_point_mass_arm_closed_form():
     """Static: f = −m g r3, m = d × f. Dynamic: the boom-tip acceleration of the closed
     form equals the second finite difference of its position along a trajectory."""
-    from tipguard.control.base import rotation_from_angles
+    from tipguard.physics.orientation import rotation_ground_from_chassis
 
     arm = PointMassArm(mass=500.0)
-    rot = rotation_from_angles(0.1, -0.2, 0.7)
+    rot = rotation_ground_from_chassis(0.1, -0.2, 0.7)
     q = np.array([0.4, 0.5, -0.2, 0.6])
     w = arm.wrench_on_chassis(q, np.zeros(4), np.zeros(4), rot, np.zeros(3), np.zeros(3),
                               np.zeros(3), np.zeros(3))
@@ -302,10 +302,10 @@ def test_planned_lift_judges_a_start_from_rest_with_the_payload_on_the_tool(mode
     the empty machine — rear wheels ≈ 3.7 kN — drives off as without the announcement
     (before, the start was judged with the announced log on the tool and the chassis
     was held: campaign overreach_pickup with ``planned_lift_mass_error``)."""
-    from tipguard.control.base import rotation_from_angles
+    from tipguard.physics.orientation import rotation_ground_from_chassis
 
     machine, arm = models
-    rot = rotation_from_angles(0.0, 0.21, 0.0)
+    rot = rotation_ground_from_chassis(0.0, 0.21, 0.0)
     q = np.array([0.0, 0.26, -0.44, 0.6])
     cfg = TofMpcConfig(tof_min=(1500.0,) * 4, tof_opt=(3000.0,) * 4, time_limit_ms=1e3,
                        cold_time_limit_ms=1e3, load_feedback=False, tracking_monitor=False,
@@ -378,10 +378,10 @@ def test_planned_lift_stops_the_chassis_at_the_operators_rate(models):
     the payload on the tool (none) ≥ TOF_min. Where those loads would not keep TOF_min
     (the same stop with the 600 kg on the tool), the controller's command stands — and
     the operator's stop is still honoured at ``stop_decel_min``."""
-    from tipguard.control.base import rotation_from_angles
+    from tipguard.physics.orientation import rotation_ground_from_chassis
 
     machine, arm = models
-    rot = rotation_from_angles(0.0, 0.21, 0.0)
+    rot = rotation_ground_from_chassis(0.0, 0.21, 0.0)
     q = np.array([0.0, 0.26, -0.44, 0.6])
     cfg = TofMpcConfig(tof_min=(1500.0,) * 4, tof_opt=(3000.0,) * 4, time_limit_ms=1e3,
                        cold_time_limit_ms=1e3, hold_decel=(0.1, 0.1, 0.1),

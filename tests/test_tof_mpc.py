@@ -15,7 +15,6 @@ from tipguard.control.base import (
     Cycle,
     LoadModel,
     angles_from_rotation,
-    rotation_from_angles,
 )
 from tipguard.control.mpc import QpResult, TofMpc, TofMpcConfig
 from tipguard.control.mpc.horizon import NodeStates
@@ -25,6 +24,7 @@ from tipguard.control.testing import make_observation
 from tipguard.models import load_arm
 from tipguard.observation import Command
 from tipguard.physics.loads import wheel_loads
+from tipguard.physics.orientation import rotation_ground_from_chassis
 from tipguard.physics.state import ChassisState
 
 #: arm slewed to the front-left, payload 350 kg: RR ≈ 860 N, extension lowers it
@@ -71,7 +71,7 @@ def node_loads(mpc: TofMpc, cycle: Cycle, roll: NodeStates, k: int,
     xi = roll.xi[k]
     orient = np.array([cycle.orientation[0], cycle.orientation[1], roll.psi[k]])
     w = mpc.context.arm.wrench_on_chassis(roll.q[k], roll.qd[k], a[3:],
-                                          rotation_from_angles(*orient), [0.0, 0.0, xi[2]],
+                                          rotation_ground_from_chassis(*orient), [0.0, 0.0, xi[2]],
                                           [xi[0], xi[1], 0.0], [a[0], a[1], 0.0],
                                           [0.0, 0.0, a[2]])
     state = ChassisState.from_vectors(orient, xi, a[:3])
@@ -99,7 +99,7 @@ def central_jacobian(f, x: np.ndarray, h: float = 1e-5) -> np.ndarray:
 def test_load_linearisation_matches_finite_differences(models):
     mpc = make_mpc(models, arm_linearisation_nodes=10)
     models[1].set_payload(350.0)
-    rot = rotation_from_angles(0.05, -0.04, 0.3)
+    rot = rotation_ground_from_chassis(0.05, -0.04, 0.3)
     cyc = cycle_at(CRITICAL_Q, Command([0.5, 0, 0], [0.2, 0, 0, 0.1]),
                    Command([0.3, 0.1, 0.2], [0.1, 0.05, -0.1, 0.1]), rotation=rot)
     rng = np.random.default_rng(1)
@@ -118,7 +118,7 @@ def test_dynamic_factor_amplifies_the_direct_acceleration_terms(models):
     rollout of u) with the accelerations a — an independent evaluation; κ = 0 and
     u = u_cur everywhere leave the model as it is."""
     models[1].set_payload(350.0)
-    rot = rotation_from_angles(0.05, -0.04, 0.3)
+    rot = rotation_ground_from_chassis(0.05, -0.04, 0.3)
     cyc = cycle_at(CRITICAL_Q, Command([0.5, 0, 0], [0.2, 0, 0, 0.1]),
                    Command([0.3, 0.1, 0.2], [0.1, 0.05, -0.1, 0.1]), rotation=rot)
     rng = np.random.default_rng(2)
@@ -453,7 +453,7 @@ def test_stopping_reserve_rows_are_the_loads_of_a_stop_from_each_node(models):
     at node k's state (the rollout of u) with the accelerations −v_k / T_s — an
     independent evaluation — and L_s matches finite differences of that evaluation."""
     models[1].set_payload(350.0)
-    rot = rotation_from_angles(0.05, -0.04, 0.3)
+    rot = rotation_ground_from_chassis(0.05, -0.04, 0.3)
     cyc = cycle_at(CRITICAL_Q, Command([0.5, 0, 0], [0.2, 0, 0, 0.1]),
                    Command([0.6, 0.1, 0.2], [0.1, 0.05, -0.1, 0.1]), rotation=rot)
     mpc = make_mpc(models, arm_linearisation_nodes=10, stop_time=1.5)
@@ -503,7 +503,7 @@ def _drive_trace(models, nominal_vx, steps: int, v_start: float, **overrides) ->
     """v_x commanded cycle by cycle on the downhill machine; the loop runs on the model
     (the command becomes the next reference). ``nominal_vx(k)`` is the nominal at step k."""
     models[1].set_payload(600.0)
-    rot = rotation_from_angles(*DOWNHILL_ROT)
+    rot = rotation_ground_from_chassis(*DOWNHILL_ROT)
     mpc = make_mpc(models, tof_min=(1500.0,) * 4, tof_opt=(3000.0,) * 4, **overrides)
     previous = Command([v_start, 0.0, 0.0], [0.0] * 4)
     out_v = []
@@ -532,7 +532,7 @@ def test_stopping_reserve_slows_the_gain_of_speed_a_stop_could_not_shed(models):
     rest = Command([0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0])
     ev = make_mpc(models, tof_min=(1500.0,) * 4, tof_opt=(3000.0,) * 4).predict_loads(
         cycle_at(DOWNHILL_Q, rest, rest, payload=600.0,
-                 rotation=rotation_from_angles(*DOWNHILL_ROT)), np.zeros((10, 7))).loads
+                 rotation=rotation_ground_from_chassis(*DOWNHILL_ROT)), np.zeros((10, 7))).loads
     assert 750.0 < ev.tof[0, 2:].min() and ev.tof[0, 2:].max() < 1200.0  # as described
 
     def speed_after(v_x: float, stop_time: float, v_start: float = 0.0) -> float:
@@ -605,7 +605,7 @@ def test_deep_tier_keeps_a_dip_from_being_traded_for_a_later_gain(models):
     stays within the linearisation error of it, and the slew still goes on. Loads from
     the numpy formula + the arm's RNEA on the commands (the loop runs on the model)."""
     q0 = np.array([0.0, 1.3, 0.0, 0.3])
-    rot = rotation_from_angles(0.17, 0.22, 0.0)
+    rot = rotation_ground_from_chassis(0.17, 0.22, 0.0)
     state = ChassisState.from_vectors(np.array(angles_from_rotation(rot)))
     nominal = Command([0.0, 0.0, 0.0], [0.4, 0.0, 0.0, 0.0])
     arm = models[1]

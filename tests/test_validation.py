@@ -14,7 +14,6 @@ from hypothesis import strategies as st
 from tipguard.errors import ValidationError
 from tipguard.experiments.validation import (
     DEFAULT_TILT,
-    WHEELS,
     ManoeuvreConfig,
     TiltCase,
     _Models,
@@ -25,7 +24,7 @@ from tipguard.experiments.validation import (
 )
 from tipguard.models.mjcf import machine_from_model
 from tipguard.observation import Observation
-from tipguard.physics.loads import wheel_loads
+from tipguard.physics.loads import WHEEL_NAMES, wheel_loads
 from tipguard.physics.orientation import rotation_ground_from_chassis
 from tipguard.physics.state import ChassisState
 
@@ -204,7 +203,7 @@ def quick_summary(tmp_path_factory):
 def test_quick_json_keys(quick_summary) -> None:
     assert REQUIRED_KEYS <= set(quick_summary)
     for key in ("max_abs_error_n", "rms_error_n"):
-        assert set(quick_summary[key]) == set(WHEELS)
+        assert set(quick_summary[key]) == set(WHEEL_NAMES)
         assert all(math.isfinite(x) and x >= 0.0 for x in quick_summary[key].values())
     assert isinstance(quick_summary["itom_stable_at_single_lift"], bool)
     assert isinstance(quick_summary["tof_detects_single_lift"], bool)
@@ -225,7 +224,7 @@ def test_manoeuvre_arm_wrench_equals_mujoco_instant(models) -> None:
 def test_quick_mount_wrench_split(quick_summary) -> None:
     """With period means the arm model's and MuJoCo's mount wrenches give the same load
     errors to within a few N: the residual error is the load formula's, not the arm's."""
-    for w in WHEELS:
+    for w in WHEEL_NAMES:
         assert abs(quick_summary["max_abs_error_n"][w]
                    - quick_summary["max_abs_error_mj_wrench_n"][w]) < 30.0
 

@@ -29,7 +29,7 @@ import numpy as np
 
 from tipguard.control.load_model import N_WHEELS, FloatArray, LoadModel
 from tipguard.control.load_model import LoadEvaluation as LoadEvaluation  # re-exported
-from tipguard.errors import ValidationError
+from tipguard.errors import ValidationError, check_range, check_tuple
 from tipguard.observation import Command, Observation
 
 
@@ -61,17 +61,6 @@ class ArmLike(Protocol):
 
 
 # --------------------------------------------------------------------------- orientation
-def rotation_from_angles(phi: float, theta: float, psi: float) -> FloatArray:
-    """^G R_BC = R_y(θ) R_x(φ) R_z(ψ) (eq. 8) [3×3]."""
-    cp, sp = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cs, ss = math.cos(psi), math.sin(psi)
-    ry = np.array([[ct, 0.0, st], [0.0, 1.0, 0.0], [-st, 0.0, ct]])
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cp, -sp], [0.0, sp, cp]])
-    rz = np.array([[cs, -ss, 0.0], [ss, cs, 0.0], [0.0, 0.0, 1.0]])
-    return ry @ rx @ rz
-
-
 def angles_from_rotation(rotation: Any) -> FloatArray:
     """(φ, θ, ψ) [rad] of ^G R_BC = R_y(θ) R_x(φ) R_z(ψ) (eq. 8).
 
@@ -88,20 +77,6 @@ def angles_from_rotation(rotation: Any) -> FloatArray:
 
 
 # --------------------------------------------------------------------------- validation
-def _as_tuple(name: str, value: Any, n: int) -> tuple[float, ...]:
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise ValidationError(name, value, f"{n} numbers") from exc
-    if arr.size == 1 and n > 1:
-        arr = np.full(n, float(arr[0]))
-    if arr.size != n:
-        raise ValidationError(name, value, f"{n} numbers")
-    if not np.all(np.isfinite(arr)):
-        raise ValidationError(name, value, "finite numbers")
-    return tuple(float(x) for x in arr)
-
-
 def per_joint(name: str, values: Any, nq: int) -> FloatArray:
     """A per-arm-joint preset value for an arm of ``nq`` joints: ``nq`` values as they
     are, or a list of equal values (one value, or the same value repeated, as the shipped
@@ -117,22 +92,6 @@ def per_joint(name: str, values: Any, nq: int) -> FloatArray:
         return np.full(nq, float(arr[0]))
     raise ValidationError(name, tuple(arr.tolist()),
                           f"{nq} values (one per arm joint) or equal values for every joint")
-
-
-def check_range(name: str, value: Any, lo: float | None = None, hi: float | None = None,
-                *, lo_open: bool = False, unit: str = "") -> None:
-    """Raise ``ValidationError`` unless every entry of ``value`` lies in the range."""
-    arr = np.atleast_1d(np.asarray(value, dtype=float))
-    bad = ~np.isfinite(arr)
-    if lo is not None:
-        bad |= (arr <= lo) if lo_open else (arr < lo)
-    if hi is not None:
-        bad |= arr > hi
-    if np.any(bad):
-        lo_s = "" if lo is None else (f"> {lo:g}" if lo_open else f">= {lo:g}")
-        hi_s = "" if hi is None else f"<= {hi:g}"
-        allowed = " and ".join(s for s in (lo_s, hi_s) if s) or "finite"
-        raise ValidationError(name, value, f"{allowed} {unit}".strip())
 
 
 @dataclass(frozen=True)
@@ -264,7 +223,7 @@ class ControllerConfig:
     def __post_init__(self) -> None:
         for key, n in (("tof_min", 4), ("tof_opt", 4), ("v_max", 3), ("a_max", 3),
                        ("stop_decel", 3), ("stop_decel_min", 3)):
-            object.__setattr__(self, key, _as_tuple(key, getattr(self, key), n))
+            object.__setattr__(self, key, check_tuple(key, getattr(self, key), n))
         check_range("tof_min", self.tof_min, 0.0, 1e6, unit="N")
         check_range("tof_opt", self.tof_opt, 0.0, 1e6, unit="N")
         if any(o < m for o, m in zip(self.tof_opt, self.tof_min, strict=True)):

@@ -22,18 +22,12 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from tipguard.control.base import (
-    Controller,
-    ControllerConfig,
-    ControlOutput,
-    Cycle,
-    check_range,
-    rotation_from_angles,
-)
+from tipguard.control.base import Controller, ControllerConfig, ControlOutput, Cycle
 from tipguard.control.tof_gradient import smoothstep
-from tipguard.errors import ValidationError
+from tipguard.errors import ValidationError, check_range
 from tipguard.observation import Command
 from tipguard.physics.force_angle import force_angle_for_machine
+from tipguard.physics.orientation import rotation_ground_from_chassis
 from tipguard.physics.state import ChassisState
 
 
@@ -108,7 +102,7 @@ class FaScaling(Controller):
         w_now = arm.wrench_on_chassis(q_now, qd_prev, np.zeros_like(qd_prev), obs.rotation,
                                       [0.0, 0.0, xi_prev[2]], [xi_prev[0], xi_prev[1], 0.0],
                                       np.zeros(3), np.zeros(3))
-        w_p = arm.wrench_on_chassis(q_p, qd_nom, qdd, rotation_from_angles(*o_p),
+        w_p = arm.wrench_on_chassis(q_p, qd_nom, qdd, rotation_ground_from_chassis(*o_p),
                                     [0.0, 0.0, xi_nom[2]], [xi_nom[0], xi_nom[1], 0.0],
                                     [xi_dot[0], xi_dot[1], 0.0], [0.0, 0.0, xi_dot[2]])
         beta = self._beta_hat(np.stack([o_now, o_p]), np.stack([xi_prev, xi_nom]),

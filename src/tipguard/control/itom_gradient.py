@@ -25,9 +25,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from tipguard.control.base import ControllerConfig, Cycle, check_range, static_wheel_load
+from tipguard.control.base import ControllerConfig, Cycle, static_wheel_load
 from tipguard.control.tof_gradient import GradientConfig, GradientScheme, MeasureEvaluation
-from tipguard.errors import ValidationError
+from tipguard.errors import ValidationError, check_range
 from tipguard.physics.moments import itom_jacobians, tipover_moments
 from tipguard.physics.state import ChassisState
 

@@ -20,11 +20,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from tipguard.control.base import ControllerContext, rotation_from_angles, static_wheel_load
+from tipguard.control.base import ControllerContext, static_wheel_load
+from tipguard.physics.loads import WHEEL_NAMES
+from tipguard.physics.orientation import rotation_ground_from_chassis
 
 FloatArray = NDArray[np.float64]
 
-WHEEL_NAMES: tuple[str, ...] = ("FL", "FR", "RR", "RL")
 
 
 class MarginWarning(UserWarning):
@@ -81,7 +82,7 @@ def rest_margins(context: ControllerContext, tof_min: Sequence[float], arm_q: Se
     arm.set_payload(float(payload_mass))
     try:
         zero, nq0 = np.zeros(3), np.zeros(context.nq)
-        wrench = arm.wrench_on_chassis(q, nq0, nq0, rotation_from_angles(*o), zero, zero,
+        wrench = arm.wrench_on_chassis(q, nq0, nq0, rotation_ground_from_chassis(*o), zero, zero,
                                        zero, zero)
     finally:
         arm.set_payload(before)

@@ -26,8 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from tipguard.control.base import angles_from_rotation, rotation_from_angles
+from tipguard.control.base import angles_from_rotation
 from tipguard.observation import Observation
+from tipguard.physics.orientation import rotation_ground_from_chassis
 
 
 @dataclass(frozen=True)
@@ -150,8 +151,9 @@ class PointMassArm:
             ap, am = ang.copy(), ang.copy()
             ap[j] += h
             am[j] -= h
-            d_or[:, j] = (self._planar(*args, rotation_from_angles(*ap), xi, xi_dot)
-                          - self._planar(*args, rotation_from_angles(*am), xi, xi_dot)) / (2 * h)
+            w_p = self._planar(*args, rotation_ground_from_chassis(*ap), xi, xi_dot)
+            w_m = self._planar(*args, rotation_ground_from_chassis(*am), xi, xi_dot)
+            d_or[:, j] = (w_p - w_m) / (2 * h)
         return PointMassLinearisation(w0, jac(0, 4), jac(1, 4), jac(2, 4), jac(3, 3),
                                       jac(4, 3), d_or)
 

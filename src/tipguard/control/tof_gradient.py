@@ -48,13 +48,11 @@ from tipguard.control.base import (
     ControllerConfig,
     ControlOutput,
     Cycle,
-    _as_tuple,
-    check_range,
     per_joint,
-    rotation_from_angles,
 )
-from tipguard.errors import ValidationError
+from tipguard.errors import ValidationError, check_range, check_tuple
 from tipguard.observation import Command
+from tipguard.physics.orientation import rotation_ground_from_chassis
 
 
 def smoothstep(x: Any) -> Any:
@@ -106,9 +104,9 @@ class GradientConfig(ControllerConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        object.__setattr__(self, "gain_twist", _as_tuple("gain_twist", self.gain_twist, 3))
+        object.__setattr__(self, "gain_twist", check_tuple("gain_twist", self.gain_twist, 3))
         n_arm = max(len(np.atleast_1d(np.asarray(self.gain_arm, dtype=float))), 1)
-        object.__setattr__(self, "gain_arm", _as_tuple("gain_arm", self.gain_arm, n_arm))
+        object.__setattr__(self, "gain_arm", check_tuple("gain_arm", self.gain_arm, n_arm))
         check_range("preview_time", self.preview_time, 0.0, 10.0, unit="s")
         check_range("gain_twist", self.gain_twist, 0.0, 1e6)
         check_range("gain_arm", self.gain_arm, 0.0, 1e6)
@@ -183,7 +181,7 @@ class GradientScheme(Controller):
         """P(u): the measure predicted for command u (nonlinear, module docstring)."""
         x = self._inputs(cycle, np.asarray(u, dtype=float))
         w = self.context.arm.linearise(x["q"], x["qd"], x["qdd"],
-                                       rotation_from_angles(*x["orientation"]), x["xi"],
+                                       rotation_ground_from_chassis(*x["orientation"]), x["xi"],
                                        x["xi_dot"]).wrench
         return self.measure(x["orientation"], x["xi"], x["xi_dot"],
                             np.asarray(w, dtype=float)).value
@@ -198,7 +196,7 @@ class GradientScheme(Controller):
         tau, tp = self.context.control_dt, cfg.preview_time
         x = self._inputs(cycle, np.asarray(u, dtype=float))
         lin = self.context.arm.linearise(x["q"], x["qd"], x["qdd"],
-                                         rotation_from_angles(*x["orientation"]), x["xi"],
+                                         rotation_ground_from_chassis(*x["orientation"]), x["xi"],
                                          x["xi_dot"])
         ev = self.measure(x["orientation"], x["xi"], x["xi_dot"],
                           np.asarray(lin.wrench, dtype=float))

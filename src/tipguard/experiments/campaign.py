@@ -73,6 +73,8 @@ from tipguard.experiments.perturbation import (
     perturbed_plant_config,
     write_scene,
 )
+from tipguard.experiments.report import jsonable
+from tipguard.experiments.report import write_json as write_report_json
 from tipguard.experiments.runner import make_supervisor, run_scenario, variant_robot_xml
 from tipguard.experiments.scenario import Scenario, TimelineEntry, load_scenario
 from tipguard.models.mjcf import default_model_path, machine_from_model
@@ -815,23 +817,9 @@ def run_campaign(config: CampaignConfig, *, engine: str = "local", address: str 
     if records_path is not None:
         path = Path(records_path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text("".join(json.dumps(_jsonable(r)) + "\n" for r in records),
+        path.write_text("".join(json.dumps(jsonable(r)) + "\n" for r in records),
                         encoding="utf-8")
     return summary
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, Mapping):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, Path):
-        return str(x)
-    return x
 
 
 def load_records(paths: Sequence[str | Path]) -> list[dict[str, Any]]:
@@ -937,11 +925,8 @@ def _or_nan(x: float | None) -> float:
 def write_json(summary: Mapping[str, Any], path: str | Path, *, include_runs: bool = True
                ) -> Path:
     """Write the campaign JSON (``runs`` included unless ``include_runs`` is False)."""
-    data = {k: v for k, v in summary.items() if include_runs or k != "runs"}
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(_jsonable(data), indent=1), encoding="utf-8")
-    return path
+    return write_report_json({k: v for k, v in summary.items() if include_runs or k != "runs"},
+                             path)
 
 
 __all__ = [

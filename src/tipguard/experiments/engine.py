@@ -226,7 +226,7 @@ def _run_local(jobs: Sequence[Callable[[], Any]], workers: int, bar: Any) -> lis
 
 def _run_dask(jobs: Sequence[Callable[[], Any]], address: str | None, workers: int,
               bar: Any) -> list[Any]:
-    try:
+    try:  # deferred: dask is the optional extra ``tipguard[dask]``
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError as exc:  # pragma: no cover - dask is a declared extra
         raise ValidationError("engine", "dask", "an installed 'tipguard[dask]' extra",

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from tipguard.control.base import ControllerContext, rotation_from_angles, static_wheel_load
+from tipguard.control.base import ControllerContext, static_wheel_load
 from tipguard.control.presets import load_preset
 from tipguard.control.rest_margins import rest_margins
 from tipguard.models.arm import load_arm
@@ -36,6 +36,7 @@ from tipguard.models.machine_file import describe
 from tipguard.models.mjcf import machine_from_model
 from tipguard.physics.arm import ArmModel
 from tipguard.physics.loads import WHEEL_NAMES, wheel_loads
+from tipguard.physics.orientation import rotation_ground_from_chassis
 from tipguard.physics.state import ChassisState
 
 #: headings of the tilt table [deg]
@@ -104,7 +105,7 @@ class MachineReport:
 
 def _min_load(machine: Any, arm: ArmModel, q: np.ndarray, alpha: float,
               psi: float) -> tuple[float, int]:
-    rot = rotation_from_angles(alpha, 0.0, psi)
+    rot = rotation_ground_from_chassis(alpha, 0.0, psi)
     zero, nq0 = np.zeros(3), np.zeros(arm.nq)
     wrench = arm.wrench_on_chassis(q, nq0, nq0, rot, zero, zero, zero, zero)
     tof = wheel_loads(machine, ChassisState(alpha, 0.0, psi, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),

@@ -28,7 +28,6 @@ reference ``tipguard campaign`` reports its controllers' completion against.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,8 +37,7 @@ import numpy as np
 
 from tipguard.experiments.scenario import Scenario
 from tipguard.physics.loads import TERM_NAMES, WHEEL_NAMES
-
-WHEELS: tuple[str, ...] = WHEEL_NAMES
+from tipguard.physics.orientation import rotation_ground_from_chassis
 
 
 @dataclass
@@ -68,11 +66,7 @@ def ground_normal(phi: float, theta: float) -> np.ndarray:
     Args:
         phi: Slope roll Φ [rad]. theta: Slope pitch Θ [rad].
     """
-    return np.array([
-        math.sin(theta) * math.cos(phi),
-        -math.sin(phi),
-        math.cos(theta) * math.cos(phi),
-    ])
+    return rotation_ground_from_chassis(phi, theta, 0.0)[:, 2]
 
 
 def centre_of_pressure(loads: np.ndarray, contacts_xy: np.ndarray) -> np.ndarray:
@@ -214,7 +208,7 @@ def limiting_moment(log: Mapping[str, np.ndarray]) -> dict[str, Any]:
     if int(log["limiting_wheel"][k]) == j and np.isfinite(terms[k]).all():
         i = int(np.argmin(terms[k]))
         term, value = TERM_NAMES[i], float(terms[k, i])
-    return {"limiting_wheel": WHEELS[j], "limiting_time_s": round(float(log["time"][k]), 6),
+    return {"limiting_wheel": WHEEL_NAMES[j], "limiting_time_s": round(float(log["time"][k]), 6),
             "dominant_term": term, "dominant_term_n": value}
 
 
@@ -241,7 +235,7 @@ def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, 
     lift_wheel_time = {
         w: (round(float(log["time"][np.argmax(lifted[:, j])]), 6) if lifted[:, j].any()
             else None)
-        for j, w in enumerate(WHEELS)
+        for j, w in enumerate(WHEEL_NAMES)
     }
     comp, parts = completion_until(result, n, scenario)
     # the progress made before the first lift-off (module docstring); the whole run if none
@@ -261,7 +255,7 @@ def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, 
         "steps": int(n),
         "min_load_n": float(loads.min()) if n else float("nan"),
         "min_load_per_wheel_n": {w: float(loads[:, j].min()) if n else float("nan")
-                                 for j, w in enumerate(WHEELS)},
+                                 for j, w in enumerate(WHEEL_NAMES)},
         **limiting_moment(log),
         "lifted": bool(any_lift.any()),
         "lift_off_time_s": first_lift,

@@ -66,7 +66,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import re
 import xml.etree.ElementTree as ET
 from collections import deque
 from collections.abc import Callable
@@ -79,18 +78,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tipguard.control.base import angles_from_rotation
-from tipguard.control.base import rotation_from_angles as _rot
 from tipguard.control.mpc import QpResult
 from tipguard.errors import ValidationError, check_vector
 from tipguard.errors import check_real as _real
 from tipguard.experiments.runner import plant_config_kwargs, variant_robot_xml
 from tipguard.models.mjcf import default_model_path, scene_path
 from tipguard.observation import Command, Observation
-from tipguard.simulation.plant import PlantConfig
+from tipguard.physics.loads import WHEEL_NAMES
+from tipguard.physics.orientation import rotation_ground_from_chassis
+from tipguard.simulation.plant import PlantConfig, scene_with_robot
 
 FloatArray = NDArray[np.float64]
 
-WHEELS: tuple[str, ...] = ("FL", "FR", "RR", "RL")
 #: observation fields a fault may target (arrays)
 OBSERVATION_FIELDS: tuple[str, ...] = (
     "rotation", "angular_velocity", "linear_velocity", "accel_body", "angular_acceleration",
@@ -294,11 +293,6 @@ def draw_perturbation(seed: int | np.random.SeedSequence | list[int],
 
 
 # --------------------------------------------------------------------------- geometry
-def rotation_from_angles(phi: float, theta: float, psi: float) -> FloatArray:
-    """^G R_BC = R_y(Θ) R_x(Φ) R_z(Ψ) (eq. 8) [3×3]."""
-    return _rot(phi, theta, psi)
-
-
 def composed_slope(phi: float, theta: float, slope: float, direction: float
                    ) -> tuple[float, float]:
     """(Φ, Θ) [rad] of the scenario ground (Φ, Θ) tilted further by ``slope`` α [rad]
@@ -311,7 +305,7 @@ def composed_slope(phi: float, theta: float, slope: float, direction: float
     """
     n_e = np.array([math.sin(slope) * math.cos(direction),
                     math.sin(slope) * math.sin(direction), math.cos(slope)])
-    n = rotation_from_angles(phi, theta, 0.0) @ n_e
+    n = rotation_ground_from_chassis(phi, theta, 0.0) @ n_e
     return -math.asin(max(-1.0, min(1.0, float(n[1])))), math.atan2(float(n[0]), float(n[2]))
 
 
@@ -347,14 +341,8 @@ def actual_robot_xml(scenario: Any, perturbation: Perturbation, z_c: float) -> s
 
 def write_scene(scenario: Any, robot: Path, folder: Path, tag: str) -> Path:
     """A copy of the scenario's terrain scene whose ``<include>`` points at ``robot``."""
-    text = scene_path(scenario.terrain.scene).read_text(encoding="utf-8")
-    text, n = re.subn(r'<include\s+file="[^"]*"\s*/>', f'<include file="{robot}"/>', text,
-                      count=1)
-    if n != 1:
-        raise ValidationError("scene", scenario.terrain.scene, "a scene that <include>s a robot")
-    out = folder / f"scene_{tag}.xml"
-    out.write_text(text, encoding="utf-8")
-    return out
+    return scene_with_robot(scene_path(scenario.terrain.scene), robot, folder,
+                            f"scene_{tag}.xml")
 
 
 def perturbed_plant_config(scenario: Any, perturbation: Perturbation, scene: str | Path
@@ -455,8 +443,8 @@ class Fault:
         if not isinstance(self.value, (int, float, np.integer, np.floating)) or isinstance(
                 self.value, bool):
             raise ValidationError("Fault.value", self.value, "a number")
-        if self.wheel not in WHEELS:
-            raise ValidationError("Fault.wheel", self.wheel, f"one of {WHEELS}")
+        if self.wheel not in WHEEL_NAMES:
+            raise ValidationError("Fault.wheel", self.wheel, f"one of {WHEEL_NAMES}")
         if self.actuator not in ("drive", "steer", "both"):
             raise ValidationError("Fault.actuator", self.actuator, "'drive', 'steer' or 'both'")
 
@@ -486,7 +474,7 @@ def biased_observation(obs: Observation, roll: float, pitch: float) -> Observati
     """The observation with its attitude (Φ, Θ) shifted by (roll, pitch) [rad] (eq. 8:
     ^G R̃_BC = R_y(Θ + pitch) R_x(Φ + roll) R_z(Ψ)); the other fields unchanged."""
     phi, theta, psi = angles_from_rotation(obs.rotation)
-    return dataclasses.replace(obs, rotation=rotation_from_angles(phi + roll, theta + pitch,
+    return dataclasses.replace(obs, rotation=rotation_ground_from_chassis(phi + roll, theta + pitch,
                                                                   psi))
 
 
@@ -636,8 +624,8 @@ def disable_wheel_actuator(plant: Any, wheel: str, actuator: str = "drive") -> l
     The change is to the MuJoCo model: it persists through ``Plant.reset``.
     Returns the actuator ids changed.
     """
-    if wheel not in WHEELS:
-        raise ValidationError("wheel", wheel, f"one of {WHEELS}")
+    if wheel not in WHEEL_NAMES:
+        raise ValidationError("wheel", wheel, f"one of {WHEEL_NAMES}")
     kinds = ("drive", "steer") if actuator == "both" else (actuator,)
     model = plant.model
     ids = []

@@ -28,18 +28,18 @@ from tipguard.experiments.plots import (
 from tipguard.experiments.video import annotated_frames, write_video
 from tipguard.physics.loads import WHEEL_NAMES
 
-WHEELS: tuple[str, ...] = WHEEL_NAMES
 
-
-def _jsonable(x: Any) -> Any:
+def jsonable(x: Any) -> Any:
+    """``x`` with mappings, sequences, numpy arrays and scalars made JSON types, NaN/inf
+    as None and paths as strings."""
     if isinstance(x, Mapping):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
+        return jsonable(x.tolist())
     if isinstance(x, np.generic):
-        return _jsonable(x.item())
+        return jsonable(x.item())
     if isinstance(x, float) and not math.isfinite(x):
         return None
     if isinstance(x, Path):
@@ -48,9 +48,10 @@ def _jsonable(x: Any) -> Any:
 
 
 def write_json(data: Any, path: str | Path) -> Path:
-    """Write JSON (NaN/inf -> null, numpy -> lists)."""
+    """Write JSON (NaN/inf -> null, numpy -> lists), creating the folder; returns the path."""
     path = Path(path)
-    path.write_text(json.dumps(_jsonable(data), indent=2, sort_keys=False) + "\n",
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(jsonable(data), indent=2, sort_keys=False) + "\n",
                     encoding="utf-8")
     return path
 
@@ -74,8 +75,8 @@ def write_log_csv(result: RunResult, path: str | Path) -> Path:
         ("command_twist", ("vx", "vy", "psidot"), "command"),
         ("nominal_arm_qd", joints, "nominal_qd"),
         ("command_arm_qd", joints, "command_qd"),
-        ("loads", WHEELS, "load_n"),
-        ("predicted_loads", WHEELS, "predicted_n"),
+        ("loads", WHEEL_NAMES, "load_n"),
+        ("predicted_loads", WHEEL_NAMES, "predicted_n"),
         ("cop", ("x", "y"), "cop_m"),
         ("terms", tuple(names), "term_n"),
     )
@@ -88,7 +89,7 @@ def write_log_csv(result: RunResult, path: str | Path) -> Path:
         header.append(key)
         columns.append(np.asarray(log[key]))
     header.append("limiting_wheel")  # by name (FL, FR, RR, RL), not by index
-    columns.append(np.asarray(WHEELS)[np.asarray(log["limiting_wheel"], dtype=int)])
+    columns.append(np.asarray(WHEEL_NAMES)[np.asarray(log["limiting_wheel"], dtype=int)])
     path = Path(path)
     with path.open("w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
@@ -178,7 +179,7 @@ def summary_table(summary: Mapping[str, Any]) -> str:
     per_wheel = summary.get("min_load_per_wheel_n", {})
     lift = summary.get("lift_off_time_per_wheel_s", {})
     rows = [{"wheel": w, "min load [N]": per_wheel.get(w), "lift-off [s]": lift.get(w)}
-            for w in WHEELS]
+            for w in WHEEL_NAMES]
     facts = [
         {"quantity": "limiting wheel (lowest load)", "value": _limiting_text(summary)},
         {"quantity": "its dominant load term there", "value": _dominant_text(summary)},

@@ -32,7 +32,6 @@ from tqdm import tqdm
 from tipguard.control.rest_margins import rest_margins, warn_if_not_held
 from tipguard.errors import ConfigError, ValidationError
 from tipguard.experiments.metrics import (
-    WHEELS,
     RunResult,
     centre_of_pressure,
     ground_normal,
@@ -45,7 +44,7 @@ from tipguard.models.contract_model import contract_model_path
 from tipguard.models.machine_file import describe
 from tipguard.models.mjcf import default_model_path, scene_path
 from tipguard.observation import Command
-from tipguard.physics.loads import TERM_NAMES
+from tipguard.physics.loads import TERM_NAMES, WHEEL_NAMES
 from tipguard.simulation.plant import Plant, PlantConfig, scene_with_robot
 from tipguard.supervision.supervisor import Supervisor
 
@@ -249,7 +248,7 @@ def _decision_terms(decision: Any, names: tuple[str, ...], wheel: int) -> np.nda
 
 def _wheel_index(w: Any) -> int:
     if isinstance(w, str):
-        return WHEELS.index(w) if w in WHEELS else 0
+        return WHEEL_NAMES.index(w) if w in WHEEL_NAMES else 0
     try:
         return int(w) if 0 <= int(w) < 4 else 0
     except (TypeError, ValueError):

@@ -53,10 +53,9 @@ from tipguard.models.machine_file import (
     models_dir,
     shipped_machines,
 )
-from tipguard.models.mjcf import default_model_path
+from tipguard.models.mjcf import SCENES, default_model_path
+from tipguard.physics.arm import ARM_JOINTS
 
-ARM_JOINTS: tuple[str, ...] = ("slew", "lift", "tilt", "extend")
-SCENES: tuple[str, ...] = ("flat", "slope", "kerb", "low_friction")
 EVENT_KINDS: tuple[str, ...] = ("payload", "tool_force", "friction")
 DEFAULT_SCENARIO = "diagonal_reach_turn"
 _NAME_RE = re.compile(r"^[A-Za-z0-9_\-]+$")
@@ -600,7 +599,7 @@ def parse_scenario(doc: Mapping[str, Any], path: Any = "<scenario>") -> Scenario
     _check_payload(path, "machine.payload_mass", machine.payload_mass, description)
 
     r = _Reader(path, _table(path, doc, "terrain"), "terrain")
-    scene = r.string("scene", "flat", choices=SCENES)
+    scene = r.string("scene", "flat", choices=tuple(SCENES))
     terrain = Terrain(
         scene=scene,
         slope_phi_deg=r.number("slope_phi_deg", 0.0, lo=-MAX_SLOPE_DEG, hi=MAX_SLOPE_DEG,

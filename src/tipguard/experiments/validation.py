@@ -37,10 +37,8 @@ accelerations and the ground-truth loads are both means over the 10 ms control p
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -51,14 +49,13 @@ from tipguard.errors import ValidationError
 from tipguard.models import load_arm
 from tipguard.models.mjcf import machine_from_model
 from tipguard.observation import Command
-from tipguard.physics.loads import wheel_loads
+from tipguard.physics.loads import WHEEL_NAMES, wheel_loads
 from tipguard.physics.moments import tipover_moments
 from tipguard.physics.orientation import rotation_ground_from_chassis
 from tipguard.physics.state import ChassisState
 from tipguard.simulation.plant import Plant, PlantConfig
 
 FloatArray = NDArray[np.float64]
-WHEELS = ("FL", "FR", "RR", "RL")
 #: per-wheel TOF margin used for "TOF detects the lift" [N] (if ControllerConfig is absent)
 DEFAULT_TOF_MARGIN = 2500.0
 #: payload of the lift run [kg]: the arm excitation alone lifts RR (150 kg: RR ≥ 1.5 kN)
@@ -239,11 +236,6 @@ DEFAULT_TILT: tuple[TiltCase, ...] = (
 
 
 # ----------------------------------------------------------------------------- helpers
-def _rot_x(a: float) -> FloatArray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
 def state_from_observation(obs: Any, rotation: FloatArray | None = None) -> Any:
     """ChassisState (eq. 8 angles, ξ, ξ̇) of an Observation; ``rotation`` overrides ^G R_BC."""
     rot = obs.rotation if rotation is None else rotation
@@ -483,17 +475,17 @@ class ValidationReport:
         win = self.manoeuvre.window
         arm_err = np.abs(self.manoeuvre.wrench_arm - self.manoeuvre.wrench_mj)[win]
         out: dict[str, Any] = {
-            "max_abs_error_n": dict(zip(WHEELS, map(float, max_e), strict=True)),
-            "rms_error_n": dict(zip(WHEELS, map(float, rms_e), strict=True)),
+            "max_abs_error_n": dict(zip(WHEEL_NAMES, map(float, max_e), strict=True)),
+            "rms_error_n": dict(zip(WHEEL_NAMES, map(float, rms_e), strict=True)),
             "static_error_pct": float(np.max(self.static.error_pct)),
             "tilt_lift_angle_error_deg": float(max(tilt_err)) if tilt_err else float("nan"),
             "itom_stable_at_single_lift": bool(events) and all(e.itom_stable for e in events),
             "tof_detects_single_lift": bool(events) and all(e.tof_detects for e in events),
             # extras
-            "max_abs_error_mj_wrench_n": dict(zip(WHEELS, map(float, max_m), strict=True)),
-            "rms_error_mj_wrench_n": dict(zip(WHEELS, map(float, rms_m), strict=True)),
-            "max_abs_error_out_of_plane_n": dict(zip(WHEELS, map(float, max_x), strict=True)),
-            "rms_error_out_of_plane_n": dict(zip(WHEELS, map(float, rms_x), strict=True)),
+            "max_abs_error_mj_wrench_n": dict(zip(WHEEL_NAMES, map(float, max_m), strict=True)),
+            "rms_error_mj_wrench_n": dict(zip(WHEEL_NAMES, map(float, rms_m), strict=True)),
+            "max_abs_error_out_of_plane_n": dict(zip(WHEEL_NAMES, map(float, max_x), strict=True)),
+            "rms_error_out_of_plane_n": dict(zip(WHEEL_NAMES, map(float, rms_x), strict=True)),
             "arm_wrench_vs_mujoco_max_abs": {
                 "force_n": float(np.max(arm_err[:, :3])) if arm_err.size else float("nan"),
                 "moment_nm": float(np.max(arm_err[:, 3:])) if arm_err.size else float("nan"),
@@ -507,7 +499,7 @@ class ValidationReport:
             "payload_mass_kg": self.config.payload_mass,
             "lift_run": None if self.lift_run is None else {
                 "payload_mass_kg": LIFT_RUN_PAYLOAD,
-                "max_abs_error_n": dict(zip(WHEELS, map(float, self.lift_run.errors()[0]),
+                "max_abs_error_n": dict(zip(WHEEL_NAMES, map(float, self.lift_run.errors()[0]),
                                             strict=True)),
                 "duration_s": float(self.lift_run.time[-1]),
             },
@@ -570,7 +562,7 @@ def _lift_event(source: str, times: FloatArray, in_contact: NDArray[np.bool_],
     i, k = found
     below = np.flatnonzero(analytic[: i + 1, k] <= margin[k])
     return LiftEvent(
-        source=source, wheel=WHEELS[k], time=float(times[i]), itom=float(itom[i]),
+        source=source, wheel=WHEEL_NAMES[k], time=float(times[i]), itom=float(itom[i]),
         tof_at_lift=float(analytic[i, k]), tof_margin=float(margin[k]),
         tof_first_below_margin=float(times[below[0]]) if below.size else float("nan"),
     )
@@ -723,7 +715,8 @@ def run_tilt(case: TiltCase, models: _Models | None = None, rate_deg_s: float = 
     g = float(np.linalg.norm(plant.model.opt.gravity))
 
     def set_alpha(alpha: float) -> None:
-        plant.model.opt.gravity[:] = -g * (_rot_x(-alpha) @ np.array([0.0, 0.0, 1.0]))
+        tilt = rotation_ground_from_chassis(-alpha, 0.0, 0.0)
+        plant.model.opt.gravity[:] = -g * (tilt @ np.array([0.0, 0.0, 1.0]))
 
     alphas, plant_loads, analytic, itoms, contact, times = [], [], [], [], [], []
     try:
@@ -735,7 +728,7 @@ def run_tilt(case: TiltCase, models: _Models | None = None, rate_deg_s: float = 
         stop = Command.stop(plant.n_arm)
         while alpha < limit:
             gt = plant.ground_truth()
-            rot = _rot_x(alpha) @ obs.rotation
+            rot = rotation_ground_from_chassis(alpha, 0.0, 0.0) @ obs.rotation
             loads, itom, _ = models.evaluate(obs, rotation=rot)
             alphas.append(alpha)
             plant_loads.append(gt.wheel_loads.copy())
@@ -808,7 +801,7 @@ def format_table(report: ValidationReport) -> str:
         f"{s['manoeuvre_window_s']:.2f} s)",
         "  wheel   max|err| [N]   RMS [N]   | with MuJoCo's mount wrench: max [N]   RMS [N]",
     ]
-    for w in WHEELS:
+    for w in WHEEL_NAMES:
         lines.append(
             f"  {w:5s} {s['max_abs_error_n'][w]:12.1f} {s['rms_error_n'][w]:10.1f}   |"
             f"{s['max_abs_error_mj_wrench_n'][w]:36.1f} {s['rms_error_mj_wrench_n'][w]:9.1f}")
@@ -836,6 +829,3 @@ def format_table(report: ValidationReport) -> str:
     return "\n".join(lines)
 
 
-def write_json(report: ValidationReport, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(report.summary(), indent=2, allow_nan=True) + "\n")

@@ -50,9 +50,10 @@ from pathlib import Path
 from typing import Any
 
 from tipguard.errors import ConfigError
+from tipguard.physics.loads import WHEEL_NAMES
 
 #: corner suffixes of the contract names, in the wheel order FL, FR, RR, RL
-CORNERS: tuple[str, ...] = ("fl", "fr", "rr", "rl")
+CORNERS: tuple[str, ...] = tuple(w.lower() for w in WHEEL_NAMES)
 #: the arm of the naming contract
 CONTRACT_ARM_JOINTS: tuple[str, ...] = ("slew", "lift", "tilt", "extend")
 #: limits of a machine whose file does not state them (the shipped machine's hydraulics)

@@ -25,13 +25,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tipguard.errors import ValidationError
+from tipguard.models.machine_file import CORNERS
 from tipguard.physics.arm import payload_principal_inertia
 from tipguard.physics.machine import Machine
 
 FloatArray = NDArray[np.float64]
 
-#: corner suffixes of the MJCF names, in the wheel order FL, FR, RR, RL
-CORNERS: tuple[str, ...] = ("fl", "fr", "rr", "rl")
 #: scenes shipped next to the robot file: name -> file name
 SCENES: dict[str, str] = {
     "flat": "scene_flat.xml",

@@ -14,7 +14,6 @@ the Euler equation I·ω̇ + ω × I·ω, so its off-diagonal entries are the te
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -22,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from tipguard.errors import ValidationError
+from tipguard.errors import FINITE_MAX, POSITIVE_MIN, ValidationError, check_real
 
 FloatArray = NDArray[np.float64]
 
@@ -45,15 +44,6 @@ TABLE1_INERTIA: tuple[tuple[float, float, float], ...] = (
     (0.0, 1200.0, 0.0),
     (0.0, 0.0, 1000.0),
 )
-
-
-def _check_real(name: str, value: Any, allowed: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValidationError(f"Machine.{name}", value, allowed, "not a real number")
-    x = float(value)
-    if not math.isfinite(x):
-        raise ValidationError(f"Machine.{name}", value, allowed, "not finite")
-    return x
 
 
 def _check_inertia(value: Any) -> FloatArray:
@@ -160,28 +150,23 @@ class Machine:
     def __post_init__(self) -> None:
         for name, unit in _POSITIVE_FIELDS.items():
             allowed = f"finite > 0 {unit}"
-            x = _check_real(name, getattr(self, name), allowed)
-            if x <= 0.0:
-                raise ValidationError(f"Machine.{name}", getattr(self, name), allowed)
+            x = check_real(f"Machine.{name}", getattr(self, name), POSITIVE_MIN, FINITE_MAX,
+                           allowed)
             object.__setattr__(self, name, x)
         for name in _FINITE_FIELDS:
-            x = _check_real(name, getattr(self, name), "finite real [m]")
+            x = check_real(f"Machine.{name}", getattr(self, name), -FINITE_MAX, FINITE_MAX,
+                           "finite real [m]")
             object.__setattr__(self, name, x)
         if self.w_front is None:
             object.__setattr__(self, "w_front", self.w)
-        w_f = _check_real("w_front", self.w_front, "finite > 0 m")
-        if w_f <= 0.0:
-            raise ValidationError("Machine.w_front", self.w_front, "finite > 0 m")
+        w_f = check_real("Machine.w_front", self.w_front, POSITIVE_MIN, FINITE_MAX,
+                         "finite > 0 m")
         object.__setattr__(self, "w_front", w_f)
         if self.d_split is None:
             object.__setattr__(self, "d_split", w_f**2 / (w_f**2 + self.w**2))
-        d = _check_real("d_split", self.d_split, "in [0, 1]")
-        if not 0.0 <= d <= 1.0:
-            raise ValidationError("Machine.d_split", self.d_split, "in [0, 1]")
+        d = check_real("Machine.d_split", self.d_split, 0.0, 1.0, "in [0, 1]")
         object.__setattr__(self, "d_split", d)
-        g = _check_real("g", self.g, "finite > 0 m/s²")
-        if g <= 0.0:
-            raise ValidationError("Machine.g", self.g, "finite > 0 m/s²")
+        g = check_real("Machine.g", self.g, POSITIVE_MIN, FINITE_MAX, "finite > 0 m/s²")
         object.__setattr__(self, "g", g)
         object.__setattr__(self, "inertia", _check_inertia(self.inertia))
         object.__setattr__(self, "_identity", self._make_key())
@@ -265,9 +250,7 @@ class Machine:
         Args:
             arm_mass: Mass of the arm without payload [kg], >= 0.
         """
-        m = _check_real("arm_mass", arm_mass, "finite >= 0 kg")
-        if m < 0.0:
-            raise ValidationError("arm_mass", arm_mass, "finite >= 0 kg")
+        m = check_real("Machine.arm_mass", arm_mass, 0.0, FINITE_MAX, "finite >= 0 kg")
         return self.g * (self.total_mass + m) / 4.0
 
     @property

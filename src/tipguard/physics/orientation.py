@@ -11,6 +11,7 @@ symbols share one expression.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Protocol
 
 import numpy as np
@@ -83,6 +84,9 @@ def rotation_ground_from_chassis(phi: ArrayLike, theta: ArrayLike, psi: ArrayLik
     Returns:
         Rotation matrices of shape (..., 3, 3) mapping {B_C} components to {G}.
     """
+    if isinstance(phi, float | int) and isinstance(theta, float | int) and isinstance(
+            psi, float | int):
+        return _rotation_of_floats(float(phi), float(theta), float(psi))
     phi_a, theta_a, psi_a = np.broadcast_arrays(
         np.asarray(phi, dtype=float), np.asarray(theta, dtype=float), np.asarray(psi, dtype=float)
     )
@@ -101,6 +105,20 @@ def rotation_ground_from_chassis(phi: ArrayLike, theta: ArrayLike, psi: ArrayLik
     out[..., 2, 1] = r32
     out[..., 2, 2] = r33
     return out
+
+
+def _rotation_of_floats(phi: float, theta: float, psi: float) -> FloatArray:
+    """``rotation_ground_from_chassis`` of three floats (the control loop's case), with
+    ``math`` instead of array broadcasting: the same closed form, about twice as fast."""
+    s_phi, c_phi = math.sin(phi), math.cos(phi)
+    s_th, c_th = math.sin(theta), math.cos(theta)
+    s_psi, c_psi = math.sin(psi), math.cos(psi)
+    r31, r32, r33 = gravity_row(phi, theta, psi, math)
+    return np.array((
+        (c_th * c_psi + s_th * s_phi * s_psi, -c_th * s_psi + s_th * s_phi * c_psi, s_th * c_phi),
+        (c_phi * s_psi, c_phi * c_psi, -s_phi),
+        (r31, r32, r33),
+    ))
 
 
 def slope_angles_from_rotation(

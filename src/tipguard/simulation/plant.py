@@ -31,7 +31,6 @@ import os
 import re
 import tempfile
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -42,8 +41,10 @@ from numpy.typing import ArrayLike, NDArray
 from tipguard.errors import TipguardError, ValidationError, check_real, check_vector
 from tipguard.models.contract_model import contract_model_path
 from tipguard.models.machine_file import FORMAT_PAYLOAD_BOUND_KG, MachineDescription, describe
-from tipguard.models.mjcf import static_suspension_qpos
+from tipguard.models.mjcf import CORNERS, SCENES, scene_path, static_suspension_qpos
 from tipguard.observation import Command, Observation
+from tipguard.physics.arm import payload_principal_inertia
+from tipguard.physics.orientation import rotation_ground_from_chassis
 from tipguard.simulation.wheel_control import (
     WheelCommand,
     WheelGeometry,
@@ -53,13 +54,6 @@ from tipguard.simulation.wheel_control import (
 
 FloatArray = NDArray[np.float64]
 
-WHEELS: tuple[str, str, str, str] = ("fl", "fr", "rr", "rl")
-SCENES: dict[str, str] = {
-    "flat": "scene_flat.xml",
-    "slope": "scene_slope.xml",
-    "kerb": "scene_kerb.xml",
-    "low_friction": "scene_low_friction.xml",
-}
 #: Largest payload the plant accepts on a machine without a rating [kg] (the scenario
 #: format's bound); a machine file's ``rating.payload_kg`` lowers it.
 MAX_PAYLOAD = FORMAT_PAYLOAD_BOUND_KG
@@ -72,22 +66,16 @@ _MOVING_WHEEL_SPEED = 0.02
 #: misalignment over which it is scaled to zero (steer-first behaviour).
 _ALIGN_TOL = 0.05
 _ALIGN_SPAN = 0.25
-#: Bulk density used to give the payload a cube-shaped inertia [kg/m³].
-PAYLOAD_DENSITY = 1000.0
 
 
 class PlantDivergence(TipguardError):
     """MuJoCo reported a warning (unstable, bad qacc, buffer full) or the state blew up."""
 
 
-def _models_dir() -> Path:
-    return Path(str(resources.files("tipguard") / "models"))
-
-
 def scene_file(scene: str) -> Path:
     """Path of a scene: a name of ``SCENES`` or a path to an MJCF file."""
     if scene in SCENES:
-        return _models_dir() / SCENES[scene]
+        return scene_path(scene)
     path = Path(scene)
     if path.suffix == ".xml" and path.is_file():
         return path
@@ -317,26 +305,6 @@ def _scaled_step(delta: FloatArray, max_step: FloatArray) -> FloatArray:
     return delta if ratio <= 1.0 else delta / ratio
 
 
-def _rot_x(a: float) -> FloatArray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def _rot_y(a: float) -> FloatArray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def _rot_z(a: float) -> FloatArray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def ground_rotation(phi: float, theta: float) -> FloatArray:
-    """Rotation of the ground plane, R_y(Θ) R_x(Φ) (eq. 8 with Ψ = 0) [3×3]."""
-    return _rot_y(theta) @ _rot_x(phi)
-
-
 def _quat(rot: FloatArray) -> FloatArray:
     q = np.zeros(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(rot).reshape(9))
@@ -365,9 +333,10 @@ def _descends(model: Any, body: int, root: int) -> bool:
     return False
 
 
-def scene_with_robot(scene: Path, robot: Path, folder: Path) -> Path:
-    """A copy of ``scene`` in ``folder`` whose ``<include>`` names ``robot`` instead of
-    the shipped robot file.
+def scene_with_robot(scene: Path, robot: Path, folder: Path, name: str | None = None
+                     ) -> Path:
+    """A copy of ``scene`` in ``folder`` (file ``name``, default ``<scene>_<robot>.xml``)
+    whose ``<include>`` names ``robot`` instead of the shipped robot file.
 
     Raises:
         ValidationError: the scene includes no robot file.
@@ -377,7 +346,7 @@ def scene_with_robot(scene: Path, robot: Path, folder: Path) -> Path:
                       count=1)
     if n != 1:
         raise ValidationError("scene include", str(scene), "a scene that <include>s the robot")
-    out = folder / f"{scene.stem}_{robot.stem}.xml"
+    out = folder / (name or f"{scene.stem}_{robot.stem}.xml")
     out.write_text(text, encoding="utf-8")
     return out
 
@@ -482,7 +451,7 @@ class Plant:
         self._tool_tip = mujoco.mj_name2id(m, obj.mjOBJ_SITE, "tool_tip")
         self._tree_root = int(m.body_rootid[max(self._slew_body, 0)])
         self._tyres = np.array(
-            [mujoco.mj_name2id(m, obj.mjOBJ_GEOM, f"tyre_{w}") for w in WHEELS]
+            [mujoco.mj_name2id(m, obj.mjOBJ_GEOM, f"tyre_{w}") for w in CORNERS]
         )
         if min(self._chassis, self._slew_body, self._payload, self._mount_site, *self._tyres) < 0:
             raise ValidationError("PlantConfig.scene", self.config.scene, "the tipguard machine")
@@ -497,18 +466,18 @@ class Plant:
         self._arm_vadr = np.array([joint(n)[1] for n in arm_joints])
         self._arm_range = np.array([m.jnt_range[m.joint(n).id] if m.jnt_limited[m.joint(n).id]
                                     else (-np.inf, np.inf) for n in arm_joints])
-        self._steer_qadr = np.array([joint(f"steer_{w}")[0] for w in WHEELS])
-        self._steer_vadr = np.array([joint(f"steer_{w}")[1] for w in WHEELS])
-        self._drive_qadr = np.array([joint(f"drive_{w}")[0] for w in WHEELS])
-        self._drive_vadr = np.array([joint(f"drive_{w}")[1] for w in WHEELS])
-        self._susp_qadr = np.array([joint(f"susp_{w}")[0] for w in WHEELS])
-        self._susp_vadr = np.array([joint(f"susp_{w}")[1] for w in WHEELS])
+        self._steer_qadr = np.array([joint(f"steer_{w}")[0] for w in CORNERS])
+        self._steer_vadr = np.array([joint(f"steer_{w}")[1] for w in CORNERS])
+        self._drive_qadr = np.array([joint(f"drive_{w}")[0] for w in CORNERS])
+        self._drive_vadr = np.array([joint(f"drive_{w}")[1] for w in CORNERS])
+        self._susp_qadr = np.array([joint(f"susp_{w}")[0] for w in CORNERS])
+        self._susp_vadr = np.array([joint(f"susp_{w}")[1] for w in CORNERS])
 
         def act(name: str) -> int:
             return mujoco.mj_name2id(m, obj.mjOBJ_ACTUATOR, name)
 
-        self._act_steer = np.array([act(f"steer_{w}") for w in WHEELS])
-        self._act_drive = np.array([act(f"drive_{w}") for w in WHEELS])
+        self._act_steer = np.array([act(f"steer_{w}") for w in CORNERS])
+        self._act_drive = np.array([act(f"drive_{w}") for w in CORNERS])
         self._act_arm = np.array([act(n) for n in arm_joints])
         if min(*self._act_steer, *self._act_drive, *self._act_arm) < 0:
             raise ValidationError("PlantConfig.scene", self.config.scene,
@@ -516,7 +485,7 @@ class Plant:
                                   "and arm joint")
         self._world_geoms = np.flatnonzero(m.geom_bodyid == 0)
         self._tyre_of_geom = {int(g): i for i, g in enumerate(self._tyres)}
-        sensors = [mujoco.mj_name2id(m, obj.mjOBJ_SENSOR, f"load_{w}") for w in WHEELS]
+        sensors = [mujoco.mj_name2id(m, obj.mjOBJ_SENSOR, f"load_{w}") for w in CORNERS]
         planar = bool(np.all(m.geom_type[np.flatnonzero(m.geom_bodyid == 0)]
                              == mujoco.mjtGeom.mjGEOM_PLANE))
         # touch sensors give the contact-normal force: equal to the ground-normal load on
@@ -531,7 +500,7 @@ class Plant:
     def _tilt_world(self, phi: float, theta: float) -> None:
         """Rotate every world geom about the origin by R_y(Θ) R_x(Φ) (the slope)."""
         m = self.model
-        rot = ground_rotation(phi, theta)
+        rot = rotation_ground_from_chassis(phi, theta, 0.0)
         self._ground_rot = rot
         self._ground_normal = rot[:, 2].copy()
         q_rot = _quat(rot)
@@ -545,7 +514,7 @@ class Plant:
         """Contact points (x_i, y_i) and R_w read from the model (wheel bodies at corners)."""
         m = self.model
         pos = []
-        for w in WHEELS:
+        for w in CORNERS:
             b = m.body(f"susp_{w}")
             pos.append(m.body_pos[b.id][:2].copy())
         radius = float(m.geom_size[self._tyres[0], 0])
@@ -606,7 +575,7 @@ class Plant:
             m.geom_friction[self._world_geoms, 0] = self._world_friction0
         self.set_payload(cfg.payload_mass, cfg.payload_com)
         self._payload_planned = 0.0
-        rot = self._ground_rot @ _rot_z(cfg.heading)
+        rot = self._ground_rot @ rotation_ground_from_chassis(0.0, 0.0, cfg.heading)
         q0 = np.clip(self._arm_q0, self._arm_range[:, 0], self._arm_range[:, 1])
         d.qpos[self._arm_qadr] = q0
         d.qpos[self._susp_qadr] = static_suspension_qpos(m, float(np.linalg.norm(m.opt.gravity)))
@@ -983,9 +952,8 @@ class Plant:
         mass = _real("payload_mass", mass, 0.0, self.payload_limit, self._payload_allowed)
         com = np.asarray(_vector("payload_com", com_offset, 3, -2.0, 2.0, "|.| ≤ 2 m"))
         m = self.model
-        side = (mass / PAYLOAD_DENSITY) ** (1.0 / 3.0)
         m.body_mass[self._payload] = mass
-        m.body_inertia[self._payload] = mass * side**2 / 6.0
+        m.body_inertia[self._payload] = payload_principal_inertia(mass)
         m.body_ipos[self._payload] = com
         m.body_iquat[self._payload] = (1.0, 0.0, 0.0, 0.0)
         mujoco.mj_setConst(m, self._scratch)

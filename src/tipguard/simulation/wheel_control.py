@@ -31,27 +31,16 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from tipguard.errors import ValidationError
+from tipguard.errors import FINITE_MAX, POSITIVE_MIN, ValidationError, check_real
 
 FloatArray = NDArray[np.float64]
 
-#: Wheel order of every array in this module (same as ``tipguard.physics.loads.WHEEL_NAMES``).
-WHEEL_ORDER: tuple[str, str, str, str] = ("FL", "FR", "RR", "RL")
 
 
 def _wrap(angle: FloatArray | float) -> FloatArray:
     """Wrap angles to (−π, π] [rad]."""
     a = np.asarray(angle, dtype=float)
     return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
-
-
-def _positive(name: str, value: float, allowed: str = "> 0") -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValidationError(f"WheelGeometry.{name}", value, allowed, "not a real number")
-    x = float(value)
-    if not math.isfinite(x) or x <= 0.0:
-        raise ValidationError(f"WheelGeometry.{name}", value, allowed)
-    return x
 
 
 @dataclass(frozen=True)
@@ -84,15 +73,19 @@ class WheelGeometry:
             )
         pos.setflags(write=False)
         object.__setattr__(self, "positions", pos)
-        _positive("radius", self.radius, "> 0 m")
+        check_real("WheelGeometry.radius", self.radius, POSITIVE_MIN, FINITE_MAX, "> 0 m")
         lim = float(self.steer_limit)
         if not (0.5 * math.pi - 1e-12 <= lim <= math.pi):
             raise ValidationError(
                 "WheelGeometry.steer_limit", self.steer_limit, "in [π/2, π] rad",
                 "every contact direction must be reachable with a speed sign flip",
             )
-        _positive("steer_rate_limit", self.steer_rate_limit, "> 0 rad/s")
-        _positive("standstill_speed", self.standstill_speed, "> 0 m/s")
+        check_real("WheelGeometry.steer_rate_limit", self.steer_rate_limit,
+                   POSITIVE_MIN, FINITE_MAX,
+                   "> 0 rad/s")
+        check_real("WheelGeometry.standstill_speed", self.standstill_speed,
+                   POSITIVE_MIN, FINITE_MAX,
+                   "> 0 m/s")
 
     @classmethod
     def from_dimensions(
@@ -100,7 +93,7 @@ class WheelGeometry:
     ) -> WheelGeometry:
         """Geometry of a chassis with rear/front axle distances l1, l2 and half-track w [m]."""
         for name, value in (("l1", l1), ("l2", l2), ("w", w)):
-            _positive(name, value, "> 0 m")
+            check_real(f"WheelGeometry.{name}", value, POSITIVE_MIN, FINITE_MAX, "> 0 m")
         pos = np.array([[l2, w], [l2, -w], [-l1, -w], [-l1, w]], dtype=float)
         return cls(positions=pos, radius=radius, **kwargs)
 

@@ -39,7 +39,6 @@ from tipguard.control.base import (
     LoadEvaluation,
     LoadModel,
     angles_from_rotation,
-    check_range,
     machine_config,
 )
 from tipguard.control.presets import load_preset
@@ -49,10 +48,10 @@ from tipguard.control.safety import (
     honour_slowdown,
     stop_step,
 )
-from tipguard.errors import ValidationError
+from tipguard.errors import ValidationError, check_range
 from tipguard.observation import Command, Observation
 from tipguard.physics.arm import ArmModel
-from tipguard.physics.loads import TERM_NAMES
+from tipguard.physics.loads import TERM_NAMES, WHEEL_NAMES
 from tipguard.supervision.estimation import PayloadEstimator, corrected_observation
 from tipguard.supervision.external_force import (
     force_response,
@@ -75,7 +74,6 @@ from tipguard.supervision.uncertainty import sized_margins
 FloatArray = NDArray[np.float64]
 Level = Literal["ok", "warn", "limit", "fault"]
 
-WHEELS: tuple[str, ...] = ("FL", "FR", "RR", "RL")
 TWIST_NAMES: tuple[str, ...] = ("v_x", "v_y", "psi_dot")
 #: a command component differing from the nominal by more than this is "changed"
 CHANGE_TOL = 1e-6
@@ -785,7 +783,7 @@ class Supervisor:
         at_risk = risk is not None and risk.any
         if at_risk:  # measured truth first: never a load the measurement contradicts
             tof = np.where(risk.at_risk, np.fmin(tof, risk.projected), tof)
-            info["measured_at_risk"] = [WHEELS[i] for i in np.flatnonzero(risk.at_risk)]
+            info["measured_at_risk"] = [WHEEL_NAMES[i] for i in np.flatnonzero(risk.at_risk)]
         margins = tof - self.tof_min
         if level is None:
             level = "warn" if float(margins.min()) < self.config.warn_margin else "ok"
@@ -811,7 +809,7 @@ class Supervisor:
             for name, d in zip(self._change_names, delta, strict=True):
                 if abs(d) > CHANGE_TOL and math.isfinite(d):
                     changed[name] = d
-        return Decision(cmd, tof, margins, WHEELS[k], dominant, level, changed, solve_ms,
+        return Decision(cmd, tof, margins, WHEEL_NAMES[k], dominant, level, changed, solve_ms,
                         fault, plan, info)
 
 

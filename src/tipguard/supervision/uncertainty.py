@@ -80,7 +80,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from tipguard.errors import ValidationError
+from tipguard.errors import FINITE_MAX, ValidationError, check_vector
 from tipguard.observation import Observation
 from tipguard.physics.arm import ArmModel
 from tipguard.physics.loads import wheel_load_jacobians, wheel_loads
@@ -360,11 +360,8 @@ def _perturbed_machine(machine: Machine, m_bc: float, z_c: float) -> Machine:
     return machine.replace(m_bc=m_bc, z_c=z_c, z_ca=h_mount - z_c)
 
 
-def _vec3(name: str, value: Any) -> FloatArray:
-    arr = np.asarray(value, dtype=float).reshape(-1)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValidationError(name, value, "3 finite values")
-    return arr
+def _finite3(name: str, value: Any) -> FloatArray:
+    return np.array(check_vector(name, value, 3, -FINITE_MAX, FINITE_MAX, "3 finite values"))
 
 
 def margin_breakdown(
@@ -402,10 +399,10 @@ def margin_breakdown(
     q = np.asarray(q, dtype=float).reshape(nq)
     qd = np.zeros(nq) if qd is None else np.asarray(qd, dtype=float).reshape(nq)
     qdd = np.zeros(nq) if qdd is None else np.asarray(qdd, dtype=float).reshape(nq)
-    c_hat = _vec3("payload_com", payload_com)
-    o_nom = _vec3("orientation", orientation)
-    xi = _vec3("xi", xi)
-    xi_dot = _vec3("xi_dot", xi_dot)
+    c_hat = _finite3("payload_com", payload_com)
+    o_nom = _finite3("orientation", orientation)
+    xi = _finite3("xi", xi)
+    xi_dot = _finite3("xi_dot", xi_dot)
     reg = _regressor(arm)
 
     # ---- the box

@@ -12,7 +12,8 @@ from pathlib import Path
 
 from tipguard.errors import ValidationError
 from tipguard.experiments.plots import plot_validation
-from tipguard.experiments.validation import format_table, validate, write_json
+from tipguard.experiments.report import write_json
+from tipguard.experiments.validation import format_table, validate
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -37,6 +38,6 @@ def execute(args: argparse.Namespace) -> int:
         for path in plot_validation(report, args.out):
             print(f"wrote {path}")
     if args.json is not None:
-        write_json(report, args.json)
+        write_json(report.summary(), args.json)
         print(f"wrote {args.json}")
     return 0

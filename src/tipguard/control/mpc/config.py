@@ -25,8 +25,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from tipguard.control.base import ControllerConfig, _as_tuple, check_range
-from tipguard.errors import ValidationError
+from tipguard.control.base import ControllerConfig
+from tipguard.errors import ValidationError, check_range, check_tuple
 
 
 def _check_int(key: str, value: Any, lo: int, hi: int) -> None:
@@ -134,7 +134,7 @@ class CostWeights:
 
     def __post_init__(self) -> None:
         for key in ("w_twist", "w_accel"):
-            object.__setattr__(self, key, _as_tuple(key, getattr(self, key), 3))
+            object.__setattr__(self, key, check_tuple(key, getattr(self, key), 3))
             check_range(key, getattr(self, key), 0.0, 1e8)
         _per_joint(self, "w_arm")
         _per_joint(self, "w_arm_accel")
@@ -192,7 +192,7 @@ class RowSettings:
                 st == 0.0 or 0.2 <= st <= 20.0):
             raise ValidationError("stop_time", st, "0 (off) or 0.2..20 s")
         check_range("stop_floor_fraction", self.stop_floor_fraction, 0.0, 1.0)
-        object.__setattr__(self, "hold_decel", _as_tuple("hold_decel", self.hold_decel, 3))
+        object.__setattr__(self, "hold_decel", check_tuple("hold_decel", self.hold_decel, 3))
         check_range("start_floor_fraction", self.start_floor_fraction, 0.0, 1.0)
         if self.start_floor_fraction > 0.0 and not any(self.hold_decel):
             raise ValidationError("start_floor_fraction", self.start_floor_fraction,

@@ -19,14 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from tipguard.control.base import (
-    N_WHEELS,
-    ControllerContext,
-    Cycle,
-    LoadEvaluation,
-    rotation_from_angles,
-)
+from tipguard.control.base import N_WHEELS, ControllerContext, Cycle, LoadEvaluation
 from tipguard.control.mpc.horizon import Horizon, NodeStates, mv
+from tipguard.physics.orientation import rotation_ground_from_chassis
 
 
 @dataclass(frozen=True)
@@ -50,7 +45,7 @@ def _arm_wrenches(context: ControllerContext, horizon: Horizon, orientation: np.
     arm = context.arm
     lins = []
     for m in horizon.lin_nodes:
-        rot = rotation_from_angles(orientation[0], orientation[1], states.psi[m])
+        rot = rotation_ground_from_chassis(orientation[0], orientation[1], states.psi[m])
         lins.append(arm.linearise(states.q[m], states.qd[m], u[m, 3:], rot, states.xi[m],
                                   u[m, :3]))
     wrench = np.zeros((horizon.n, 6))
