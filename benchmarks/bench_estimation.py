@@ -36,11 +36,8 @@ from tipguard.physics.arm import ArmModel
 from tipguard.physics.loads import wheel_loads
 from tipguard.physics.orientation import rotation_ground_from_chassis
 from tipguard.physics.state import ChassisState
-from tipguard.supervision.estimation import (
-    PayloadEstimator,
-    PayloadEstimatorConfig,
-    PayloadRegressor,
-)
+from tipguard.supervision.estimation import PayloadEstimator, PayloadEstimatorConfig
+from tipguard.supervision.payload_regressor import PayloadRegressor
 from tipguard.supervision.uncertainty import (
     UncertaintyBounds,
     margin_breakdown,

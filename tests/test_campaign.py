@@ -12,14 +12,9 @@ from hypothesis import strategies as st
 
 from tipguard.errors import ValidationError
 from tipguard.experiments.campaign import (
-    HAZARDOUS_SCENARIOS,
-    QUICK_DURATIONS,
-    REACH_AND_DRIVE_SCENARIOS,
     STANDING_MIN_LOAD_N,
-    CampaignConfig,
     build_variant_plant,
     campaign_jobs,
-    clopper_pearson_upper,
     idle_lifts,
     idle_scenario,
     intensify,
@@ -28,9 +23,15 @@ from tipguard.experiments.campaign import (
     run_campaign,
     run_variant,
     standing_variant,
-    summarise_campaign,
     write_json,
 )
+from tipguard.experiments.campaign_config import (
+    HAZARDOUS_SCENARIOS,
+    QUICK_DURATIONS,
+    REACH_AND_DRIVE_SCENARIOS,
+    CampaignConfig,
+)
+from tipguard.experiments.campaign_summary import clopper_pearson_upper, summarise_campaign
 from tipguard.experiments.scenario import load_scenario
 
 
@@ -184,7 +185,7 @@ def test_completion_before_the_first_lift_off_and_the_reference() -> None:
     reference completion; per scenario too. A record without the field counts with its
     completion when it did not lift, and leaves the mean unknown when it did (a chunk
     written before the field existed)."""
-    from tipguard.experiments.campaign import format_table
+    from tipguard.experiments.campaign_summary import format_table
 
     cfg = CampaignConfig(controllers=("tof_mpc",), variants=4)
     recs = []
@@ -333,7 +334,7 @@ def test_ci_sized_campaign(tmp_path) -> None:
     4 min on 2 cores). The campaign counts (>= 90 % hazardous: 29/30 measured; the
     --quick slices cut 3 of those lifts off) and the JSON has the specified shape; the
     figures are printed (the goal, zero lift-off, is reported, not asserted)."""
-    from tipguard.experiments.campaign import format_table
+    from tipguard.experiments.campaign_summary import format_table
 
     cfg = CampaignConfig(controllers=("tof_mpc",), variants=30)
     summary = run_campaign(cfg, workers=2)

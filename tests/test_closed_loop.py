@@ -41,12 +41,8 @@ def test_load_feedback_prevents_the_lift_off_of_a_kerb_warp(tmp_path) -> None:
     repeatable alike) —
     both read from the plant's contact forces. Repeatable (the solver on its iteration
     budget alone, ``CampaignConfig.repeatable``): the same runs on any machine."""
-    from tipguard.experiments.campaign import (
-        REACH_AND_DRIVE_SCENARIOS,
-        CampaignConfig,
-        campaign_jobs,
-        run_variant,
-    )
+    from tipguard.experiments.campaign import campaign_jobs, run_variant
+    from tipguard.experiments.campaign_config import REACH_AND_DRIVE_SCENARIOS, CampaignConfig
 
     cfg = CampaignConfig(variants=1, first_variant=16, controllers=("tof_mpc",),
                          scenarios=REACH_AND_DRIVE_SCENARIOS,
@@ -77,12 +73,8 @@ def test_the_robust_preset_holds_a_log_heavier_than_announced():
     alone): with the shipped CPU deadline, 1 of 35 repeats of the robust run latched at
     rest on a deadline-cut iterate, so this is the control law's margin, not
     the machine's speed."""
-    from tipguard.experiments.campaign import (
-        REACH_AND_DRIVE_SCENARIOS,
-        CampaignConfig,
-        campaign_jobs,
-        run_variant,
-    )
+    from tipguard.experiments.campaign import campaign_jobs, run_variant
+    from tipguard.experiments.campaign_config import REACH_AND_DRIVE_SCENARIOS, CampaignConfig
 
     cfg = CampaignConfig(variants=1, first_variant=255, scenarios=REACH_AND_DRIVE_SCENARIOS,
                          controllers=("tof_mpc", "tof_mpc_robust"), repeatable=True)

@@ -20,8 +20,10 @@ from tipguard.physics.orientation import rotation_ground_from_chassis
 from tipguard.supervision.estimation import (
     PayloadEstimator,
     PayloadEstimatorConfig,
-    PayloadRegressor,
     corrected_observation,
+)
+from tipguard.supervision.payload_regressor import (
+    PayloadRegressor,
     cube_inertia_params,
     payload_parameter_map,
 )

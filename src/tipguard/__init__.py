@@ -100,9 +100,9 @@ _EXPORTS: dict[str, str] = {
     "PerturbedPlant": "tipguard.experiments.perturbation",
     "Fault": "tipguard.experiments.perturbation",
     "draw_perturbation": "tipguard.experiments.perturbation",
-    "CampaignConfig": "tipguard.experiments.campaign",
+    "CampaignConfig": "tipguard.experiments.campaign_config",
     "run_campaign": "tipguard.experiments.campaign",
-    "clopper_pearson_upper": "tipguard.experiments.campaign",
+    "clopper_pearson_upper": "tipguard.experiments.campaign_summary",
     # scenarios, runner, engine
     "Scenario": "tipguard.experiments.scenario",
     "load_scenario": "tipguard.experiments.scenario",

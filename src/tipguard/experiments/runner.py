@@ -23,6 +23,7 @@ import tempfile
 import time as _time
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -372,64 +373,133 @@ def warn_margin_at_rest(scenario: Scenario, sup: Any) -> str:
     return margins.message()
 
 
+@dataclass
+class _Inputs:
+    """What the runner last applied to the plant (events, payload, tool force)."""
+
+    pending_friction: list[Any]
+    payload_events: list[Any]
+    payload: float
+    planned: float = 0.0
+    force: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    @classmethod
+    def of(cls, scenario: Scenario) -> _Inputs:
+        return cls([ev for ev in scenario.events if ev.kind == "friction"],
+                   [ev for ev in scenario.events if ev.kind == "payload"],
+                   scenario.machine.payload_mass)
+
+    def apply(self, scenario: Scenario, plant: Any, t: float) -> None:
+        """Step 1 of the module docstring: the events, payload, planned payload and tool
+        force due at t [s]."""
+        while self.pending_friction and self.pending_friction[0].t <= t + 1e-12:
+            plant.set_friction(self.pending_friction.pop(0).mu)
+        mass = scenario.payload_at(t)
+        if mass != self.payload:
+            current = [ev for ev in self.payload_events if ev.t <= t + 1e-12][-1]
+            declared = current.declared_mass
+            if declared is not None and current.ramp > 0.0:
+                declared = mass + (declared - current.mass)
+            plant.set_payload(mass, np.asarray(current.com_offset, dtype=float),
+                              None if declared is None else max(0.0, declared))
+            self.payload = mass
+        planned = scenario.planned_payload_at(t)
+        if planned != self.planned:  # a planned lift announced (or gripped)
+            plant.set_planned_payload(planned)
+            self.planned = planned
+        force = scenario.tool_force_at(t)
+        if not np.array_equal(force, self.force):
+            plant.set_tool_force(force)
+            self.force = force
+
+
+@dataclass
+class _TipJudge:
+    """The tip-over criteria of ``scenario.Criteria`` applied step by step."""
+
+    criteria: Any
+    below_run: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=int))
+    two_lifted_since: float | None = None
+
+    def verdict(self, loads: np.ndarray, tilt: float, t: float) -> str | None:
+        """The tip reason at t [s] (tilt beyond ``tip_angle_deg``, or two wheels lifted
+        for longer than ``tip_two_wheels_s``), or None."""
+        crit = self.criteria
+        self.below_run = np.where(loads < crit.lift_threshold_n, self.below_run + 1, 0)
+        if int(np.sum(self.below_run >= crit.lift_min_steps)) >= 2:
+            if self.two_lifted_since is None:
+                self.two_lifted_since = t
+        else:
+            self.two_lifted_since = None
+        if tilt > crit.tip_angle_deg:
+            return f"tilt {tilt:.1f} deg"
+        if self.two_lifted_since is not None and t - self.two_lifted_since > crit.tip_two_wheels_s:
+            return "two wheels lifted"
+        return None
+
+
+def _record(cols: dict[str, list[Any]], meta: dict[str, Any], t: float, nominal: Command,
+            decision: Any, obs: Any, gt: Any, n_arm: int, extra: dict[str, Any]) -> None:
+    """Append one control step to the log columns (``LOG_FIELDS``)."""
+    command = decision.command
+    cols["time"].append(t)
+    cols["nominal_twist"].append(nominal.twist)
+    cols["nominal_arm_qd"].append(nominal.arm_qd)
+    cols["command_twist"].append(np.asarray(command.twist, dtype=float))
+    cols["command_arm_qd"].append(np.asarray(command.arm_qd, dtype=float)[:n_arm])
+    cols["measured_twist"].append(np.asarray(obs.twist, dtype=float))
+    cols["arm_q"].append(np.asarray(obs.arm_q, dtype=float)[:n_arm])
+    cols["arm_qd"].append(np.asarray(obs.arm_qd, dtype=float)[:n_arm])
+    cols["loads"].append(extra["loads"])
+    cols["in_contact"].append(np.asarray(gt.in_contact, dtype=bool).reshape(4))
+    cols["predicted_loads"].append(_vec4(getattr(decision, "predicted_loads", None)))
+    cols["margins"].append(_vec4(getattr(decision, "margins", None)))
+    cols["level"].append(str(getattr(decision, "level", "")))
+    cols["changed"].append(bool(getattr(decision, "changed", False)))
+    fault = getattr(decision, "fault", None)
+    cols["fault"].append(bool(fault))
+    if fault and not meta.get("first_fault"):
+        meta["first_fault"] = f"t = {t:.2f} s: {fault}"
+    cols["limiting_wheel"].append(extra["wheel"])
+    cols["terms"].append(extra["terms"])
+    cols["step_ms"].append(extra["step_ms"])
+    cols["solve_ms"].append(float(getattr(decision, "solve_time_ms", np.nan) or 0.0))
+    cols["chassis_position"].append(_position_of(gt))
+    cols["tilt_deg"].append(extra["tilt"])
+    cols["tool_force"].append(extra["force"])
+    cols["payload_mass"].append(extra["payload"])
+
+
 def _loop(
     scenario: Scenario, plant: Any, sup: Any, progress: bool, video: bool,
     frames: list[np.ndarray],
 ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-
+    """Steps 1-4 of the module docstring until the end, a tip-over or an error."""
     names = TERM_NAMES
     n_steps = scenario.n_steps
     dt = scenario.control_dt
     n_arm = len(scenario.arm_q0)
-    crit = scenario.criteria
     n_ground = ground_normal(math.radians(scenario.terrain.slope_phi_deg),
                              math.radians(scenario.terrain.slope_theta_deg))
     cols: dict[str, list[Any]] = {k: [] for k in LOG_FIELDS if k != "cop"}
     reset_out = plant.reset()
     obs = reset_out if reset_out is not None and hasattr(reset_out, "arm_q") else \
         plant.observation()
-    pending = [ev for ev in scenario.events if ev.kind == "friction"]
-    payload_events = [ev for ev in scenario.events if ev.kind == "payload"]
+    inputs = _Inputs.of(scenario)
+    judge = _TipJudge(scenario.criteria)
     previous = Command(np.asarray(obs.twist, dtype=float), np.zeros(n_arm))
-    payload = scenario.machine.payload_mass
-    last_force = np.zeros(3)
-    last_planned = 0.0
-    below_run = np.zeros(4, dtype=int)
-    two_lifted_since: float | None = None
     meta: dict[str, Any] = {"tipped_time": None, "tip_reason": "", "plant_error": "",
                             "supervisor_error": "",
                             "dt": dt, "term_names": names, "n_steps_planned": n_steps,
                             "arm_joints": tuple(scenario.arm_joints)}
     frame_every = max(1, round((1.0 / 25.0) / dt))
-    bar = None
-    if progress:
-
-        bar = tqdm(total=n_steps, desc=f"{scenario.name}", unit="step", leave=False,
-                   disable=None)  # None: no bar unless the output is a terminal
+    bar = tqdm(total=n_steps, desc=f"{scenario.name}", unit="step", leave=False,
+               disable=None) if progress else None  # None: no bar unless on a terminal
     try:
         for k in range(n_steps):
             t = round(k * dt, 9)
-            while pending and pending[0].t <= t + 1e-12:
-                plant.set_friction(pending.pop(0).mu)
-            mass = scenario.payload_at(t)
-            if mass != payload:
-                current = [ev for ev in payload_events if ev.t <= t + 1e-12][-1]
-                declared = current.declared_mass
-                if declared is not None and current.ramp > 0.0:
-                    declared = mass + (declared - current.mass)
-                plant.set_payload(mass, np.asarray(current.com_offset, dtype=float),
-                                  None if declared is None else max(0.0, declared))
-                payload = mass
-            planned = scenario.planned_payload_at(t)
-            if planned != last_planned:  # a planned lift announced (or gripped)
-                plant.set_planned_payload(planned)
-                last_planned = planned
-            force = scenario.tool_force_at(t)
-            if not np.array_equal(force, last_force):
-                plant.set_tool_force(force)
-                last_force = force
-            twist_nom, qd_nom = scenario.command_at(t)
-            nominal = Command(twist_nom, qd_nom)
+            inputs.apply(scenario, plant, t)
+            nominal = Command(*scenario.command_at(t))
             obs_before = obs
             t0 = _time.perf_counter()
             try:
@@ -454,49 +524,17 @@ def _loop(
                 terms_row = _terms_from_supervisor(sup, obs_before, command, previous, wheel,
                                                    terms_row)
             previous = command
-            cols["time"].append(t)
-            cols["nominal_twist"].append(twist_nom)
-            cols["nominal_arm_qd"].append(qd_nom)
-            cols["command_twist"].append(np.asarray(command.twist, dtype=float))
-            cols["command_arm_qd"].append(np.asarray(command.arm_qd, dtype=float)[:n_arm])
-            cols["measured_twist"].append(np.asarray(obs.twist, dtype=float))
-            cols["arm_q"].append(np.asarray(obs.arm_q, dtype=float)[:n_arm])
-            cols["arm_qd"].append(np.asarray(obs.arm_qd, dtype=float)[:n_arm])
-            cols["loads"].append(loads)
-            cols["in_contact"].append(np.asarray(gt.in_contact, dtype=bool).reshape(4))
-            cols["predicted_loads"].append(_vec4(getattr(decision, "predicted_loads", None)))
-            cols["margins"].append(_vec4(getattr(decision, "margins", None)))
-            cols["level"].append(str(getattr(decision, "level", "")))
-            cols["changed"].append(bool(getattr(decision, "changed", False)))
-            fault = getattr(decision, "fault", None)
-            cols["fault"].append(bool(fault))
-            if fault and not meta.get("first_fault"):
-                meta["first_fault"] = f"t = {t:.2f} s: {fault}"
-            cols["limiting_wheel"].append(wheel)
-            cols["terms"].append(terms_row)
-            cols["step_ms"].append(step_ms)
-            cols["solve_ms"].append(float(getattr(decision, "solve_time_ms", np.nan) or 0.0))
-            cols["chassis_position"].append(_position_of(gt))
-            cols["tilt_deg"].append(tilt)
-            cols["tool_force"].append(force)
-            cols["payload_mass"].append(payload)
+            _record(cols, meta, t, nominal, decision, obs, gt, n_arm,
+                    {"loads": loads, "wheel": wheel, "terms": terms_row, "step_ms": step_ms,
+                     "tilt": tilt, "force": inputs.force, "payload": inputs.payload})
             if video and k % frame_every == 0:
                 note = _grab_frame(plant, frames)
                 if note:
                     meta["video_note"] = note
                     video = False
-            below = loads < crit.lift_threshold_n
-            below_run = np.where(below, below_run + 1, 0)
-            lifted_now = int(np.sum(below_run >= crit.lift_min_steps))
-            if lifted_now >= 2:
-                if two_lifted_since is None:
-                    two_lifted_since = t
-            else:
-                two_lifted_since = None
-            if tilt > crit.tip_angle_deg:
-                meta["tipped_time"], meta["tip_reason"] = t, f"tilt {tilt:.1f} deg"
-            elif two_lifted_since is not None and t - two_lifted_since > crit.tip_two_wheels_s:
-                meta["tipped_time"], meta["tip_reason"] = t, "two wheels lifted"
+            reason = judge.verdict(loads, tilt, t)
+            if reason is not None:
+                meta["tipped_time"], meta["tip_reason"] = t, reason
             if bar is not None:
                 bar.update(1)
             if meta["tipped_time"] is not None:
@@ -505,12 +543,17 @@ def _loop(
         if bar is not None:
             bar.close()
     log = {k: _stack(v, k, n_arm, len(names)) for k, v in cols.items()}
-    # the nominal command over the whole planned duration, for completion
-    times = np.arange(n_steps) * dt
-    full = [scenario.command_at(t) for t in times]
-    meta["nominal_full_twist"] = np.array([f[0] for f in full]).reshape(n_steps, 3)
-    meta["nominal_full_arm_qd"] = np.array([f[1] for f in full]).reshape(n_steps, n_arm)
+    meta["nominal_full_twist"], meta["nominal_full_arm_qd"] = _planned_nominal(scenario, n_arm)
     return log, meta
+
+
+def _planned_nominal(scenario: Scenario, n_arm: int) -> tuple[np.ndarray, np.ndarray]:
+    """The nominal command over the whole planned duration (for completion)."""
+    n_steps = scenario.n_steps
+    times = np.arange(n_steps) * scenario.control_dt
+    full = [scenario.command_at(t) for t in times]
+    return (np.array([f[0] for f in full]).reshape(n_steps, 3),
+            np.array([f[1] for f in full]).reshape(n_steps, n_arm))
 
 
 def _vec4(x: Any) -> np.ndarray:

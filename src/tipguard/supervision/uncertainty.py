@@ -87,7 +87,8 @@ from tipguard.physics.loads import wheel_load_jacobians, wheel_loads
 from tipguard.physics.machine import Machine
 from tipguard.physics.orientation import rotation_ground_from_chassis, slope_angles_from_rotation
 from tipguard.physics.state import ChassisState
-from tipguard.supervision.estimation import PayloadEstimate, PayloadRegressor, cube_inertia_params
+from tipguard.supervision.estimation import PayloadEstimate
+from tipguard.supervision.payload_regressor import PayloadRegressor, cube_inertia_params
 
 FloatArray = NDArray[np.float64]
 

@@ -21,16 +21,13 @@ from pathlib import Path
 from tipguard.cli.commands.compare import add_engine_arguments, add_repeatable_argument
 from tipguard.control.presets import find_preset
 from tipguard.errors import ValidationError
-from tipguard.experiments.campaign import (
+from tipguard.experiments.campaign import load_records, run_campaign, write_json
+from tipguard.experiments.campaign_config import (
     DEFAULT_SEVERITY,
     HAZARDOUS_SCENARIOS,
     CampaignConfig,
-    format_table,
-    load_records,
-    run_campaign,
-    summarise_campaign,
-    write_json,
 )
+from tipguard.experiments.campaign_summary import format_table, summarise_campaign
 from tipguard.experiments.perturbation import PerturbationRanges
 from tipguard.experiments.scenario import load_scenario
 
