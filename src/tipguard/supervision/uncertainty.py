@@ -388,14 +388,7 @@ def margin_breakdown(
         control_dt: Control period Δt [s] (delay = d·Δt + τ).
         density: Payload cube density for I_cube [kg/m³].
     """
-    if not isinstance(bounds, UncertaintyBounds):
-        raise ValidationError("bounds", bounds, "an UncertaintyBounds")
-    m_hat = float(payload_mass)
-    if not (math.isfinite(m_hat) and m_hat >= 0.0):
-        raise ValidationError("payload_mass", payload_mass, ">= 0 kg, finite")
-    dt = float(control_dt)
-    if not (math.isfinite(dt) and dt > 0.0):
-        raise ValidationError("control_dt", control_dt, "> 0 s")
+    m_hat, dt = _checked_scalars(bounds, payload_mass, control_dt)
     nq = int(arm.nq)
     q = np.asarray(q, dtype=float).reshape(nq)
     qd = np.zeros(nq) if qd is None else np.asarray(qd, dtype=float).reshape(nq)
@@ -404,71 +397,168 @@ def margin_breakdown(
     o_nom = _finite3("orientation", orientation)
     xi = _finite3("xi", xi)
     xi_dot = _finite3("xi_dot", xi_dot)
-    reg = _regressor(arm)
+    point = _OperatingPoint(_regressor(arm), q, qd, qdd, xi, xi_dot)
 
-    # ---- the box
-    m_levels = _levels(m_hat, bounds.payload_mass_rel * m_hat + bounds.payload_mass_abs, 0.0)
-    e_c = bounds.payload_com
-    c_levels = [_levels(float(c_hat[k]), e_c) for k in range(3)]
-    mbc_levels = _levels(machine.m_bc, bounds.chassis_mass_rel * machine.m_bc)
-    zc_levels = _levels(machine.z_c, bounds.com_height_rel * machine.z_c)
-    w_a = bounds.attitude_halfwidth
-    phi_levels = _levels(float(o_nom[0]), w_a)
-    theta_levels = _levels(float(o_nom[1]), w_a)
-    psi = float(o_nom[2])
-
-    payload_vertices = np.array([
-        (m, cx, cy, cz) for m in m_levels for cx in c_levels[0] for cy in c_levels[1]
-        for cz in c_levels[2]])                                          # (P, 4)
-    pi4 = np.column_stack([payload_vertices[:, 0],
-                           payload_vertices[:, :1] * payload_vertices[:, 1:]])
-    angles = np.array([(p, t, psi) for p in phi_levels for t in theta_levels])   # (A, 3)
+    box = _Box.of(bounds, machine, m_hat, c_hat, o_nom)
     iota_nom = cube_inertia_params(np.concatenate([[m_hat], m_hat * c_hat]), density)
 
-    omega = np.array([0.0, 0.0, xi[2]])
-    vel = np.array([xi[0], xi[1], 0.0])
-    acc = np.array([xi_dot[0], xi_dot[1], 0.0])
-    omega_dot = np.array([0.0, 0.0, xi_dot[2]])
-
-    def wrench_parts(o: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        rot = rotation_ground_from_chassis(o[0], o[1], o[2])
-        tau0, y_p = reg.evaluate(q, qd, qdd, rot, omega, vel, acc, omega_dot)
-        return -tau0[:6], -y_p[:6, :4], -y_p[:6, 4:]
-
-    w0_nom, y4_nom, yi_nom = wrench_parts(o_nom)
+    w0_nom, y4_nom, yi_nom = point.wrench_parts(o_nom)
     pi4_nom = np.concatenate([[m_hat], m_hat * c_hat])
     wrench_nom = w0_nom + y4_nom @ pi4_nom + yi_nom @ iota_nom
     state_nom = ChassisState.from_vectors(o_nom, xi, xi_dot)
     tof_nom = np.asarray(wheel_loads(machine, state_nom, wrench_nom).total, dtype=float)
-
-    # ---- 1.-2. vertex enumeration: wrench (A, P, 6), loads per chassis vertex
-    wr = np.empty((len(angles), len(pi4), 6))
-    for a_idx, o in enumerate(angles):
-        w0, y4, yi = wrench_parts(o)
-        wr[a_idx] = w0 + pi4 @ y4.T + yi @ iota_nom
-    states = ChassisState.from_vectors(angles[:, None, :],
-                                       np.broadcast_to(xi, (len(angles), 1, 3)),
-                                       np.broadcast_to(xi_dot, (len(angles), 1, 3)))
     # ∂TOF/∂F is the same for every chassis vertex (h, x_CA, y_CA and the map A fixed)
     jac_nom = wheel_load_jacobians(machine, state_nom, wrench_nom)
     d_tof_d_wrench = np.asarray(jac_nom.d_wrench)
+
+    # ---- 1.-2. vertex enumeration, and the range of ∂TOF/∂r3 over the box
+    vertex_min, t_lo, t_hi = _vertex_loads(
+        machine, point, box.angles, box.pi4, iota_nom, (box.mbc_levels, box.zc_levels),
+        d_tof_d_wrench, point.gravity_slopes(machine.g, o_nom, w0_nom, y4_nom, box.pi4))
+
+    # ---- 2. curvature allowance between the angle vertices
+    curvature = np.zeros(4)
+    if box.w_a > 0.0:
+        curvature = _curvature_allowance(box.w_a, box.phi_levels, box.theta_levels,
+                                         float(o_nom[2]), t_lo, t_hi)
+
+    # ---- 3. payload rotational inertia allowance
+    inertia = np.zeros(4)
+    if len(box.pi4) > 1:
+        c_lo = np.array([lv[0] for lv in box.c_levels])
+        c_hi = np.array([lv[-1] for lv in box.c_levels])
+        dev = _inertia_param_deviation(box.m_levels, c_lo, c_hi, iota_nom, density)
+        inertia = np.abs(d_tof_d_wrench @ yi_nom) @ dev
+
+    if len(box.pi4) == 1 and len(box.angles) == 1 and len(box.mbc_levels) == len(
+            box.zc_levels) == 1:
+        parametric = np.zeros(4)  # no parameter uncertainty: exactly zero, no round-off
+    else:
+        parametric = np.maximum(0.0, tof_nom - vertex_min + curvature + inertia)
+
+    # ---- delay: T_eff |dTOF/dt|
+    t_eff = bounds.delay_periods * dt + bounds.lag_time_constant
+    rate = np.zeros(4)
+    if t_eff > 0.0:
+        rate = _load_rate(arm, point, m_hat, c_hat, o_nom, d_tof_d_wrench, jac_nom)
+    delay = t_eff * np.abs(rate)
+    return UncertaintyMargin(parametric + delay, parametric, delay, tof_nom, vertex_min,
+                             curvature, inertia, rate)
+
+
+def _checked_scalars(bounds: Any, payload_mass: float, control_dt: float
+                     ) -> tuple[float, float]:
+    """(m̂ [kg], Δt [s]) after checking the bounds' type, m̂ >= 0 and Δt > 0."""
+    if not isinstance(bounds, UncertaintyBounds):
+        raise ValidationError("bounds", bounds, "an UncertaintyBounds")
+    m_hat = float(payload_mass)
+    if not (math.isfinite(m_hat) and m_hat >= 0.0):
+        raise ValidationError("payload_mass", payload_mass, ">= 0 kg, finite")
+    dt = float(control_dt)
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise ValidationError("control_dt", control_dt, "> 0 s")
+    return m_hat, dt
+
+
+@dataclass(frozen=True)
+class _Box:
+    """The uncertainty box of (U1): levels (nominal ± half-width) of every parameter, and
+    its payload vertices π4 = (m, m c) (P, 4) and attitude vertices (Φ, Θ, Ψ) (A, 3)."""
+
+    m_levels: list[float]
+    c_levels: list[list[float]]
+    mbc_levels: list[float]
+    zc_levels: list[float]
+    w_a: float
+    phi_levels: list[float]
+    theta_levels: list[float]
+    pi4: FloatArray
+    angles: FloatArray
+
+    @classmethod
+    def of(cls, bounds: UncertaintyBounds, machine: Machine, m_hat: float, c_hat: FloatArray,
+           o_nom: FloatArray) -> _Box:
+        m_levels = _levels(m_hat, bounds.payload_mass_rel * m_hat + bounds.payload_mass_abs,
+                           0.0)
+        e_c = bounds.payload_com
+        c_levels = [_levels(float(c_hat[k]), e_c) for k in range(3)]
+        mbc_levels = _levels(machine.m_bc, bounds.chassis_mass_rel * machine.m_bc)
+        zc_levels = _levels(machine.z_c, bounds.com_height_rel * machine.z_c)
+        w_a = bounds.attitude_halfwidth
+        phi_levels = _levels(float(o_nom[0]), w_a)
+        theta_levels = _levels(float(o_nom[1]), w_a)
+        psi = float(o_nom[2])
+        payload_vertices = np.array([
+            (m, cx, cy, cz) for m in m_levels for cx in c_levels[0] for cy in c_levels[1]
+            for cz in c_levels[2]])                                          # (P, 4)
+        pi4 = np.column_stack([payload_vertices[:, 0],
+                               payload_vertices[:, :1] * payload_vertices[:, 1:]])
+        angles = np.array([(p, t, psi) for p in phi_levels for t in theta_levels])  # (A, 3)
+        return cls(m_levels, c_levels, mbc_levels, zc_levels, w_a, phi_levels, theta_levels,
+                   pi4, angles)
+
+
+@dataclass(frozen=True)
+class _OperatingPoint:
+    """The arm and planar chassis motion a margin is sized at (``margin_breakdown``)."""
+
+    reg: PayloadRegressor
+    q: FloatArray
+    qd: FloatArray
+    qdd: FloatArray
+    xi: FloatArray
+    xi_dot: FloatArray
+
+    def motion(self, extra_accel: FloatArray | None = None) -> tuple[FloatArray, ...]:
+        """(ω, v, a, ω̇) of the chassis in {B_C} (a + ``extra_accel`` when given)."""
+        acc = np.array([self.xi_dot[0], self.xi_dot[1], 0.0])
+        return (np.array([0.0, 0.0, self.xi[2]]), np.array([self.xi[0], self.xi[1], 0.0]),
+                acc if extra_accel is None else acc + extra_accel,
+                np.array([0.0, 0.0, self.xi_dot[2]]))
+
+    def wrench_parts(self, o: FloatArray, extra_accel: FloatArray | None = None
+                     ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Arm-on-chassis wrench at attitude ``o`` = (Φ, Θ, Ψ), affine in the payload:
+        (w0, Y4, Y_ι) with W = w0 + Y4 π4 + Y_ι ι."""
+        rot = rotation_ground_from_chassis(o[0], o[1], o[2])
+        tau0, y_p = self.reg.evaluate(self.q, self.qd, self.qdd, rot,
+                                      *self.motion(extra_accel))
+        return -tau0[:6], -y_p[:6, :4], -y_p[:6, 4:]
+
+    def gravity_slopes(self, g: float, o_nom: FloatArray, w0_nom: FloatArray,
+                       y4_nom: FloatArray, pi4: FloatArray) -> FloatArray:
+        """∂W/∂r3 = g ∂W/∂a_M per payload vertex (gravity = upward base acceleration;
+        affine in π) (P, 6, 3)."""
+        dw_da0 = np.empty((6, 3))
+        dw_da4 = np.empty((3, 6, 4))
+        for k in range(3):
+            e = np.zeros(3)
+            e[k] = 1.0
+            w0, y4, _ = self.wrench_parts(o_nom, e)
+            dw_da0[:, k] = w0 - w0_nom
+            dw_da4[k] = y4 - y4_nom
+        return g * (dw_da0[None] + np.einsum("kjp,np->njk", dw_da4, pi4))
+
+
+def _vertex_loads(machine: Machine, point: _OperatingPoint, angles: FloatArray,
+                  pi4: FloatArray, iota_nom: FloatArray,
+                  chassis_levels: tuple[list[float], list[float]],
+                  d_tof_d_wrench: FloatArray, dw_dr3: FloatArray
+                  ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Smallest load per wheel over every vertex of the box [N] (4,), and the range
+    (lo, hi) of ∂TOF_i/∂r3 over it (4, 3)."""
+    wr = np.empty((len(angles), len(pi4), 6))
+    for a_idx, o in enumerate(angles):
+        w0, y4, yi = point.wrench_parts(o)
+        wr[a_idx] = w0 + pi4 @ y4.T + yi @ iota_nom
+    states = ChassisState.from_vectors(angles[:, None, :],
+                                       np.broadcast_to(point.xi, (len(angles), 1, 3)),
+                                       np.broadcast_to(point.xi_dot, (len(angles), 1, 3)))
     vertex_min = np.full(4, np.inf)
     t_lo = np.full((4, 3), np.inf)
     t_hi = np.full((4, 3), -np.inf)
-    # ∂W/∂r3 = g ∂W/∂a_M (gravity = upward base acceleration; affine in π)
-    g = machine.g
-    dw_da0 = np.empty((6, 3))
-    dw_da4 = np.empty((3, 6, 4))
-    for k in range(3):
-        e = np.zeros(3)
-        e[k] = 1.0
-        rot = rotation_ground_from_chassis(o_nom[0], o_nom[1], o_nom[2])
-        tau0, y_p = reg.evaluate(q, qd, qdd, rot, omega, vel, acc + e, omega_dot)
-        dw_da0[:, k] = -tau0[:6] - w0_nom
-        dw_da4[k] = -y_p[:6, :4] - y4_nom
-    dw_dr3 = g * (dw_da0[None] + np.einsum("kjp,np->njk", dw_da4, pi4))  # (P, 6, 3)
-    for mbc in mbc_levels:
-        for zc in zc_levels:
+    for mbc in chassis_levels[0]:
+        for zc in chassis_levels[1]:
             mach = _perturbed_machine(machine, mbc, zc)
             loads = np.asarray(wheel_loads(mach, states, wr).total, dtype=float)
             vertex_min = np.minimum(vertex_min, loads.reshape(-1, 4).min(axis=0))
@@ -480,52 +570,40 @@ def margin_breakdown(
                 "ij,pjk->pik", d_tof_d_wrench, dw_dr3)                 # (P, 4, 3)
             t_lo = np.minimum(t_lo, t_all.min(axis=0))
             t_hi = np.maximum(t_hi, t_all.max(axis=0))
+    return vertex_min, t_lo, t_hi
 
-    # ---- 2. curvature allowance between the angle vertices
+
+def _curvature_allowance(w_a: float, phi_levels: list[float], theta_levels: list[float],
+                         psi: float, t_lo: FloatArray, t_hi: FloatArray) -> FloatArray:
+    """½ w_a² Σ max(0, upper bound of ∂TOF/∂r3 · ∂²r3) over Φ and Θ [N] (4,)."""
     curvature = np.zeros(4)
-    if w_a > 0.0:
-        d_phi, d_theta = _r3_second_derivative_ranges(
-            (phi_levels[0], phi_levels[-1]), (theta_levels[0], theta_levels[-1]), psi)
-        for i in range(4):
-            pos_phi = pos_theta = 0.0
-            for k in range(3):
-                tk = (float(t_lo[i, k]), float(t_hi[i, k]))
-                pos_phi += max(0.0, _imul(tk, d_phi[k])[1])
-                pos_theta += max(0.0, _imul(tk, d_theta[k])[1])
-            curvature[i] = 0.5 * w_a * w_a * (pos_phi + pos_theta)
+    d_phi, d_theta = _r3_second_derivative_ranges(
+        (phi_levels[0], phi_levels[-1]), (theta_levels[0], theta_levels[-1]), psi)
+    for i in range(4):
+        pos_phi = pos_theta = 0.0
+        for k in range(3):
+            tk = (float(t_lo[i, k]), float(t_hi[i, k]))
+            pos_phi += max(0.0, _imul(tk, d_phi[k])[1])
+            pos_theta += max(0.0, _imul(tk, d_theta[k])[1])
+        curvature[i] = 0.5 * w_a * w_a * (pos_phi + pos_theta)
+    return curvature
 
-    # ---- 3. payload rotational inertia allowance
-    inertia = np.zeros(4)
-    if len(pi4) > 1:
-        c_lo = np.array([lv[0] for lv in c_levels])
-        c_hi = np.array([lv[-1] for lv in c_levels])
-        dev = _inertia_param_deviation(m_levels, c_lo, c_hi, iota_nom, density)
-        inertia = np.abs(d_tof_d_wrench @ yi_nom) @ dev
 
-    if len(pi4) == 1 and len(angles) == 1 and len(mbc_levels) == len(zc_levels) == 1:
-        parametric = np.zeros(4)  # no parameter uncertainty: exactly zero, no round-off
-    else:
-        parametric = np.maximum(0.0, tof_nom - vertex_min + curvature + inertia)
-
-    # ---- delay: T_eff |dTOF/dt|
-    t_eff = bounds.delay_periods * dt + bounds.lag_time_constant
-    rate = np.zeros(4)
-    if t_eff > 0.0:
-        rot_nom = rotation_ground_from_chassis(o_nom[0], o_nom[1], o_nom[2])
-        previous = float(arm.payload_mass)
-        arm.set_payload(m_hat, c_hat)
-        try:
-            lin = arm.linearise(q, qd, qdd, rot_nom, xi, xi_dot)
-        finally:
-            arm.set_payload(previous)
-        orientation_rate = np.array([0.0, 0.0, xi[2]])
-        wrench_rate = (lin.d_q @ qd + lin.d_qd @ qdd + lin.d_xi @ xi_dot
-                       + lin.d_orientation @ orientation_rate)
-        rate = (d_tof_d_wrench @ wrench_rate + np.asarray(jac_nom.d_xi) @ xi_dot
-                + np.asarray(jac_nom.d_orientation) @ orientation_rate)
-    delay = t_eff * np.abs(rate)
-    return UncertaintyMargin(parametric + delay, parametric, delay, tof_nom, vertex_min,
-                             curvature, inertia, rate)
+def _load_rate(arm: ArmModel, point: _OperatingPoint, m_hat: float, c_hat: FloatArray,
+               o_nom: FloatArray, d_tof_d_wrench: FloatArray, jac_nom: Any) -> FloatArray:
+    """dTOF/dt at the operating point [N/s] (4,) (the arm's payload is restored)."""
+    rot_nom = rotation_ground_from_chassis(o_nom[0], o_nom[1], o_nom[2])
+    previous = float(arm.payload_mass)
+    arm.set_payload(m_hat, c_hat)
+    try:
+        lin = arm.linearise(point.q, point.qd, point.qdd, rot_nom, point.xi, point.xi_dot)
+    finally:
+        arm.set_payload(previous)
+    orientation_rate = np.array([0.0, 0.0, point.xi[2]])
+    wrench_rate = (lin.d_q @ point.qd + lin.d_qd @ point.qdd + lin.d_xi @ point.xi_dot
+                   + lin.d_orientation @ orientation_rate)
+    return (d_tof_d_wrench @ wrench_rate + np.asarray(jac_nom.d_xi) @ point.xi_dot
+            + np.asarray(jac_nom.d_orientation) @ orientation_rate)
 
 
 def margin_for_uncertainty(
