@@ -192,7 +192,7 @@ def margins(arm: ArmModel) -> None:
 
 def closed_loop() -> None:
     from tipguard.experiments.runner import run_scenario
-    from tipguard.experiments.scenario import load_scenario
+    from tipguard.experiments.scenario_file import load_scenario
     from tipguard.supervision.robust import RobustSupervisor
     from tipguard.supervision.supervisor import Supervisor
 

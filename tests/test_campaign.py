@@ -32,7 +32,7 @@ from tipguard.experiments.campaign_config import (
     CampaignConfig,
 )
 from tipguard.experiments.campaign_summary import clopper_pearson_upper, summarise_campaign
-from tipguard.experiments.scenario import load_scenario
+from tipguard.experiments.scenario_file import load_scenario
 
 
 # --------------------------------------------------------------------------- statistics

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from tipguard.experiments.runner import run_scenario
-from tipguard.experiments.scenario import load_scenario
+from tipguard.experiments.scenario_file import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -22,7 +22,7 @@ from tipguard.experiments.perturbation import (
     inject_solver_failure,
 )
 from tipguard.experiments.runner import run_scenario
-from tipguard.experiments.scenario import load_scenario
+from tipguard.experiments.scenario_file import load_scenario
 from tipguard.models import load_machine
 from tipguard.observation import Command
 

@@ -9,7 +9,7 @@ import pytest
 
 from tipguard.control.base import angles_from_rotation
 from tipguard.errors import ConfigError, ValidationError
-from tipguard.experiments.scenario import load_scenario
+from tipguard.experiments.scenario_file import load_scenario
 from tipguard.models.arm import load_arm
 from tipguard.models.contract_model import contract_model_path
 from tipguard.models.machine_file import describe, load_machine_file

@@ -185,7 +185,7 @@ def test_attitude_bias_adds_to_the_eq8_angles(phi: float, theta: float, psi: flo
 def test_actual_robot_has_the_scaled_chassis_mass_and_raised_com(tmp_path) -> None:
     import mujoco
 
-    from tipguard.experiments.scenario import load_scenario
+    from tipguard.experiments.scenario_file import load_scenario
     from tipguard.models.mjcf import machine_from_model
 
     scenario = load_scenario("tool_snag")
@@ -208,7 +208,7 @@ def test_perturbed_plant_truth_and_sensing() -> None:
     """One plant: the scripted payload acts (sum of ground-truth loads = total mass × g at
     rest on level ground), the observation reports the mis-declared payload, the
     attitude is biased, and the actuation filter delays the command."""
-    from tipguard.experiments.scenario import load_scenario
+    from tipguard.experiments.scenario_file import load_scenario
     from tipguard.models.mjcf import model_gravity
     from tipguard.simulation.plant import Plant
 

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from tipguard.experiments.metrics import centre_of_pressure, completion, ground_normal, lift_mask
 from tipguard.experiments.runner import build_closed_loop, make_plant, run_scenario
-from tipguard.experiments.scenario import load_scenario
+from tipguard.experiments.scenario_file import load_scenario
 from tipguard.models import load_machine
 from tipguard.observation import Command
 

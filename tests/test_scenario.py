@@ -12,12 +12,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tipguard.errors import ConfigError
-from tipguard.experiments.scenario import (
+from tipguard.experiments.scenario import randomise
+from tipguard.experiments.scenario_file import (
     available_scenarios,
     find_scenario,
     load_scenario,
     parse_scenario,
-    randomise,
 )
 
 REQUIRED_SCENARIOS = {

@@ -11,7 +11,7 @@ import pytest
 
 from tipguard.control.base import per_joint
 from tipguard.errors import ConfigError, ValidationError
-from tipguard.experiments.scenario import load_scenario, parse_scenario
+from tipguard.experiments.scenario_file import load_scenario, parse_scenario
 from tipguard.models.arm import load_arm
 from tipguard.models.machine_file import describe
 from tipguard.models.mjcf import (

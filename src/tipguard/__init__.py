@@ -105,7 +105,7 @@ _EXPORTS: dict[str, str] = {
     "clopper_pearson_upper": "tipguard.experiments.campaign_summary",
     # scenarios, runner, engine
     "Scenario": "tipguard.experiments.scenario",
-    "load_scenario": "tipguard.experiments.scenario",
+    "load_scenario": "tipguard.experiments.scenario_file",
     "run_scenario": "tipguard.experiments.runner",
     "RunResult": "tipguard.experiments.metrics",
     "run_many": "tipguard.experiments.engine",

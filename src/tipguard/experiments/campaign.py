@@ -86,7 +86,8 @@ from tipguard.experiments.perturbation import (
 from tipguard.experiments.report import jsonable
 from tipguard.experiments.report import write_json as write_report_json
 from tipguard.experiments.runner import make_supervisor, run_scenario, variant_robot_xml
-from tipguard.experiments.scenario import Scenario, TimelineEntry, load_scenario
+from tipguard.experiments.scenario import Scenario, TimelineEntry
+from tipguard.experiments.scenario_file import load_scenario
 from tipguard.models.mjcf import default_model_path, machine_from_model
 from tipguard.simulation.plant import Plant
 from tipguard.supervision.estimation import PayloadEstimator

@@ -30,7 +30,8 @@ from tqdm import tqdm
 from tipguard.control.presets import absolute_margins_over, load_preset, preset_mapping, preset_toml
 from tipguard.errors import ConfigError, ValidationError
 from tipguard.experiments.runner import run_scenario
-from tipguard.experiments.scenario import load_scenario, randomise
+from tipguard.experiments.scenario import randomise
+from tipguard.experiments.scenario_file import load_scenario
 from tipguard.toml_writer import toml_value
 
 ENGINES: tuple[str, ...] = ("local", "dask")

@@ -39,7 +39,8 @@ from tipguard.experiments.metrics import (
     summarise,
 )
 from tipguard.experiments.report import write_report
-from tipguard.experiments.scenario import Scenario, load_scenario
+from tipguard.experiments.scenario import Scenario
+from tipguard.experiments.scenario_file import load_scenario
 from tipguard.models import load_machine, machine_from_model
 from tipguard.models.contract_model import contract_model_path
 from tipguard.models.machine_file import describe

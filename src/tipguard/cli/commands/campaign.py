@@ -29,7 +29,7 @@ from tipguard.experiments.campaign_config import (
 )
 from tipguard.experiments.campaign_summary import format_table, summarise_campaign
 from tipguard.experiments.perturbation import PerturbationRanges
-from tipguard.experiments.scenario import load_scenario
+from tipguard.experiments.scenario_file import load_scenario
 
 
 def _epilog() -> str:

@@ -17,7 +17,7 @@ from tipguard.errors import ValidationError
 from tipguard.experiments.engine import RunJob, run_many
 from tipguard.experiments.metrics import compare_record
 from tipguard.experiments.report import compare_table, plural, write_json
-from tipguard.experiments.scenario import available_scenarios, find_scenario, load_scenario
+from tipguard.experiments.scenario_file import available_scenarios, find_scenario, load_scenario
 
 DEFAULT_CONTROLLERS = ("passthrough", "itom_gradient", "fa_scaling", "tof_gradient", "tof_mpc")
 

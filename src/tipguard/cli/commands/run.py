@@ -17,7 +17,8 @@ from tipguard.errors import ValidationError
 from tipguard.experiments.engine import write_preset_with_overrides
 from tipguard.experiments.report import summary_table
 from tipguard.experiments.runner import run_scenario
-from tipguard.experiments.scenario import DEFAULT_SCENARIO, available_scenarios, load_scenario
+from tipguard.experiments.scenario import DEFAULT_SCENARIO
+from tipguard.experiments.scenario_file import available_scenarios, load_scenario
 from tipguard.simulation.rendering import prepare_offscreen_gl
 
 
