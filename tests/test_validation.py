@@ -13,15 +13,13 @@ from hypothesis import strategies as st
 
 from tipguard.errors import ValidationError
 from tipguard.experiments.validation import (
-    DEFAULT_TILT,
-    ManoeuvreConfig,
-    TiltCase,
     _Models,
-    first_lift,
     out_of_plane_correction,
     rigid_lift_angle,
     state_from_observation,
 )
+from tipguard.experiments.validation_cases import DEFAULT_TILT, ManoeuvreConfig, TiltCase
+from tipguard.experiments.validation_report import first_lift
 from tipguard.models.mjcf import machine_from_model
 from tipguard.observation import Observation
 from tipguard.physics.loads import WHEEL_NAMES, wheel_loads

@@ -28,7 +28,8 @@ import numpy as np
 
 from tipguard.control.presets import ITERATION_BUDGET
 from tipguard.experiments.metrics import RunResult, lift_mask
-from tipguard.experiments.validation import LIFT_RUN_PAYLOAD, ValidationReport
+from tipguard.experiments.validation_cases import LIFT_RUN_PAYLOAD
+from tipguard.experiments.validation_report import ValidationReport
 from tipguard.physics.loads import TERM_NAMES, WHEEL_NAMES
 
 #: One colour per wheel, the same in every plot and in the video.

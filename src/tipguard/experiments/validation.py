@@ -38,14 +38,30 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from tipguard.control.base import ControllerConfig
-from tipguard.errors import ValidationError
+from tipguard.experiments.validation_cases import (
+    DEFAULT_STATIC,
+    DEFAULT_TILT,
+    LIFT_PERSIST_S,
+    LIFT_RUN_PAYLOAD,
+    TILT_LIFT_PERSIST_S,
+    ManoeuvreConfig,
+    StaticCase,
+    TiltCase,
+)
+from tipguard.experiments.validation_report import (
+    LiftEvent,
+    ManoeuvreResult,
+    StaticResult,
+    TiltResult,
+    ValidationReport,
+    first_lift,
+)
 from tipguard.models import load_arm
 from tipguard.models.mjcf import machine_from_model
 from tipguard.observation import Command
@@ -56,186 +72,8 @@ from tipguard.physics.state import ChassisState
 from tipguard.simulation.plant import Plant, PlantConfig
 
 FloatArray = NDArray[np.float64]
-#: per-wheel TOF margin used for "TOF detects the lift" [N] (if ControllerConfig is absent)
-DEFAULT_TOF_MARGIN = 2500.0
-#: payload of the lift run [kg]: the arm excitation alone lifts RR (150 kg: RR ≥ 1.5 kN)
-LIFT_RUN_PAYLOAD = 350.0
-#: a tyre contact loss shorter than this is a contact dropout, not a lift-off [s]
-LIFT_PERSIST_S = 0.01
-#: the same on the tilt table, where a real lift-off persists (the plant's contact
-#: flickers for up to ~0.1 s below ~150 N before the tyre leaves for good) [s]
-TILT_LIFT_PERSIST_S = 0.3
 
 
-# ----------------------------------------------------------------------------- configs
-@dataclass(frozen=True)
-class ManoeuvreConfig:
-    """The dynamic manoeuvre (Section VIII).
-
-    Attributes:
-        duration: Length [s] (> 0); the chassis timeline scales with it.
-        payload_mass: Payload [kg].
-        slew: Arm base yaw [rad] (π/4 = towards FL).
-        lift_deg: (mean, amplitude) of lift = mean + amp sin t [deg].
-        tilt_deg: (mean, amplitude) of tilt = mean + amp sin 2t [deg].
-        extend_m: (mean, amplitude) of extension = mean + amp sin t [m].
-        p_gain: P correction of the joint command on the reference [1/s].
-        speed: Forward speed of the drive phases [m/s].
-        yaw_rate: |ψ̇| of the abrupt steering phases [rad/s].
-        ramp_time: Raised-cosine blend of each twist change [s] (0 = steps). Faster
-            steering than the plant's steering-rate limit makes the tyres slip sideways, and
-            MuJoCo's soft contacts then micro-hop (load spikes of ±1-4 kN, measured with
-            1 s blends); a step in acceleration also rings the suspension's pitch and roll
-            modes, which the planar formula (eqs. 52-53: ψ terms only) does not model.
-        brake_time: Blend time of the final brake to standstill [s] (the plant limits the
-            deceleration to ``PlantConfig.twist_accel_limit``).
-        fade_in: Fade-in time of the joint excitation [s] (see :meth:`reference`).
-        control_dt: Plant control period = sample time [s] (the paper's 0.01 s). The plant
-            ramps the servo set-points over the substeps and reports period-mean loads and
-            accelerations, so both sides of the comparison are period means.
-        measurement: ``PlantConfig.measurement``: "period_mean" (default) or "instant"
-            (loads, mount wrench and accelerations at the sample instant; pinocchio then
-            reproduces MuJoCo's mount wrench to machine precision).
-        arm_speed_limit, arm_accel_limit: Plant hydraulic limits for this run
-            [rad/s, m/s], [rad/s², m/s²] (raised above the defaults so the authors'
-            excitation is not clipped: tilt needs 0.52 rad/s and 1.05 rad/s²).
-    """
-
-    duration: float = 12.0
-    payload_mass: float = 150.0
-    slew: float = math.pi / 4
-    lift_deg: tuple[float, float] = (20.0, 10.0)
-    tilt_deg: tuple[float, float] = (-15.0, 15.0)
-    extend_m: tuple[float, float] = (0.3, 0.2)
-    p_gain: float = 2.0
-    speed: float = 1.2
-    yaw_rate: float = 0.35
-    ramp_time: float = 2.0
-    brake_time: float = 1.5
-    fade_in: float = 2.0
-    control_dt: float = 0.01
-    measurement: str = "period_mean"
-    arm_speed_limit: tuple[float, float, float, float] = (0.5, 0.5, 0.8, 0.5)
-    arm_accel_limit: tuple[float, float, float, float] = (1.5, 1.5, 2.0, 1.5)
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.duration) and 0.5 <= self.duration <= 600.0):
-            raise ValidationError("duration", self.duration, "0.5 to 600 s")
-        if not (math.isfinite(self.payload_mass) and 0.0 <= self.payload_mass <= 1000.0):
-            raise ValidationError("payload_mass", self.payload_mass, "0 to 1000 kg")
-        if not (math.isfinite(self.ramp_time) and 0.0 <= self.ramp_time <= 5.0):
-            raise ValidationError("ramp_time", self.ramp_time, "0 to 5 s")
-        if not (math.isfinite(self.brake_time) and 0.0 <= self.brake_time <= 5.0):
-            raise ValidationError("brake_time", self.brake_time, "0 to 5 s")
-        if self.measurement not in ("period_mean", "instant"):
-            raise ValidationError("measurement", self.measurement, "'period_mean' or 'instant'")
-        if not (math.isfinite(self.fade_in) and 0.0 <= self.fade_in <= 10.0):
-            raise ValidationError("fade_in", self.fade_in, "0 to 10 s")
-        if not (math.isfinite(self.control_dt) and 0.0 < self.control_dt <= 0.05):
-            raise ValidationError("control_dt", self.control_dt, "0 to 0.05 s")
-
-    def reference(self, t: float) -> tuple[FloatArray, FloatArray]:
-        """Joint reference q_ref(t) and its derivative [rad, m], [rad/s, m/s].
-
-        q = mean + e(t) · amp · sin(k t) per joint (k = 1, 2, 1 for lift, tilt, extension),
-        e = 10 s³ − 15 s⁴ + 6 s⁵, s = t / T_fade, for t < T_fade, else 1: a C² fade-in so
-        the arm neither starts with a velocity step (the authors' excitation has
-        q̇(0) ≠ 0) nor jerks at the end of the fade (a jerk rings the suspension's pitch
-        and roll modes, which the planar formula does not model).
-        """
-        (l0, la), (t0, ta), (e0, ea) = self.lift_deg, self.tilt_deg, self.extend_m
-        d = math.radians
-        fade = self.fade_in
-        if fade > 0.0 and t < fade:
-            x = t / fade
-            env = x**3 * (10.0 - 15.0 * x + 6.0 * x * x)
-            env_dot = 30.0 * x * x * (1.0 - x) ** 2 / fade
-        else:
-            env, env_dot = 1.0, 0.0
-        amp = np.array([0.0, d(la), d(ta), ea])
-        k = np.array([0.0, 1.0, 2.0, 1.0])
-        sin, cos = np.sin(k * t), np.cos(k * t)
-        q = np.array([self.slew, d(l0), d(t0), e0]) + env * amp * sin
-        qd = env_dot * amp * sin + env * amp * k * cos
-        return q, qd
-
-    def correction_gain(self, t: float) -> float:
-        """P gain of the joint command at time t [1/s]: ``p_gain`` faded in like the
-        excitation, so the settled servo offset under gravity is not taken as a step."""
-        if self.fade_in <= 0.0 or t >= self.fade_in:
-            return self.p_gain
-        x = t / self.fade_in
-        return self.p_gain * x**3 * (10.0 - 15.0 * x + 6.0 * x * x)
-
-    def phases(self) -> tuple[tuple[float, float, float, float], ...]:
-        """(start [s], v_x [m/s], ψ̇ [rad/s], blend time [s]) of each chassis phase: still,
-        drive, abrupt left / right / left / right steering, straight, then a hard brake
-        (the arm towards FL: braking unloads the rear, RR first)."""
-        v, r, d, b = self.speed, self.yaw_rate, self.duration, self.ramp_time
-        table = ((0.0, 0.0, 0.0, b), (0.12, v, 0.0, b), (0.28, v, r, b), (0.42, v, -r, b),
-                 (0.56, v, r, b), (0.70, v, -r, b), (0.84, v, 0.0, b),
-                 (0.94, 0.0, 0.0, self.brake_time))
-        return tuple((f * d, vx, yaw, ramp) for f, vx, yaw, ramp in table)
-
-    def twist(self, t: float) -> FloatArray:
-        """Chassis twist command ξ(t) = (v_x, v_y, ψ̇) [m/s, m/s, rad/s]: the phases of
-        :meth:`phases`, each change a raised-cosine blend from the command at the phase
-        start (blend 0 = a step; the plant's rate limits still apply)."""
-        value = np.zeros(3)
-        phases = self.phases()
-        for i, (start, vx, yaw, ramp) in enumerate(phases):
-            if t < start:
-                break
-            end = phases[i + 1][0] if i + 1 < len(phases) else math.inf
-            target = np.array([vx, 0.0, yaw])
-            tau = min(t, end) - start
-            if ramp > 0.0 and tau < ramp:
-                s = 0.5 - 0.5 * math.cos(math.pi * tau / ramp)
-                value = value + s * (target - value)
-            else:
-                value = target
-        return value
-
-
-@dataclass(frozen=True)
-class StaticCase:
-    """One static pose: arm q [rad, m], payload [kg], ground slope Φ, Θ [rad], heading [rad]."""
-
-    arm_q: tuple[float, float, float, float]
-    payload_mass: float = 0.0
-    slope_phi: float = 0.0
-    slope_theta: float = 0.0
-    heading: float = 0.0
-
-
-@dataclass(frozen=True)
-class TiltCase:
-    """One tilt-table run: arm q [rad, m], payload [kg], heading on the table [rad]."""
-
-    arm_q: tuple[float, float, float, float]
-    payload_mass: float
-    heading: float
-
-
-DEFAULT_STATIC: tuple[StaticCase, ...] = (
-    StaticCase((0.0, 0.0, 0.0, 0.0)),
-    StaticCase((math.pi / 4, 0.35, -0.26, 0.3), 250.0),
-    StaticCase((-math.pi / 2, 0.6, -0.5, 1.0), 300.0),
-    StaticCase((2.5, 0.2, -0.2, 0.6), 150.0, slope_phi=0.12),
-    StaticCase((1.0, 0.5, -0.6, 0.5), 200.0, slope_phi=-0.08, slope_theta=0.15, heading=0.6),
-)
-DEFAULT_TILT: tuple[TiltCase, ...] = (
-    # rigid-model lift-off angles 13.6°, 22.9°, 25.1°, 22.7°, 11.8° (tyre friction 0.8
-    # holds the machine up to 38.7°)
-    TiltCase((-math.pi / 2, 0.3, -0.3, 0.8), 300.0, 0.0),
-    TiltCase((-math.pi / 4, 0.3, -0.3, 0.8), 0.0, -math.pi / 3),
-    TiltCase((0.0, 0.3, -0.3, 0.8), 300.0, 0.0),
-    TiltCase((-3 * math.pi / 4, 0.3, -0.3, 0.8), 300.0, 0.0),
-    TiltCase((-math.pi / 2, 0.3, -0.3, 0.8), 300.0, -math.pi / 3),
-)
-
-
-# ----------------------------------------------------------------------------- helpers
 def state_from_observation(obs: Any, rotation: FloatArray | None = None) -> Any:
     """ChassisState (eq. 8 angles, ξ, ξ̇) of an Observation; ``rotation`` overrides ^G R_BC."""
     rot = obs.rotation if rotation is None else rotation
@@ -310,247 +148,6 @@ def _measurement(kind: str) -> dict[str, str]:
 
 def _tof_margin() -> FloatArray:
     return np.asarray(ControllerConfig().tof_min, dtype=float)
-
-
-# ----------------------------------------------------------------------------- results
-@dataclass(frozen=True)
-class LiftEvent:
-    """The first single-wheel lift-off seen in the plant.
-
-    Attributes:
-        source: "manoeuvre" or "tilt[i]".
-        wheel: The wheel that lost contact first.
-        time: Plant time of the first contact loss [s].
-        itom: ITOM overall at that instant [N·m] (< 0 reads "stable").
-        tof_at_lift: Analytic TOF of that wheel at that instant [N].
-        tof_margin: Its margin TOF_min [N].
-        tof_first_below_margin: Time the analytic TOF first went ≤ the margin [s]
-            (NaN if never).
-    """
-
-    source: str
-    wheel: str
-    time: float
-    itom: float
-    tof_at_lift: float
-    tof_margin: float
-    tof_first_below_margin: float
-
-    @property
-    def itom_stable(self) -> bool:
-        return self.itom < 0.0
-
-    @property
-    def tof_detects(self) -> bool:
-        return bool(np.isfinite(self.tof_first_below_margin)
-                    and self.tof_first_below_margin <= self.time + 1e-9)
-
-
-@dataclass
-class ManoeuvreResult:
-    """Time series of the manoeuvre, one row per control step (t ≥ 0).
-
-    Attributes:
-        time [s] (n,); plant, analytic, analytic_mj_wrench, analytic_extended (with
-        :func:`out_of_plane_correction`): loads [N] (n, 4), as ``PlantConfig.measurement``
-        (period means by default: ``GroundTruth.wheel_loads`` and the observation's
-        accelerations are both means over the control period);
-        itom [N·m] (n,); in_contact (n, 4); wrench_arm, wrench_mj [N, N·m] (n, 6);
-        twist (n, 3); other_contacts (n,); window: rows where all four tyres touch.
-    """
-
-    time: FloatArray
-    plant: FloatArray
-    analytic: FloatArray
-    analytic_mj_wrench: FloatArray
-    analytic_extended: FloatArray
-    itom: FloatArray
-    in_contact: NDArray[np.bool_]
-    wrench_arm: FloatArray
-    wrench_mj: FloatArray
-    twist: FloatArray
-    other_contacts: NDArray[np.int_]
-    lift: LiftEvent | None = None
-
-    @property
-    def window(self) -> NDArray[np.bool_]:
-        """Rows before the first lift-off (:func:`first_lift`) with all four tyres in
-        contact (isolated contact dropouts of the plant are left out)."""
-        ok = np.all(self.in_contact, axis=1)
-        found = first_lift(self.time, self.in_contact)
-        if found is not None:
-            ok[found[0]:] = False
-        return ok
-
-    @property
-    def dropouts(self) -> int:
-        """Samples before the first lift-off where a tyre had no contact (dropouts)."""
-        found = first_lift(self.time, self.in_contact)
-        end = len(self.time) if found is None else found[0]
-        return int(np.sum(~np.all(self.in_contact[:end], axis=1)))
-
-    def errors(self, which: str = "arm") -> tuple[FloatArray, FloatArray]:
-        """(max |error|, RMS error) per wheel [N] over :attr:`window`."""
-        pred = {"arm": self.analytic, "mujoco": self.analytic_mj_wrench,
-                "extended": self.analytic_extended}[which]
-        err = (pred - self.plant)[self.window]
-        if err.size == 0:
-            return np.full(4, np.nan), np.full(4, np.nan)
-        return np.max(np.abs(err), axis=0), np.sqrt(np.mean(err**2, axis=0))
-
-
-@dataclass
-class TiltResult:
-    """One tilt-table run: table angle α [rad] per sample, loads, lift angles [rad]."""
-
-    case: TiltCase
-    alpha: FloatArray
-    plant: FloatArray
-    analytic: FloatArray
-    plant_lift: float
-    analytic_lift: float
-    rigid_lift: float
-    lift: LiftEvent | None
-
-    @property
-    def error_deg(self) -> float:
-        return math.degrees(self.analytic_lift - self.plant_lift)
-
-    @property
-    def rigid_error_deg(self) -> float:
-        return math.degrees(self.rigid_lift - self.plant_lift)
-
-
-@dataclass
-class StaticResult:
-    """Static check: per case the plant and analytic loads [N] and the wheel share [N]."""
-
-    cases: tuple[StaticCase, ...]
-    plant: FloatArray
-    analytic: FloatArray
-    share: FloatArray
-
-    @property
-    def error_pct(self) -> FloatArray:
-        """|analytic − plant| / share × 100, (n_cases, 4) [%]."""
-        return np.abs(self.analytic - self.plant) / self.share[:, None] * 100.0
-
-
-@dataclass
-class ValidationReport:
-    """Everything ``tipguard validate`` measured.
-
-    Attributes:
-        manoeuvre: The accuracy run (Section VIII manoeuvre, :class:`ManoeuvreConfig`).
-        static: The static check.
-        tilt: The tilt-table runs.
-        config: The manoeuvre's configuration.
-        quick: Whether the short version ran.
-        lift_run: The same manoeuvre with a heavier payload (``LIFT_RUN_PAYLOAD``), run
-            until RR lifts: the dynamic single-wheel lift-off of Figs. 10-11.
-    """
-
-    manoeuvre: ManoeuvreResult
-    static: StaticResult
-    tilt: list[TiltResult]
-    config: ManoeuvreConfig
-    quick: bool
-    lift_run: ManoeuvreResult | None = None
-    extras: dict[str, Any] = field(default_factory=dict)
-
-    def lift_events(self) -> list[LiftEvent]:
-        runs = [self.manoeuvre] + ([self.lift_run] if self.lift_run is not None else [])
-        events = [r.lift for r in runs if r.lift is not None]
-        return events + [t.lift for t in self.tilt if t.lift is not None]
-
-    def summary(self) -> dict[str, Any]:
-        """The ``--json`` content (required keys first, then extras)."""
-        max_e, rms_e = self.manoeuvre.errors("arm")
-        max_m, rms_m = self.manoeuvre.errors("mujoco")
-        max_x, rms_x = self.manoeuvre.errors("extended")
-        events = self.lift_events()
-        tilt_err = [abs(t.error_deg) for t in self.tilt if np.isfinite(t.error_deg)]
-        rigid_err = [abs(t.rigid_error_deg) for t in self.tilt
-                     if np.isfinite(t.rigid_error_deg)]
-        win = self.manoeuvre.window
-        arm_err = np.abs(self.manoeuvre.wrench_arm - self.manoeuvre.wrench_mj)[win]
-        out: dict[str, Any] = {
-            "max_abs_error_n": dict(zip(WHEEL_NAMES, map(float, max_e), strict=True)),
-            "rms_error_n": dict(zip(WHEEL_NAMES, map(float, rms_e), strict=True)),
-            "static_error_pct": float(np.max(self.static.error_pct)),
-            "tilt_lift_angle_error_deg": float(max(tilt_err)) if tilt_err else float("nan"),
-            "itom_stable_at_single_lift": bool(events) and all(e.itom_stable for e in events),
-            "tof_detects_single_lift": bool(events) and all(e.tof_detects for e in events),
-            # extras
-            "max_abs_error_mj_wrench_n": dict(zip(WHEEL_NAMES, map(float, max_m), strict=True)),
-            "rms_error_mj_wrench_n": dict(zip(WHEEL_NAMES, map(float, rms_m), strict=True)),
-            "max_abs_error_out_of_plane_n": dict(zip(WHEEL_NAMES, map(float, max_x), strict=True)),
-            "rms_error_out_of_plane_n": dict(zip(WHEEL_NAMES, map(float, rms_x), strict=True)),
-            "arm_wrench_vs_mujoco_max_abs": {
-                "force_n": float(np.max(arm_err[:, :3])) if arm_err.size else float("nan"),
-                "moment_nm": float(np.max(arm_err[:, 3:])) if arm_err.size else float("nan"),
-            },
-            "manoeuvre_duration_s": float(self.manoeuvre.time[-1]),
-            "manoeuvre_window_s": float(self.manoeuvre.time[win][-1]) if np.any(win) else 0.0,
-            "manoeuvre_min_plant_load_n": float(np.min(self.manoeuvre.plant[win])),
-            "manoeuvre_other_contacts": int(np.max(self.manoeuvre.other_contacts)),
-            "manoeuvre_contact_dropout_samples": self.manoeuvre.dropouts,
-            "manoeuvre_samples": len(self.manoeuvre.time),
-            "payload_mass_kg": self.config.payload_mass,
-            "lift_run": None if self.lift_run is None else {
-                "payload_mass_kg": LIFT_RUN_PAYLOAD,
-                "max_abs_error_n": dict(zip(WHEEL_NAMES, map(float, self.lift_run.errors()[0]),
-                                            strict=True)),
-                "duration_s": float(self.lift_run.time[-1]),
-            },
-            "static_error_pct_per_case": [float(x) for x in np.max(self.static.error_pct, 1)],
-            "tilt_lift_angle_error_rigid_deg": float(max(rigid_err)) if rigid_err else
-            float("nan"),
-            "tilt_cases": [
-                {"heading_rad": t.case.heading, "arm_q": list(t.case.arm_q),
-                 "payload_kg": t.case.payload_mass,
-                 "plant_lift_deg": math.degrees(t.plant_lift),
-                 "analytic_lift_deg": math.degrees(t.analytic_lift),
-                 "rigid_lift_deg": math.degrees(t.rigid_lift),
-                 "first_wheel": None if t.lift is None else t.lift.wheel}
-                for t in self.tilt
-            ],
-            "lift_events": [
-                {**dataclasses.asdict(e), "itom_stable": e.itom_stable,
-                 "tof_detects": e.tof_detects,
-                 "tof_warning_lead_s": e.time - e.tof_first_below_margin}
-                for e in events
-            ],
-            "quick": self.quick,
-        }
-        out.update(self.extras)
-        return out
-
-
-# ----------------------------------------------------------------------------- runs
-def first_lift(times: FloatArray, in_contact: NDArray[np.bool_],
-               persist: float = LIFT_PERSIST_S) -> tuple[int, int] | None:
-    """(sample, wheel) of the first contact loss that lasts ≥ ``persist`` [s] (or runs to
-    the end of the record); shorter losses are contact dropouts, not lift-off."""
-    times = np.asarray(times, dtype=float)
-    best: tuple[int, int] | None = None
-    for k in range(in_contact.shape[1]):
-        lost = ~in_contact[:, k]
-        i = 0
-        n = lost.size
-        while i < n:
-            if not lost[i]:
-                i += 1
-                continue
-            j = i
-            while j + 1 < n and lost[j + 1]:
-                j += 1
-            if j == n - 1 or times[j + 1] - times[i] >= persist - 1e-12:
-                if best is None or i < best[0]:
-                    best = (i, k)
-                break
-            i = j + 1
-    return best
 
 
 def _lift_event(source: str, times: FloatArray, in_contact: NDArray[np.bool_],
@@ -789,43 +386,5 @@ def validate(quick: bool = False, duration: float | None = None,
                               lead_deg=20.0 if quick else None, source=f"tilt[{i}]"))
     return ValidationReport(manoeuvre=man, static=static, tilt=tilts, config=cfg, quick=quick,
                             lift_run=lift_run)
-
-
-# ----------------------------------------------------------------------------- output
-def format_table(report: ValidationReport) -> str:
-    """Plain-text table of the figures (what ``tipguard validate`` prints)."""
-    s = report.summary()
-    lines = [
-        f"Dynamic manoeuvre (flat, payload {s['payload_mass_kg']:.0f} kg, "
-        f"{s['manoeuvre_duration_s']:.1f} s, all tyres in contact for "
-        f"{s['manoeuvre_window_s']:.2f} s)",
-        "  wheel   max|err| [N]   RMS [N]   | with MuJoCo's mount wrench: max [N]   RMS [N]",
-    ]
-    for w in WHEEL_NAMES:
-        lines.append(
-            f"  {w:5s} {s['max_abs_error_n'][w]:12.1f} {s['rms_error_n'][w]:10.1f}   |"
-            f"{s['max_abs_error_mj_wrench_n'][w]:36.1f} {s['rms_error_mj_wrench_n'][w]:9.1f}")
-    aw = s["arm_wrench_vs_mujoco_max_abs"]
-    lines.append(f"  arm wrench vs MuJoCo cfrc_int: max |Δf| {aw['force_n']:.3g} N, "
-                 f"max |Δm| {aw['moment_nm']:.3g} N·m")
-    lines.append(f"  lightest plant load in the window: {s['manoeuvre_min_plant_load_n']:.0f} N")
-    lines.append(f"Static: max error {s['static_error_pct']:.3f} % of the wheel share "
-                 f"(per case: {', '.join(f'{x:.3f}' for x in s['static_error_pct_per_case'])})")
-    lines.append("Tilt table: first lift-off angle [deg]  plant / analytic / rigid model")
-    for t in s["tilt_cases"]:
-        lines.append(f"  heading {math.degrees(t['heading_rad']):7.1f}°  payload "
-                     f"{t['payload_kg']:5.0f} kg  {t['plant_lift_deg']:7.2f} / "
-                     f"{t['analytic_lift_deg']:7.2f} / {t['rigid_lift_deg']:7.2f}  "
-                     f"first wheel {t['first_wheel']}")
-    lines.append(f"  max |analytic − plant| = {s['tilt_lift_angle_error_deg']:.3f}°, "
-                 f"rigid model {s['tilt_lift_angle_error_rigid_deg']:.3f}°")
-    for e in s["lift_events"]:
-        lines.append(f"Single-wheel lift ({e['source']}): {e['wheel']} at t = {e['time']:.2f} s,"
-                     f" ITOM = {e['itom']:.0f} N·m ({'stable' if e['itom_stable'] else 'tip'}),"
-                     f" TOF ≤ {e['tof_margin']:.0f} N from t = {e['tof_first_below_margin']:.2f}"
-                     f" s ({'detected' if e['tof_detects'] else 'MISSED'})")
-    lines.append(f"itom_stable_at_single_lift = {s['itom_stable_at_single_lift']}, "
-                 f"tof_detects_single_lift = {s['tof_detects_single_lift']}")
-    return "\n".join(lines)
 
 

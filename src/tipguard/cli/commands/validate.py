@@ -13,7 +13,8 @@ from pathlib import Path
 from tipguard.errors import ValidationError
 from tipguard.experiments.plots import plot_validation
 from tipguard.experiments.report import write_json
-from tipguard.experiments.validation import format_table, validate
+from tipguard.experiments.validation import validate
+from tipguard.experiments.validation_report import format_table
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
