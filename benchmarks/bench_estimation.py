@@ -88,7 +88,8 @@ def speed(arm: ArmModel, n: int) -> None:
 def plant_run(arm: ArmModel, moving: bool, seconds: float = 5.0, noisy: bool = False) -> dict:
     """Estimator on the plant; ``noisy``: IMU/encoder noise of the plant, a 2° pitch bias
     and 200 N·m (N) effort noise added here (the plant has no effort noise)."""
-    from tipguard.simulation.plant import Plant, PlantConfig
+    from tipguard.simulation.plant import Plant
+    from tipguard.simulation.plant_config import PlantConfig
 
     true_mass, com, declared = 400.0, (0.05, 0.03, -0.05), 280.0
     noise = dict(attitude_noise=math.radians(0.5), gyro_noise=0.005, accel_noise=0.05,

@@ -21,7 +21,8 @@ import mujoco
 import numpy as np
 
 from tipguard.observation import Command
-from tipguard.simulation.plant import Plant, PlantConfig
+from tipguard.simulation.plant import Plant
+from tipguard.simulation.plant_config import PlantConfig
 
 CASES: list[tuple[str, dict]] = [
     ("flat", {}),

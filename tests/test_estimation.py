@@ -264,7 +264,8 @@ def test_config_validation():
 # ---------------------------------------------------------------------- MuJoCo plant
 def run_plant(true_mass: float, com: tuple[float, float, float], declared: float,
               seconds: float, moving: bool, estimator: PayloadEstimator) -> list:
-    from tipguard.simulation.plant import Plant, PlantConfig
+    from tipguard.simulation.plant import Plant
+    from tipguard.simulation.plant_config import PlantConfig
 
     plant = Plant(PlantConfig(arm_q0=(0.0, 0.8, -1.0, 0.3), payload_mass=true_mass,
                               payload_com=com))
@@ -453,7 +454,8 @@ def test_plant_with_imu_bias_and_noise(arm):
     within 1 %, bias recovered within 0.2°."""
     import dataclasses
 
-    from tipguard.simulation.plant import Plant, PlantConfig
+    from tipguard.simulation.plant import Plant
+    from tipguard.simulation.plant_config import PlantConfig
 
     com = (0.05, 0.03, -0.05)
     plant = Plant(PlantConfig(arm_q0=(0.0, 0.8, -1.0, 0.3), payload_mass=400.0,

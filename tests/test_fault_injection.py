@@ -211,7 +211,8 @@ def test_controller_failure_latches_the_stop_for_gradient_controllers() -> None:
 
 # --------------------------------------------------------------------------- wheel
 def _wheel_run(fault: Fault | None) -> dict[str, float]:
-    from tipguard.simulation.plant import Plant, PlantConfig
+    from tipguard.simulation.plant import Plant
+    from tipguard.simulation.plant_config import PlantConfig
     from tipguard.supervision.supervisor import Supervisor
 
     sup = Supervisor.from_preset("tof_gradient", *load_machine())

@@ -21,7 +21,8 @@ from tipguard.control.testing import make_observation
 from tipguard.errors import ConfigError, ValidationError
 from tipguard.models import load_arm
 from tipguard.observation import Command
-from tipguard.simulation.plant import Plant, PlantConfig
+from tipguard.simulation.plant import Plant
+from tipguard.simulation.plant_config import PlantConfig
 from tipguard.supervision.load_feedback import LoadFeedback, LoadFeedbackConfig
 from tipguard.supervision.supervisor import Supervisor
 

@@ -17,7 +17,9 @@ from tipguard.models.mjcf import default_model_path, machine_from_model
 from tipguard.observation import Command
 from tipguard.physics.loads import wheel_loads
 from tipguard.physics.state import ChassisState
-from tipguard.simulation.plant import Plant, PlantConfig, scene_file, scene_with_robot
+from tipguard.simulation.plant import Plant
+from tipguard.simulation.plant_config import PlantConfig, scene_file
+from tipguard.simulation.scenes import scene_with_robot
 
 #: contract name -> the name the renamed test model uses
 RENAMES = {"chassis": "frame", "boom": "main_boom", "jib": "knuckle_jib"}

@@ -163,7 +163,8 @@ def test_set_mujoco_payload_matches_mujoco_and_plant() -> None:
     """Subtree masses as MuJoCo's mj_setConst recomputes them; the same model fields as
     Plant.set_payload; and the COM offset really moves the payload COM (xipos)."""
     from tipguard.physics.arm import PAYLOAD_DENSITY as OURS
-    from tipguard.simulation.plant import PAYLOAD_DENSITY, Plant, PlantConfig
+    from tipguard.simulation.plant import PAYLOAD_DENSITY, Plant
+    from tipguard.simulation.plant_config import PlantConfig
 
     assert OURS == PAYLOAD_DENSITY
     m = mujoco.MjModel.from_xml_path(str(default_model_path()))

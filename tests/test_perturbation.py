@@ -247,7 +247,8 @@ def test_perturbed_plant_truth_and_sensing() -> None:
 
 
 def test_sensor_noise_is_deterministic_per_seed() -> None:
-    from tipguard.simulation.plant import Plant, PlantConfig
+    from tipguard.simulation.plant import Plant
+    from tipguard.simulation.plant_config import PlantConfig
 
     p = Perturbation(attitude_noise=math.radians(0.5), seed=11)
     runs = []
@@ -265,7 +266,8 @@ def test_sensor_noise_is_deterministic_per_seed() -> None:
 def test_strut_sensors_get_their_bias_and_noise() -> None:
     """F̃ = F + b + n: the bias per strut exactly, the noise white with the declared σ,
     on a separate stream (the attitude noise is the same with and without it)."""
-    from tipguard.simulation.plant import Plant, PlantConfig
+    from tipguard.simulation.plant import Plant
+    from tipguard.simulation.plant_config import PlantConfig
 
     bias = (120.0, -80.0, 0.0, 40.0)
     noisy = Perturbation(attitude_noise=math.radians(0.5), strut_bias=bias, strut_noise=100.0,

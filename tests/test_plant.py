@@ -13,7 +13,8 @@ import pytest
 from tipguard.errors import TipguardError, ValidationError
 from tipguard.observation import Command, Observation
 from tipguard.physics.orientation import rotation_ground_from_chassis
-from tipguard.simulation.plant import GroundTruth, Plant, PlantConfig, PlantDivergence
+from tipguard.simulation.plant import Plant
+from tipguard.simulation.plant_config import GroundTruth, PlantConfig, PlantDivergence
 
 G = 9.8066
 M_BC, M_W, R_W, L1, L2, W, Z_C = 2200.0, 60.0, 0.35, 1.15, 1.15, 0.875, 0.45

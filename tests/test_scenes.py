@@ -14,7 +14,8 @@ import pytest
 from tipguard.models.mjcf import CORNERS
 from tipguard.observation import Command
 from tipguard.physics.orientation import rotation_ground_from_chassis
-from tipguard.simulation.plant import SCENES, Plant, PlantConfig
+from tipguard.simulation.plant import SCENES, Plant
+from tipguard.simulation.plant_config import PlantConfig
 
 G = 9.8066
 MODELS = Path(str(resources.files("tipguard") / "models"))

@@ -23,7 +23,8 @@ from tipguard.models.mjcf import (
 from tipguard.observation import Command
 from tipguard.physics.arm import ArmModel
 from tipguard.physics.orientation import rotation_ground_from_chassis
-from tipguard.simulation.plant import Plant, PlantConfig
+from tipguard.simulation.plant import Plant
+from tipguard.simulation.plant_config import PlantConfig
 
 UR10 = describe("tipguard_ur10")
 

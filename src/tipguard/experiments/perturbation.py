@@ -86,7 +86,8 @@ from tipguard.models.mjcf import default_model_path, scene_path
 from tipguard.observation import Command, Observation
 from tipguard.physics.loads import WHEEL_NAMES
 from tipguard.physics.orientation import rotation_ground_from_chassis
-from tipguard.simulation.plant import PlantConfig, scene_with_robot
+from tipguard.simulation.plant_config import PlantConfig
+from tipguard.simulation.scenes import scene_with_robot
 
 FloatArray = NDArray[np.float64]
 

@@ -47,7 +47,9 @@ from tipguard.models.machine_file import describe
 from tipguard.models.mjcf import default_model_path, scene_path
 from tipguard.observation import Command
 from tipguard.physics.loads import TERM_NAMES, WHEEL_NAMES
-from tipguard.simulation.plant import Plant, PlantConfig, scene_with_robot
+from tipguard.simulation.plant import Plant
+from tipguard.simulation.plant_config import PlantConfig
+from tipguard.simulation.scenes import scene_with_robot
 from tipguard.supervision.supervisor import Supervisor
 
 #: log field -> (description, unit)

@@ -69,7 +69,8 @@ from tipguard.physics.loads import WHEEL_NAMES, wheel_loads
 from tipguard.physics.moments import tipover_moments
 from tipguard.physics.orientation import rotation_ground_from_chassis
 from tipguard.physics.state import ChassisState
-from tipguard.simulation.plant import Plant, PlantConfig
+from tipguard.simulation.plant import Plant
+from tipguard.simulation.plant_config import PlantConfig
 
 FloatArray = NDArray[np.float64]
 

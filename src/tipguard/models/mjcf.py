@@ -190,6 +190,53 @@ def static_suspension_qpos(
     return out
 
 
+def _corners(model: Any, chassis: int, com: FloatArray, susp_q: FloatArray
+             ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Wheel centres in {B_C} [m] (4, 3) with the suspension slides at ``susp_q``, the
+    corner masses m_w [kg] (4,) and the tyre radii r_w [m] (4,), order FL, FR, RR, RL."""
+    centres = np.zeros((4, 3))
+    masses = np.zeros(4)
+    radii = np.zeros(4)
+    for i, c in enumerate(CORNERS):
+        susp = _id(model, "body", f"susp_{c}")
+        if int(model.body_parentid[susp]) != chassis:
+            raise ValidationError(f"body susp_{c} parent", int(model.body_parentid[susp]),
+                                  "body 'chassis'")
+        j = _id(model, "joint", f"susp_{c}")
+        axis = quat_to_matrix(model.body_quat[susp]) @ model.jnt_axis[j]
+        p = np.array(model.body_pos[susp], dtype=float) + susp_q[i] * axis
+        r_s = quat_to_matrix(model.body_quat[susp])
+        steer = _id(model, "body", f"steer_{c}")
+        wheel = _id(model, "body", f"wheel_{c}")
+        p = p + r_s @ model.body_pos[steer]
+        r_st = r_s @ quat_to_matrix(model.body_quat[steer])
+        p = p + r_st @ model.body_pos[wheel]
+        centres[i] = p - com
+        masses[i] = float(model.body_subtreemass[susp])
+        radii[i] = float(model.geom_size[_id(model, "geom", f"tyre_{c}")][0])
+    return centres, masses, radii
+
+
+def _check_symmetry(centres: FloatArray, masses: FloatArray, radii: FloatArray) -> None:
+    """Assumption 8: each axle symmetric about x, the four centres level, the corner
+    masses and tyre radii equal; else ValidationError."""
+    fl, fr, rr, rl = centres
+    checks = {
+        "FL/FR x": (fl[0], fr[0]), "RR/RL x": (rr[0], rl[0]),
+        "front left/right |y|": (fl[1], -fr[1]), "rear left/right |y|": (rl[1], -rr[1]),
+    }
+    for label, (a, b) in checks.items():
+        if abs(a - b) > SYMMETRY_TOL_M:
+            raise ValidationError(f"wheel centres {label}", (float(a), float(b)),
+                                  f"equal within {SYMMETRY_TOL_M} m (Assumption 8)")
+    if np.ptp(centres[:, 2]) > SYMMETRY_TOL_M:
+        raise ValidationError("wheel centre heights", centres[:, 2].tolist(),
+                              "equal (Assumption 8)")
+    for label, arr in (("corner masses m_w", masses), ("tyre radii", radii)):
+        if np.ptp(arr) > SYMMETRY_TOL_REL * max(float(np.max(np.abs(arr))), 1e-12):
+            raise ValidationError(label, arr.tolist(), "equal at every corner (Assumption 8)")
+
+
 def chassis_parameters(
     path: str | Path | None = None, *, suspension: Suspension = "static"
 ) -> ChassisParameters:
@@ -234,42 +281,9 @@ def chassis_parameters(
             [model.qpos0[model.jnt_qposadr[_id(model, "joint", f"susp_{c}")]] for c in CORNERS]
         )
 
-    centres = np.zeros((4, 3))
-    masses = np.zeros(4)
-    radii = np.zeros(4)
-    for i, c in enumerate(CORNERS):
-        susp = _id(model, "body", f"susp_{c}")
-        if int(model.body_parentid[susp]) != chassis:
-            raise ValidationError(f"body susp_{c} parent", int(model.body_parentid[susp]),
-                                  "body 'chassis'")
-        j = _id(model, "joint", f"susp_{c}")
-        axis = quat_to_matrix(model.body_quat[susp]) @ model.jnt_axis[j]
-        p = np.array(model.body_pos[susp], dtype=float) + susp_q[i] * axis
-        r_s = quat_to_matrix(model.body_quat[susp])
-        steer = _id(model, "body", f"steer_{c}")
-        wheel = _id(model, "body", f"wheel_{c}")
-        p = p + r_s @ model.body_pos[steer]
-        r_st = r_s @ quat_to_matrix(model.body_quat[steer])
-        p = p + r_st @ model.body_pos[wheel]
-        centres[i] = p - com
-        masses[i] = float(model.body_subtreemass[susp])
-        radii[i] = float(model.geom_size[_id(model, "geom", f"tyre_{c}")][0])
-
+    centres, masses, radii = _corners(model, chassis, com, susp_q)
+    _check_symmetry(centres, masses, radii)
     fl, fr, rr, rl = centres
-    checks = {
-        "FL/FR x": (fl[0], fr[0]), "RR/RL x": (rr[0], rl[0]),
-        "front left/right |y|": (fl[1], -fr[1]), "rear left/right |y|": (rl[1], -rr[1]),
-    }
-    for label, (a, b) in checks.items():
-        if abs(a - b) > SYMMETRY_TOL_M:
-            raise ValidationError(f"wheel centres {label}", (float(a), float(b)),
-                                  f"equal within {SYMMETRY_TOL_M} m (Assumption 8)")
-    if np.ptp(centres[:, 2]) > SYMMETRY_TOL_M:
-        raise ValidationError("wheel centre heights", centres[:, 2].tolist(),
-                              "equal (Assumption 8)")
-    for label, arr in (("corner masses m_w", masses), ("tyre radii", radii)):
-        if np.ptp(arr) > SYMMETRY_TOL_REL * max(float(np.max(np.abs(arr))), 1e-12):
-            raise ValidationError(label, arr.tolist(), "equal at every corner (Assumption 8)")
 
     site = _id(model, "site", "arm_mount")
     if int(model.site_bodyid[site]) != chassis:

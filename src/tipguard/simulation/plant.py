@@ -27,24 +27,28 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-import re
-import tempfile
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from tipguard.errors import TipguardError, ValidationError, check_real, check_vector
-from tipguard.models.contract_model import contract_model_path
-from tipguard.models.machine_file import FORMAT_PAYLOAD_BOUND_KG, MachineDescription, describe
-from tipguard.models.mjcf import CORNERS, SCENES, scene_path, static_suspension_qpos
+from tipguard.errors import TipguardError, ValidationError
+from tipguard.models.machine_file import MachineDescription, describe
+from tipguard.models.mjcf import CORNERS, static_suspension_qpos
 from tipguard.observation import Command, Observation
 from tipguard.physics.arm import payload_principal_inertia
 from tipguard.physics.orientation import rotation_ground_from_chassis
+from tipguard.simulation.plant_config import (
+    _INTEGRATORS,
+    PlantConfig,
+    PlantDivergence,
+    _real,
+    _vector,
+)
+from tipguard.simulation.scenes import _load_scene
+from tipguard.simulation.sensors import PlantSensors
 from tipguard.simulation.wheel_control import (
     WheelCommand,
     WheelGeometry,
@@ -54,9 +58,6 @@ from tipguard.simulation.wheel_control import (
 
 FloatArray = NDArray[np.float64]
 
-#: Largest payload the plant accepts on a machine without a rating [kg] (the scenario
-#: format's bound); a machine file's ``rating.payload_kg`` lowers it.
-MAX_PAYLOAD = FORMAT_PAYLOAD_BOUND_KG
 #: Clearance of the lowest tyre above the ground when the machine is placed at reset [m].
 RESET_CLEARANCE = 1e-4
 #: Wheel speed above which the drives are pure velocity servos (below: position hold,
@@ -66,233 +67,6 @@ _MOVING_WHEEL_SPEED = 0.02
 #: misalignment over which it is scaled to zero (steer-first behaviour).
 _ALIGN_TOL = 0.05
 _ALIGN_SPAN = 0.25
-
-
-class PlantDivergence(TipguardError):
-    """MuJoCo reported a warning (unstable, bad qacc, buffer full) or the state blew up."""
-
-
-def scene_file(scene: str) -> Path:
-    """Path of a scene: a name of ``SCENES`` or a path to an MJCF file."""
-    if scene in SCENES:
-        return scene_path(scene)
-    path = Path(scene)
-    if path.suffix == ".xml" and path.is_file():
-        return path
-    raise ValidationError(
-        "PlantConfig.scene", scene, f"one of {sorted(SCENES)} or an existing .xml file"
-    )
-
-
-def _real(name: str, value: Any, lo: float, hi: float, allowed: str) -> float:
-    return check_real(f"PlantConfig.{name}", value, lo, hi, allowed)
-
-
-def _vector(name: str, value: Any, n: int, lo: float, hi: float, allowed: str) -> tuple:
-    return check_vector(f"PlantConfig.{name}", value, n, lo, hi, allowed)
-
-
-@dataclass(frozen=True)
-class PlantConfig:
-    """Configuration of :class:`Plant` (maps 1:1 to a TOML table).
-
-    Attributes:
-        scene: ``"flat"``, ``"slope"``, ``"kerb"``, ``"low_friction"`` or a path to a scene.
-        slope_phi: Ground roll Φ of eq. 8 [rad], |Φ| ≤ 0.6.
-        slope_theta: Ground pitch Θ of eq. 8 [rad], |Θ| ≤ 0.6.
-        heading: Initial heading Ψ in the ground plane [rad].
-        friction: Tyre-ground friction coefficient μ [-]; ``None`` keeps the scene's.
-        machine: The machine: a machine file (``.toml``, ``tipguard.models.machine_file``) or a
-            robot model; None = the shipped machine. Its model must be the robot the
-            scene includes (a scene other than the shipped ones is taken as it is; with
-            a shipped scene name the plant includes the machine's model itself). The
-            machine file's rated payload and drive and joint limits are the plant's.
-        payload_mass: Payload at reset [kg], 0 to the machine's rated payload (a machine
-            without a rating: 0 to the format's bound, 20 t).
-        payload_com: Payload COM offset in the payload body frame [m].
-        control_dt: Control period [s] (one :meth:`Plant.step`).
-        timestep: Physics time step [s]; ``None`` keeps the scene's (0.002 s).
-            ``control_dt`` must be an integer multiple of it.
-        integrator: ``"implicitfast"``, ``"implicit"``, ``"RK4"``, ``"Euler"`` or ``None``.
-        seed: Seed of the sensor-noise generator.
-        settle_time: Time simulated at reset with a zero command before t = 0 [s]
-            (default 1.5 s). The machine is placed at its static spring deflection and
-            its own ride height, so it is at rest from the start.
-        arm_q0: Initial arm joint positions, in the machine's joint order [rad, m];
-            None: the machine file's ``posture.arm_q0`` ((0, 0.35, −1.2, 0) for the
-            contract arm).
-        arm_speed_limit: Hydraulic speed limits |q̇| [rad/s, m/s]; None: the machine
-            file's ``joint_speed``.
-        arm_accel_limit: Limits on the change of the commanded arm velocity [rad/s², m/s²];
-            None: the machine file's ``joint_accel``.
-        twist_limit: |v_x|, |v_y|, |ψ̇| limits [m/s, m/s, rad/s]; None: the machine
-            file's ``twist``.
-        twist_accel_limit: Limits on the change of the commanded twist [m/s², m/s², rad/s²];
-            None: the machine file's ``twist_accel``.
-        steer_rate_limit: Steering rate limit of the wheel controller [rad/s].
-        position_gain: Gain k_p of the outer position loops [1/s].
-        gyro_noise: Gyro noise standard deviation [rad/s] (0 = off).
-        accel_noise: Accelerometer (accel_body) noise standard deviation [m/s²].
-        attitude_noise: Attitude noise standard deviation (small rotation) [rad].
-        joint_noise: Arm joint position noise standard deviation [rad or m].
-        strut_noise: Suspension strut force sensor noise standard deviation [N].
-        max_speed: Any chassis speed above this is treated as divergence [m/s].
-        measurement: ``"period_mean"`` (default): the observation's accelerations and the
-            ground truth's loads and mount wrench are means over the last control period
-            (robust, mutually consistent, what a control-rate estimator sees);
-            ``"instant"``: their values at the sample instant (an RNEA of the arm from the
-            observation then reproduces MuJoCo's wrench to machine precision). Both
-            variants are always in ``GroundTruth`` (``*_instant`` / ``*_mean``).
-    """
-
-    scene: str = "flat"
-    machine: str | None = None
-    slope_phi: float = 0.0
-    slope_theta: float = 0.0
-    heading: float = 0.0
-    friction: float | None = None
-    payload_mass: float = 0.0
-    payload_com: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    control_dt: float = 0.01
-    timestep: float | None = None
-    integrator: str | None = None
-    seed: int = 0
-    settle_time: float = 1.5
-    arm_q0: tuple[float, ...] | None = None
-    arm_speed_limit: tuple[float, ...] | None = None
-    arm_accel_limit: tuple[float, ...] | None = None
-    twist_limit: tuple[float, ...] | None = None
-    twist_accel_limit: tuple[float, ...] | None = None
-    steer_rate_limit: float = 1.5
-    position_gain: float = 10.0
-    gyro_noise: float = 0.0
-    accel_noise: float = 0.0
-    attitude_noise: float = 0.0
-    joint_noise: float = 0.0
-    strut_noise: float = 0.0
-    max_speed: float = 50.0
-    measurement: str = "period_mean"
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.scene, str):
-            raise ValidationError("PlantConfig.scene", self.scene, "a scene name or path")
-        scene_file(self.scene)
-        _real("slope_phi", self.slope_phi, -0.6, 0.6, "|Φ| ≤ 0.6 rad")
-        _real("slope_theta", self.slope_theta, -0.6, 0.6, "|Θ| ≤ 0.6 rad")
-        _real("heading", self.heading, -4 * math.pi, 4 * math.pi, "|Ψ| ≤ 4π rad")
-        if self.friction is not None:
-            _real("friction", self.friction, 1e-3, 3.0, "μ in [0.001, 3]")
-        if self.machine is not None and not isinstance(self.machine, str):
-            object.__setattr__(self, "machine", str(self.machine))
-        _real("payload_mass", self.payload_mass, 0.0, MAX_PAYLOAD, f"0 to {MAX_PAYLOAD:g} kg")
-        object.__setattr__(
-            self, "payload_com", _vector("payload_com", self.payload_com, 3, -2, 2, "|.| ≤ 2 m")
-        )
-        dt = _real("control_dt", self.control_dt, 1e-4, 1.0, "1e-4 to 1 s")
-        if self.timestep is not None:
-            h = _real("timestep", self.timestep, 1e-5, 0.01, "1e-5 to 0.01 s")
-            ratio = dt / h
-            if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
-                raise ValidationError(
-                    "PlantConfig.timestep", self.timestep,
-                    f"a divisor of control_dt = {dt} s",
-                )
-        if self.integrator is not None and self.integrator not in _INTEGRATORS:
-            raise ValidationError("PlantConfig.integrator", self.integrator, str(_INTEGRATORS))
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
-            raise ValidationError("PlantConfig.seed", self.seed, "an integer")
-        _real("settle_time", self.settle_time, 0.0, 30.0, "0 to 30 s")
-        if self.arm_q0 is not None:
-            n = len(tuple(self.arm_q0))
-            object.__setattr__(self, "arm_q0", _vector("arm_q0", self.arm_q0, max(n, 1), -10.0,
-                                                       10.0, "one value per arm joint"))
-        for name, n, hi in (
-            ("arm_speed_limit", None, 10.0), ("arm_accel_limit", None, 100.0),
-            ("twist_limit", 3, 10.0), ("twist_accel_limit", 3, 100.0),
-        ):
-            if getattr(self, name) is None:
-                continue
-            k = n if n is not None else max(len(tuple(getattr(self, name))), 1)
-            vec = _vector(name, getattr(self, name), k, 1e-6, hi, f"{k} values in (0, {hi}]")
-            object.__setattr__(self, name, vec)
-        _real("steer_rate_limit", self.steer_rate_limit, 1e-3, 20.0, "(0, 20] rad/s")
-        _real("position_gain", self.position_gain, 0.0, 0.5 / dt, f"0 to {0.5 / dt} 1/s")
-        for name in ("gyro_noise", "accel_noise", "attitude_noise", "joint_noise"):
-            _real(name, getattr(self, name), 0.0, 10.0, "0 to 10 (standard deviation)")
-        _real("strut_noise", self.strut_noise, 0.0, 1e4, "0 to 1e4 N (standard deviation)")
-        _real("max_speed", self.max_speed, 1.0, 1e3, "1 to 1000 m/s")
-        if self.measurement not in ("period_mean", "instant"):
-            raise ValidationError("PlantConfig.measurement", self.measurement,
-                                  "'period_mean' or 'instant'")
-
-
-_INTEGRATORS: dict[str, int] = {
-    "Euler": int(mujoco.mjtIntegrator.mjINT_EULER),
-    "RK4": int(mujoco.mjtIntegrator.mjINT_RK4),
-    "implicit": int(mujoco.mjtIntegrator.mjINT_IMPLICIT),
-    "implicitfast": int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST),
-}
-
-
-@dataclass(frozen=True)
-class GroundTruth:
-    """Quantities measured inside the simulator, for evaluation only.
-
-    Attributes:
-        time: Time [s] (0 at the end of settling).
-        wheel_loads: Normal load of each tyre, order FL, FR, RR, RL [N]:
-            ``wheel_loads_mean`` or ``wheel_loads_instant`` per ``PlantConfig.measurement``.
-        wheel_loads_instant: At the sample instant: the sum over all contacts of the tyre
-            geom of the contact force on the tyre (``mj_contactForce``) projected on the
-            ground normal [N].
-        wheel_loads_mean: The same averaged over the physics substeps of the last control
-            period [N] (a load cell's view; robust against the sub-millimetre wheel hops a
-            scrubbing tyre shows, which make single samples read 0 for one step).
-        in_contact: Whether each tyre carried a positive load (mean: during the last control
-            period, so one-sample dropouts are not lift-offs; instant: now).
-        contact_points: Load-weighted mean contact point of each tyre in {B_C} [m]
-            (NaN when out of contact).
-        chassis_position: Chassis COM in {G} [m].
-        chassis_rotation: ^G R_BC [3×3].
-        ground_normal: Unit normal of the ground plane in {G}.
-        wrench_arm_on_chassis: (f_x, f_y, f_z, m_x, m_y, m_z) the arm exerts ON the chassis
-            at the mount B_M, axes of {B_C} [N, N·m] (from MuJoCo's ``cfrc_int`` of ``slew``,
-            eqs. 4-5, 56), mean or instant per ``PlantConfig.measurement``.
-        wrench_instant: That wrench at the sample instant [N, N·m].
-        wrench_mean: That wrench averaged over the substeps of the last period [N, N·m].
-        arm_mass: Mass of the arm subtree incl. payload [kg].
-        arm_com: COM of the arm subtree in {B_C} [m].
-        other_contacts: Number of contacts not between a tyre and the world (chassis belly
-            or arm touching the ground) — the analytic model does not cover those.
-        tilt: Angle between the chassis z axis and the ground normal [rad].
-    """
-
-    time: float
-    wheel_loads: FloatArray
-    wheel_loads_instant: FloatArray
-    wheel_loads_mean: FloatArray
-    in_contact: NDArray[np.bool_]
-    contact_points: FloatArray
-    chassis_position: FloatArray
-    chassis_rotation: FloatArray
-    ground_normal: FloatArray
-    wrench_arm_on_chassis: FloatArray
-    wrench_instant: FloatArray
-    wrench_mean: FloatArray
-    arm_mass: float
-    arm_com: FloatArray
-    other_contacts: int
-    tilt: float
-
-    @property
-    def total_load(self) -> float:
-        """Σ wheel loads [N]."""
-        return float(np.sum(self.wheel_loads))
-
-    @property
-    def min_load(self) -> float:
-        """Lightest wheel load [N]."""
-        return float(np.min(self.wheel_loads))
 
 
 def _scaled_step(delta: FloatArray, max_step: FloatArray) -> FloatArray:
@@ -324,45 +98,7 @@ class _Refs:
     tool_force_until: float = math.inf
 
 
-def _descends(model: Any, body: int, root: int) -> bool:
-    """True when ``body`` is ``root`` or lies in its subtree."""
-    while body > 0:
-        if body == root:
-            return True
-        body = int(model.body_parentid[body])
-    return False
-
-
-def scene_with_robot(scene: Path, robot: Path, folder: Path, name: str | None = None
-                     ) -> Path:
-    """A copy of ``scene`` in ``folder`` (file ``name``, default ``<scene>_<robot>.xml``)
-    whose ``<include>`` names ``robot`` instead of the shipped robot file.
-
-    Raises:
-        ValidationError: the scene includes no robot file.
-    """
-    text = scene.read_text(encoding="utf-8")
-    text, n = re.subn(r'<include\s+file="[^"]*"\s*/>', f'<include file="{robot}"/>', text,
-                      count=1)
-    if n != 1:
-        raise ValidationError("scene include", str(scene), "a scene that <include>s the robot")
-    out = folder / (name or f"{scene.stem}_{robot.stem}.xml")
-    out.write_text(text, encoding="utf-8")
-    return out
-
-
-def _load_scene(scene: str, machine: str | None, desc: MachineDescription) -> Any:
-    """The compiled scene: a scene path as it is; a shipped scene with the shipped robot
-    as it is, or with the machine's model (in the contract's names) included instead."""
-    path = scene_file(scene)
-    if machine is None or scene not in SCENES:
-        return mujoco.MjModel.from_xml_path(str(path))
-    with tempfile.TemporaryDirectory(prefix="tipguard-plant-") as tmp:
-        robot = contract_model_path(desc, tmp)
-        return mujoco.MjModel.from_xml_path(str(scene_with_robot(path, robot, Path(tmp))))
-
-
-class Plant:
+class Plant(PlantSensors):
     """The reference machine in MuJoCo: ``reset`` / ``step`` / ``observation`` / ``close``.
 
     Example::
@@ -641,12 +377,15 @@ class Plant:
 
     def _advance(self, command: Command) -> None:
         """Limit the command, set the servos and run one control period of substeps."""
-        cfg = self.config
-        m, d = self.model, self.data
+        twist_prev = self._limit_command(command)
+        wc, steer_rate = self._steer_first(twist_prev)
+        self._substeps(self._set_servos(wc, steer_rate))
+
+    def _limit_command(self, command: Command) -> FloatArray:
+        """Step 1, the hydraulic / drive limits |Δu| ≤ a dt, |u| ≤ u_max, into the
+        references (arm kept inside its joint ranges); returns the previous twist."""
+        dt = self.config.control_dt
         refs = self._refs
-        dt = cfg.control_dt
-        kp = cfg.position_gain
-        # 1. hydraulic / drive limits: |Δu| ≤ a dt, |u| ≤ u_max
         twist_max, twist_acc, qd_max, qd_acc = self._limits
         target = np.clip(command.twist, -twist_max, twist_max)
         twist_prev = refs.twist
@@ -659,6 +398,13 @@ class Plant:
                           / dt, arm_qd)
         refs.arm_qd = arm_qd
         refs.arm_q = np.clip(refs.arm_q + arm_qd * dt, lo, hi)
+        return twist_prev
+
+    def _steer_first(self, twist_prev: FloatArray) -> tuple[Any, FloatArray]:
+        """Step 2, the wheel commands of the twist reference; returns them and the
+        steering rates [rad/s]."""
+        dt = self.config.control_dt
+        refs = self._refs
         # 2. wheel kinematics (eqs. 16-34). Steer first: while a wheel is far from the
         #    target angle of the new twist, only a fraction of the CHANGE of the twist is
         #    applied (none at a misalignment ≥ tol + span); the wheels keep steering towards
@@ -681,6 +427,15 @@ class Plant:
         refs.steer = wc.steer
         refs.drive_q = refs.drive_q + wc.wheel_speed * dt
         self.wheel_command = wc
+        return wc, steer_rate
+
+    def _set_servos(self, wc: Any, steer_rate: FloatArray) -> FloatArray:
+        """Step 3, the servo set-points (and the tool force) for this control period;
+        returns the set-points before it (the substeps ramp from them)."""
+        d = self.data
+        refs = self._refs
+        kp = self.config.position_gain
+        qd_max = self._limits[2]
         # 3. velocity servos with an outer position loop (errors bounded: anti wind-up); the
         #    set-points are ramped linearly over the substeps (valves do not jump)
         ctrl_start = d.ctrl.copy()
@@ -697,6 +452,14 @@ class Plant:
         d.ctrl[self._act_drive] = wc.wheel_speed + kp * drive_err
         # tool force (at the tool tip, world frame)
         self._apply_tool_force()
+        return ctrl_start
+
+    def _substeps(self, ctrl_start: FloatArray) -> None:
+        """Step 4, the physics: the substeps of one control period, their mean loads,
+        mount wrench and strut forces; PlantDivergence on a blow-up."""
+        cfg = self.config
+        m, d = self.model, self.data
+        dt = cfg.control_dt
         # 4. physics
         vel_start = self._body_velocities()
         load_sum = np.zeros(4)
@@ -737,51 +500,6 @@ class Plant:
                 f"t = {d.time:.4f} s"
             )
 
-    def _mount_wrench(self) -> FloatArray:
-        """Arm-on-chassis wrench at B_M in {B_C} axes from ``cfrc_int`` [N, N·m].
-
-        ``cfrc_int[slew]`` = (torque, force) the chassis exerts on the arm subtree, about
-        ``subtree_com`` of the tree root, world axes; moved to the mount (eq. 4-5:
-        τ_M = τ_c + (c − p_M) × f), rotated into {B_C} and negated (arm ON chassis).
-        Needs ``mj_rnePostConstraint`` first.
-        """
-        d = self.data
-        cf = d.cfrc_int[self._slew_body]
-        rx, ry, rz = (d.subtree_com[self._tree_root] - d.site_xpos[self._mount_site]).tolist()
-        fx, fy, fz = cf[3:6].tolist()
-        wrench = np.array([fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx])
-        wrench[3:6] += cf[0:3]
-        rot = d.xmat[self._chassis].reshape(3, 3)
-        return -(wrench.reshape(2, 3) @ rot).reshape(6)
-
-    def _body_velocities(self) -> FloatArray:
-        """(v in {B_C}, ω in {B_C}, arm q̇) stacked, shape (10,)."""
-        d = self.data
-        rot = d.xmat[self._chassis].reshape(3, 3)
-        return np.concatenate([rot.T @ d.qvel[0:3], d.qvel[3:6], d.qvel[self._arm_vadr]])
-
-    def _normal_loads(self) -> FloatArray:
-        """Normal contact force on each tyre along the ground normal, this substep [N].
-
-        Uses the normal rows of ``efc_force`` (the forces of the step just taken); friction
-        rows are left out, exact on a plane, an approximation on kerb ramps.
-        """
-        d = self.data
-        if d.ncon == 0:
-            return np.zeros(4)
-        con = d.contact
-        addr = con.efc_address
-        geom = con.geom
-        k1 = self._tyre_lut[geom[:, 0]]
-        k = np.maximum(k1, self._tyre_lut[geom[:, 1]])
-        sel = (k >= 0) & (addr >= 0)
-        if not sel.any():
-            return np.zeros(4)
-        along = con.frame[sel, 0:3] @ self._ground_normal
-        sign = np.where(k1[sel] >= 0, -1.0, 1.0)
-        force = sign * d.efc_force[addr[sel]] * along
-        return np.bincount(k[sel], weights=force, minlength=4)
-
     def _check_warnings(self) -> None:
         counts = self._warning_counts
         if (counts > self._warnings).any():
@@ -807,132 +525,6 @@ class Plant:
         lever = d.site_xpos[self._tool_tip] - d.xipos[self._tool]
         xfrc[0:3] = refs.tool_force
         xfrc[3:6] = np.cross(lever, refs.tool_force)
-
-    def observation(self) -> Observation:
-        """What the machine measures now (IMU, chassis velocities/accelerations, arm).
-
-        rotation = ^G R_BC; angular_velocity ω in {B_C} [rad/s]; linear_velocity
-        v = ^G R_BC^T ṗ_C in {B_C} [m/s]; accel_body = d/dt of those components (the ξ̇ of
-        the paper, R^T p̈_C − ω × v, not the inertial acceleration) [m/s²];
-        angular_acceleration ω̇ in {B_C} [rad/s²]; arm q, q̇, q̈ [rad, m, ...].
-
-        With ``PlantConfig.measurement = "period_mean"`` (default) the accelerations are the
-        means over the last control period, (x(t) − x(t − T))/T, pairing with the period-
-        mean loads and wrench of ``ground_truth()``; with ``"instant"`` they are MuJoCo's
-        ``qacc`` at the sample (the state ``cfrc_int`` describes: an RNEA of the arm from
-        the observation then reproduces MuJoCo's instantaneous wrench exactly). Right after
-        ``reset`` the instantaneous values are returned in both modes.
-        """
-        self._check_open()
-        d = self.data
-        rot = d.xmat[self._chassis].reshape(3, 3).copy()
-        omega = d.qvel[3:6].copy()
-        vel = rot.T @ d.qvel[0:3]
-        if self._accel_mean is None or self.config.measurement == "instant":
-            acc = rot.T @ d.qacc[0:3] - np.cross(omega, vel)
-            alpha = d.qacc[3:6].copy()
-            arm_qdd = d.qacc[self._arm_vadr].copy()
-        else:
-            acc = self._accel_mean[0:3].copy()
-            alpha = self._accel_mean[3:6].copy()
-            arm_qdd = self._accel_mean[6:].copy()
-        arm_q = d.qpos[self._arm_qadr].copy()
-        cfg = self.config
-        if cfg.attitude_noise > 0:
-            vec = self._rng.normal(0.0, cfg.attitude_noise, 3)
-            dq = np.zeros(4)
-            mujoco.mju_axisAngle2Quat(dq, vec / max(np.linalg.norm(vec), 1e-300),
-                                      float(np.linalg.norm(vec)))
-            noise = np.zeros(9)
-            mujoco.mju_quat2Mat(noise, dq)
-            rot = rot @ noise.reshape(3, 3)
-        if cfg.gyro_noise > 0:
-            omega = omega + self._rng.normal(0.0, cfg.gyro_noise, 3)
-        if cfg.accel_noise > 0:
-            acc = acc + self._rng.normal(0.0, cfg.accel_noise, 3)
-        if cfg.joint_noise > 0:
-            arm_q = arm_q + self._rng.normal(0.0, cfg.joint_noise, self.n_arm)
-        if self._strut_mean is None or cfg.measurement == "instant":
-            strut = -d.qfrc_passive[self._susp_vadr]
-        else:
-            strut = self._strut_mean.copy()
-        if cfg.strut_noise > 0:
-            strut = strut + self._rng.normal(0.0, cfg.strut_noise, 4)
-        return Observation(
-            time=float(d.time),
-            rotation=rot,
-            angular_velocity=omega,
-            linear_velocity=vel,
-            accel_body=acc,
-            angular_acceleration=alpha,
-            arm_q=arm_q,
-            arm_qd=d.qvel[self._arm_vadr].copy(),
-            arm_qdd=arm_qdd,
-            payload_mass=float(self._payload_declared),
-            payload_planned=float(self._payload_planned),
-            arm_effort=d.qfrc_actuator[self._arm_vadr].copy(),
-            strut_force=strut,
-        )
-
-    def ground_truth(self) -> GroundTruth:
-        """Contact loads and the arm-on-chassis wrench, for evaluation only.
-
-        Both the values at the sample instant and their means over the last control period
-        are returned; ``wheel_loads`` / ``wrench_arm_on_chassis`` / ``in_contact`` follow
-        ``PlantConfig.measurement``.
-        """
-        self._check_open()
-        m, d = self.model, self.data
-        mujoco.mj_rnePostConstraint(m, d)
-        n = self._ground_normal
-        rot = d.xmat[self._chassis].reshape(3, 3).copy()
-        p_c = d.xpos[self._chassis].copy()
-        loads = np.zeros(4)
-        moment_pts = np.zeros((4, 3))
-        other = 0
-        f6 = np.zeros(6)
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if g2 in self._tyre_of_geom:
-                k, sign = self._tyre_of_geom[g2], 1.0
-            elif g1 in self._tyre_of_geom:
-                k, sign = self._tyre_of_geom[g1], -1.0
-            else:
-                other += 1
-                continue
-            mujoco.mj_contactForce(m, d, i, f6)
-            frame = c.frame.reshape(3, 3)
-            force_on_tyre = sign * (frame.T @ f6[0:3])
-            fn = float(force_on_tyre @ n)
-            loads[k] += fn
-            moment_pts[k] += fn * c.pos
-        points = np.full((4, 3), np.nan)
-        for k in np.flatnonzero(loads > 0.0):
-            points[k] = rot.T @ (moment_pts[k] / loads[k] - p_c)
-        wrench = self._mount_wrench()
-        mean = self.config.measurement == "period_mean"
-        arm_mass = float(sum(m.body_mass[b] for b in self._arm_bodies))
-        arm_com_world = d.subtree_com[self._slew_body]
-        tilt = math.acos(max(-1.0, min(1.0, float(rot[:, 2] @ n))))
-        return GroundTruth(
-            time=float(d.time),
-            wheel_loads=self._loads_mean.copy() if mean else loads.copy(),
-            wheel_loads_instant=loads,
-            wheel_loads_mean=self._loads_mean.copy(),
-            in_contact=self._loads_mean > 0.0 if mean else loads > 0.0,
-            contact_points=points,
-            chassis_position=p_c,
-            chassis_rotation=rot,
-            ground_normal=n.copy(),
-            wrench_arm_on_chassis=self._wrench_mean.copy() if mean else wrench.copy(),
-            wrench_instant=wrench,
-            wrench_mean=self._wrench_mean.copy(),
-            arm_mass=arm_mass,
-            arm_com=rot.T @ (arm_com_world - p_c),
-            other_contacts=other,
-            tilt=tilt,
-        )
 
     def set_payload(
         self,
@@ -1034,6 +626,10 @@ class Plant:
         self.close()
 
 
-def gl_available() -> bool:
-    """Whether offscreen rendering is configured (MUJOCO_GL set to egl or osmesa)."""
-    return os.environ.get("MUJOCO_GL", "").lower() in ("egl", "osmesa")
+def _descends(model: Any, body: int, root: int) -> bool:
+    """True when ``body`` is ``root`` or lies in its subtree."""
+    while body > 0:
+        if body == root:
+            return True
+        body = int(model.body_parentid[body])
+    return False

@@ -13,3 +13,8 @@ def prepare_offscreen_gl() -> str:
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
     return os.environ["MUJOCO_GL"]
+
+
+def gl_available() -> bool:
+    """Whether offscreen rendering is configured (MUJOCO_GL set to egl or osmesa)."""
+    return os.environ.get("MUJOCO_GL", "").lower() in ("egl", "osmesa")
