@@ -9,9 +9,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tipguard.control.base import ControllerContext, Cycle, LoadModel, angles_from_rotation
+from tipguard.control.base import ControllerContext, Cycle, angles_from_rotation
 from tipguard.control.fa_scaling import FaScaling, FaScalingConfig
 from tipguard.control.itom_gradient import ItomGradient, ItomGradientConfig
+from tipguard.control.load_model import LoadModel
 from tipguard.control.passthrough import Passthrough, PassthroughConfig
 from tipguard.control.testing import make_observation
 from tipguard.control.tof_gradient import TofGradient, TofGradientConfig, smoothstep

@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tipguard.control.base import LoadModel
+from tipguard.control.load_model import LoadModel
 from tipguard.control.presets import repeatable_text
 from tipguard.experiments.runner import run_scenario
 from tipguard.models import load_machine

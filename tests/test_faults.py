@@ -14,7 +14,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tipguard.control.base import ControllerContext, LoadModel
+from tipguard.control.base import ControllerContext
+from tipguard.control.load_model import LoadModel
 from tipguard.control.mpc import QpResult, TofMpcConfig
 from tipguard.control.passthrough import PassthroughConfig
 from tipguard.control.safety import LAMBDA_FLOOR, stop_deceleration, stop_step

@@ -16,7 +16,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tipguard.control.base import LoadModel, angles_from_rotation
+from tipguard.control.base import angles_from_rotation
+from tipguard.control.load_model import LoadModel
 from tipguard.control.testing import make_observation
 from tipguard.errors import ConfigError, ValidationError
 from tipguard.models import load_arm

@@ -162,11 +162,9 @@ def test_static_suspension_with_payload(mj: mujoco.MjModel) -> None:
 def test_set_mujoco_payload_matches_mujoco_and_plant() -> None:
     """Subtree masses as MuJoCo's mj_setConst recomputes them; the same model fields as
     Plant.set_payload; and the COM offset really moves the payload COM (xipos)."""
-    from tipguard.physics.arm import PAYLOAD_DENSITY as OURS
-    from tipguard.simulation.plant import PAYLOAD_DENSITY, Plant
+    from tipguard.simulation.plant import Plant
     from tipguard.simulation.plant_config import PlantConfig
 
-    assert OURS == PAYLOAD_DENSITY
     m = mujoco.MjModel.from_xml_path(str(default_model_path()))
     set_mujoco_payload(m, 300.0, (0.1, 0.0, -0.05))
     ours = m.body_subtreemass.copy()

@@ -21,7 +21,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tipguard.control.base import LoadModel
+from tipguard.control.load_model import LoadModel
 from tipguard.control.testing import PointMassArm, make_observation
 from tipguard.errors import ValidationError
 from tipguard.observation import Command, Observation

@@ -16,7 +16,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tipguard.control.base import ControllerConfig, ControllerContext, LoadModel
+from tipguard.control.base import ControllerConfig, ControllerContext
+from tipguard.control.load_model import LoadModel
 from tipguard.control.passthrough import PassthroughConfig
 from tipguard.control.presets import repeatable_text
 from tipguard.control.safety import SLIDE_TOLERANCE, honour_slowdown, stop_deceleration

@@ -10,12 +10,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from tipguard.control.base import (
-    ControllerContext,
-    Cycle,
-    LoadModel,
-    angles_from_rotation,
-)
+from tipguard.control.base import ControllerContext, Cycle, angles_from_rotation
+from tipguard.control.load_model import LoadModel
 from tipguard.control.mpc import QpResult, TofMpc, TofMpcConfig
 from tipguard.control.mpc.horizon import NodeStates
 from tipguard.control.mpc.linear_model import affine_loads, stop_loads

@@ -71,7 +71,7 @@ _EXPORTS: dict[str, str] = {
     "wheel_commands": "tipguard.simulation.wheel_control",
     # supervisor
     "Supervisor": "tipguard.supervision.supervisor",
-    "Decision": "tipguard.supervision.supervisor",
+    "Decision": "tipguard.supervision.decision",
     "PlausibilityLimits": "tipguard.supervision.plausibility",
     "Controller": "tipguard.control.base",
     "ControllerConfig": "tipguard.control.base",

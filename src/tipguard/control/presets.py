@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from tipguard.control import CONTROLLERS, controller_classes
+from tipguard.control.base import Controller, ControllerConfig, ControllerContext, machine_config
 from tipguard.errors import ConfigError, ValidationError
 from tipguard.toml_writer import toml_value
 
@@ -256,3 +257,17 @@ def load_preset(name_or_path: str | Path) -> tuple[str, Any]:
         raise ConfigError(path, "controller", name, f"one of {sorted(CONTROLLERS)}")
     _, config_class = controller_classes(name)
     return name, config_from_mapping(config_class, data, path)
+
+
+def build_controller(spec: Any, context: ControllerContext) -> Controller:
+    """A controller from a config dataclass, a registered name or a preset path."""
+    if isinstance(spec, ControllerConfig):
+        cls, _ = controller_classes(type(spec).name)
+        return cls(machine_config(spec, context), context)
+    if isinstance(spec, (str, Path)):
+        name, config = load_preset(spec)
+        cls, _ = controller_classes(name)
+        return cls(machine_config(config, context), context)
+    raise ValidationError("controller_or_preset", spec,
+                          f"a Controller, a config dataclass, one of {sorted(CONTROLLERS)} "
+                          "or a preset path")

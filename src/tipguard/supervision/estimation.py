@@ -596,3 +596,12 @@ def _exp_so3(v: FloatArray) -> FloatArray:
             + (1.0 - math.cos(angle)) / angle**2 * (k @ k))
 
 
+def preset_estimator(arm: Any) -> PayloadEstimator:
+    """The ``payload_estimator = true`` preset option: a default-configured
+    ``PayloadEstimator`` on the supervisor's arm (pinocchio
+    only)."""
+    if not isinstance(arm, ArmModel):
+        raise ValidationError("payload_estimator", True,
+                              "an arm of type tipguard.physics.arm.ArmModel (the joint-effort "
+                              f"regressor needs pinocchio), not {type(arm).__name__}")
+    return PayloadEstimator(arm)

@@ -21,14 +21,12 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from tipguard.control import CONTROLLERS, controller_classes
 from tipguard.control.base import (
     Controller,
     ControllerConfig,
@@ -36,12 +34,10 @@ from tipguard.control.base import (
     ControlOutput,
     Cycle,
     CycleMargins,
-    LoadEvaluation,
-    LoadModel,
     angles_from_rotation,
-    machine_config,
 )
-from tipguard.control.presets import load_preset
+from tipguard.control.load_model import LoadEvaluation, LoadModel
+from tipguard.control.presets import build_controller
 from tipguard.control.safety import (
     FaultLatch,
     follow_the_slide,
@@ -50,9 +46,12 @@ from tipguard.control.safety import (
 )
 from tipguard.errors import ValidationError, check_range
 from tipguard.observation import Command, Observation
-from tipguard.physics.arm import ArmModel
 from tipguard.physics.loads import TERM_NAMES, WHEEL_NAMES
-from tipguard.supervision.estimation import PayloadEstimator, corrected_observation
+from tipguard.supervision.decision import Decision, Level
+from tipguard.supervision.estimation import (
+    corrected_observation,
+    preset_estimator,
+)
 from tipguard.supervision.external_force import (
     force_response,
     release_shift,
@@ -66,50 +65,21 @@ from tipguard.supervision.measured_truth import (
     posture_jacobian,
     stop_lowering,
 )
-from tipguard.supervision.plausibility import PlausibilityLimits
+from tipguard.supervision.plausibility import (
+    PlausibilityLimits,
+    all_finite,
+    fast_path_bounds,
+    observation_fault,
+)
 from tipguard.supervision.tool_clearance import ToolClearanceConfig, clearance_scale
 from tipguard.supervision.tracking import TrackingLimits, TrackingMonitor
 from tipguard.supervision.uncertainty import sized_margins
 
 FloatArray = NDArray[np.float64]
-Level = Literal["ok", "warn", "limit", "fault"]
 
 TWIST_NAMES: tuple[str, ...] = ("v_x", "v_y", "psi_dot")
 #: a command component differing from the nominal by more than this is "changed"
 CHANGE_TOL = 1e-6
-
-
-@dataclass(frozen=True)
-class Decision:
-    """What the supervisor decided in one control cycle.
-
-    Attributes:
-        command: the command to send.
-        predicted_loads: TOF_i predicted for this command (eq. 112) [N], FL, FR, RR, RL.
-        margins: TOF_i − TOF_min,i [N].
-        limiting_wheel: the wheel with the smallest margin ("FL", "FR", "RR", "RL").
-        dominant_terms: the three ζ terms (eqs. 68-111) of the limiting wheel that lower
-            its load most (ascending value), as (term name, value [N]).
-        level: "ok" | "warn" (margin < warn_margin) | "limit" (command changed to keep
-            the loads) | "fault" (controlled stop, latched).
-        changed: command − nominal per changed component (ξ names and arm joint names).
-        solve_time_ms: controller time this cycle [ms].
-        fault: the fault reason, or None.
-        plan: predicted smallest wheel load per horizon node [N] (MPC), or None.
-        info: controller diagnostics.
-    """
-
-    command: Command
-    predicted_loads: FloatArray
-    margins: FloatArray
-    limiting_wheel: str
-    dominant_terms: tuple[tuple[str, float], ...]
-    level: Level
-    changed: dict[str, float]
-    solve_time_ms: float
-    fault: str | None = None
-    plan: FloatArray | None = None
-    info: dict[str, Any] = field(default_factory=dict)
 
 
 class Supervisor:
@@ -175,7 +145,7 @@ class Supervisor:
         check_range("planned_lift_margin", planned_lift_margin, 0.0, 1.0)
         self.planned_lift_margin = float(planned_lift_margin)
         self._own_estimator = estimator is None and bool(self.config.payload_estimator)
-        self.estimator = _preset_estimator(self.arm) if self._own_estimator else estimator
+        self.estimator = preset_estimator(self.arm) if self._own_estimator else estimator
         self.uncertainty = uncertainty
         #: the bounds a planned lift's mass is planned with (``planned_lift_mass``)
         self.lift_uncertainty = uncertainty
@@ -200,7 +170,7 @@ class Supervisor:
             f"arm_{j}" for j in range(self.context.nq)))
         self._a_max = tuple(float(x) for x in self.config.a_max)
         self._decel_min = np.asarray(self.config.stop_decel_min, dtype=float)
-        self._plaus_bounds = self._plausibility_bounds()
+        self._plaus_bounds = fast_path_bounds(self.plausibility, self.arm, self.context.nq)
         self._reset_state()
 
     # ---------------------------------------------------------------- construction
@@ -279,158 +249,18 @@ class Supervisor:
         return self.latch.latched
 
     # ---------------------------------------------------------------- the cycle
-    def _fast_plausible(self, obs: Any) -> bool:
-        """True when ``obs`` is well-formed, finite, plausible and fresh, decided on plain
-        floats (float64 ndarrays of the expected shapes only). False means "not sure":
-        ``_check_observation`` then runs the full checks, which give the reason, so the
-        outcome is exactly theirs. Cheap (~10 µs) where the full path costs ~80 µs."""
-        bounds = self._plaus_bounds
-        if type(obs) is not Observation or bounds is None or bounds[0] is not self.plausibility:
-            return False
-        nq = self.context.nq
-        arrays = (obs.rotation, obs.angular_velocity, obs.linear_velocity, obs.accel_body,
-                  obs.angular_acceleration, obs.arm_q, obs.arm_qd, obs.arm_qdd)
-        shapes = ((3, 3), (3,), (3,), (3,), (3,), (nq,), (nq,), (nq,))
-        for a, shape in zip(arrays, shapes, strict=True):
-            if type(a) is not np.ndarray or a.dtype != np.float64 or a.shape != shape:
-                return False
-        effort, m, t = obs.arm_effort, obs.payload_mass, obs.time
-        strut, planned = obs.strut_force, obs.payload_planned
-        if (type(effort) is not np.ndarray or effort.dtype != np.float64
-                or type(strut) is not np.ndarray or strut.dtype != np.float64
-                or strut.shape not in ((0,), (4,))
-                or type(m) not in (float, int, np.float64)
-                or type(planned) not in (float, int, np.float64)
-                or type(t) not in (float, int, np.float64)):
-            return False
-        flat = arrays[0].ravel().tolist()
-        for a in arrays[1:]:
-            flat += a.tolist()
-        strut_l = strut.tolist()
-        if not math.isfinite(sum(flat) + float(effort.sum()) + sum(strut_l) + m + planned
-                             + t):
-            return False  # non-finite (or a sum that overflows): the full path decides
-        lim = self.plausibility
-        (r11, r12, r13, r21, r22, r23, r31, r32, r33) = flat[:9]
-        ortho = max(abs(r11 * r11 + r21 * r21 + r31 * r31 - 1.0),
-                    abs(r12 * r12 + r22 * r22 + r32 * r32 - 1.0),
-                    abs(r13 * r13 + r23 * r23 + r33 * r33 - 1.0),
-                    abs(r11 * r12 + r21 * r22 + r31 * r32),
-                    abs(r11 * r13 + r21 * r23 + r31 * r33),
-                    abs(r12 * r13 + r22 * r23 + r32 * r33))
-        det = (r11 * (r22 * r33 - r23 * r32) - r12 * (r21 * r33 - r23 * r31)
-               + r13 * (r21 * r32 - r22 * r31))
-        _, cos_tilt, vec_limits, q_lo, q_hi, qd_lim = bounds
-        # margins keep the fast decision away from rounding differences at the borders
-        if ortho > 0.5 * lim.rotation_tol or det <= 0.5 or r33 < cos_tilt:
-            return False
-        k = 9
-        for limit in vec_limits[:4]:
-            if max(abs(flat[k]), abs(flat[k + 1]), abs(flat[k + 2])) > limit:
-                return False
-            k += 3
-        q, qd, qdd = flat[k:k + nq], flat[k + nq:k + 2 * nq], flat[k + 2 * nq:]
-        for j in range(nq):
-            if (not q_lo[j] <= q[j] <= q_hi[j] or abs(qd[j]) > qd_lim[j]
-                    or abs(qdd[j]) > vec_limits[4]):
-                return False
-        if not (0.0 <= m <= lim.payload_mass and 0.0 <= planned <= lim.payload_mass):
-            return False
-        if strut_l and max(abs(x) for x in strut_l) > lim.strut_force:
-            return False
-        t = float(t)
-        if self._last_time is not None:
-            if t <= self._last_time:
-                return False
-            assert self._clock is not None
-            if self._clock - t > self.config.stale_periods * self.control_dt + 1e-9:
-                return False
-        return True
-
-    def _plausibility_bounds(self) -> tuple[Any, ...] | None:
-        """Per-machine constants of ``_fast_plausible`` (None: custom limits class), with
-        the limits object they were built from (a replaced ``plausibility`` disables the
-        fast path rather than using stale bounds)."""
-        lim = self.plausibility
-        if type(lim) is not PlausibilityLimits:
-            return None
-        try:
-            q_min = np.asarray(self.arm.q_min, dtype=float).reshape(-1).tolist()
-            q_max = np.asarray(self.arm.q_max, dtype=float).reshape(-1).tolist()
-            qd_max = np.asarray(self.arm.qd_max, dtype=float).reshape(-1).tolist()
-        except (AttributeError, TypeError, ValueError):
-            return None
-        nq = self.context.nq
-        if not len(q_min) == len(q_max) == len(qd_max) == nq:
-            return None
-        return (lim, math.cos(math.radians(lim.max_tilt_deg)),
-                (lim.angular_velocity, lim.linear_velocity, lim.accel_body,
-                 lim.angular_acceleration, lim.arm_qdd),
-                [x - lim.arm_q_slack for x in q_min], [x + lim.arm_q_slack for x in q_max],
-                [lim.arm_qd_factor * x for x in qd_max])
-
     def _check_observation(self, obs: Any) -> str | None:
-        if self._fast_plausible(obs):
-            return None
-        if not isinstance(obs, Observation):
-            return f"observation is a {type(obs).__name__}, not an Observation"
-        nq = self.context.nq
-        try:
-            shapes_ok = (np.shape(obs.rotation) == (3, 3)
-                         and all(np.size(v) == 3 for v in (obs.angular_velocity,
-                                                           obs.linear_velocity,
-                                                           obs.accel_body,
-                                                           obs.angular_acceleration))
-                         and all(np.size(v) == nq for v in (obs.arm_q, obs.arm_qd,
-                                                            obs.arm_qdd))
-                         and np.size(obs.strut_force) in (0, 4)
-                         and np.size(obs.payload_mass) == 1
-                         and np.size(obs.payload_planned) == 1)
-            finite = obs.is_finite()
-        except (TypeError, ValueError):
-            return "observation malformed"
-        if not shapes_ok:
-            return "observation has wrong shapes"
-        if not finite:
-            return "observation not finite (NaN/inf)"
-        implausible = self.plausibility.check(obs, self.arm)
-        if implausible is not None:
-            return implausible
-        t = float(obs.time)
-        if self._last_time is not None:
-            if t <= self._last_time:
-                return f"stale observation: time {t:.6f} s does not advance " \
-                       f"(last {self._last_time:.6f} s)"
-            assert self._clock is not None
-            lag = self._clock - t
-            if lag > self.config.stale_periods * self.control_dt + 1e-9:
-                return f"stale observation: {lag * 1e3:.1f} ms behind the supervisor clock"
-        return None
+        """None when ``obs`` is well-formed, finite, plausible and fresh, else the reason
+        (:func:`tipguard.supervision.plausibility.observation_fault`)."""
+        return observation_fault(obs, self.plausibility, self.arm, self._plaus_bounds,
+                                 self.context.nq, self._last_time, self._clock,
+                                 self.config.stale_periods * self.control_dt)
 
     def step(self, obs: Observation, nominal: Command) -> Decision:
         """One control cycle: the supervised command for ``nominal`` given ``obs``."""
-        fresh = False
-        reason = self._check_observation(obs)
-        if reason is None:
-            fresh = True
-            t = float(obs.time)
-            self._clock = t if self._clock is None else max(self._clock + self.control_dt, t)
-            self._last_time = t
-        elif self._clock is not None:
-            self._clock += self.control_dt
-        nominal_ok = (isinstance(nominal, Command)
-                      and nominal.twist.shape == (3,)
-                      and nominal.arm_qd.shape == (self.context.nq,)
-                      and _all_finite(nominal.twist) and _all_finite(nominal.arm_qd))
-        if reason is None and not nominal_ok:
-            reason = "nominal command malformed or not finite"
-        if reason is None and self.tracking is not None and not self.latch.latched:
-            reason = self.tracking.update(obs, self._previous)
-        if reason is not None:
-            self.latch.trip(reason)
+        fresh, nominal_ok = self._admit(obs, nominal)
         if self.latch.latched:
             return self._stop(obs if fresh else None, nominal if nominal_ok else None)
-
         assert self._clock is not None
         try:
             if self.estimator is not None or self.uncertainty is not None:
@@ -453,63 +283,117 @@ class Supervisor:
         except Exception as exc:  # never raise in the loop
             self.latch.trip(f"load feedback failed: {type(exc).__name__}: {exc}")
             return self._stop(None, nominal)
-        # a planned lift: the controller plans with the announced payload on the tool
-        # (Observation.payload_planned); the load feedback above and the Decision's
-        # predicted loads below keep the payload that is on it. The lift lasts while the
-        # announced mass exceeds that payload; it is planned with the announced mass's
-        # upper bound (planned_lift_mass; a log announced and on the tool is no longer
-        # lifted).
-        # Whether to start a chassis motion from rest is judged with the payload on the
-        # tool (CycleMargins.start_load_offset): the stop a start must allow comes before
-        # the grip
         planned = float(obs.payload_planned) if self.config.planned_lift else 0.0
         lifting = planned > self._payload
         if lifting:
             try:
-                now = self._predict_tof_terms(obs, self._previous, self._previous,
-                                              orientation_list)[0]
-                self.arm.set_payload(self.planned_lift_mass(planned))
-                then = self._predict_tof_terms(obs, self._previous, self._previous,
-                                               orientation_list)[0]
+                margins = self._lift_margins(obs, planned, orientation_list)
             except Exception as exc:  # never raise in the loop
-                self.arm.set_payload(self._payload)
                 self.latch.trip(f"load prediction failed: {type(exc).__name__}: {exc}")
                 return self._stop(None, nominal)
-            relief = (1.0 - self.planned_lift_margin) * self.tof_min0
-            margins = CycleMargins(self.controller.tof_min - relief,
-                                   self.controller.tof_opt - relief,
-                                   np.asarray(now, dtype=float) - then)
             cycle = Cycle(obs, nominal, self._previous, orientation, margins)
         else:
             cycle = Cycle(obs, nominal, self._previous, orientation)
         t0 = time.perf_counter()
-        try:
-            out = self.controller.compute(cycle)
-        except Exception as exc:  # a controller crash must end in the controlled stop
-            out = ControlOutput(Command.stop(self.context.nq),
-                                fault=f"controller error: {type(exc).__name__}: {exc}")
-        finally:
-            if lifting:
-                self.arm.set_payload(self._payload)
+        out = self._compute(cycle, lifting)
         solve_ms = (time.perf_counter() - t0) * 1e3
         cmd = out.command
-        if out.fault is None and not (_all_finite(cmd.twist) and _all_finite(cmd.arm_qd)
+        if out.fault is None and not (all_finite(cmd.twist) and all_finite(cmd.arm_qd)
                                       and cmd.arm_qd.shape == (self.context.nq,)):
             out = ControlOutput(cmd, fault="controller returned a non-finite command")
         if out.fault is not None:
             self.latch.trip(out.fault)
             return self._stop(obs, nominal, solve_ms, out.info)
+        try:
+            cmd, predicted, limited = self._after_the_controller(
+                obs, nominal, out, lifting, orientation, orientation_list)
+        except _PredictionFailed as failed:  # never raise in the loop
+            exc = failed.error
+            self.latch.trip(f"load prediction failed: {type(exc).__name__}: {exc}")
+            return self._stop(obs, nominal, solve_ms, out.info)
+        self._previous = cmd
+        return self._decision(cmd, predicted, "limit" if limited else None, nominal,
+                              solve_ms, None, out.plan_min_loads, dict(out.info))
+
+    def _admit(self, obs: Any, nominal: Any) -> tuple[bool, bool]:
+        """Check the observation (advancing the supervisor's clock), the nominal command
+        and the tracking monitor; a failure latches the stop. Returns (the observation is
+        usable, the nominal is well formed)."""
+        fresh = False
+        reason = self._check_observation(obs)
+        if reason is None:
+            fresh = True
+            t = float(obs.time)
+            self._clock = t if self._clock is None else max(self._clock + self.control_dt, t)
+            self._last_time = t
+        elif self._clock is not None:
+            self._clock += self.control_dt
+        nominal_ok = (isinstance(nominal, Command)
+                      and nominal.twist.shape == (3,)
+                      and nominal.arm_qd.shape == (self.context.nq,)
+                      and all_finite(nominal.twist) and all_finite(nominal.arm_qd))
+        if reason is None and not nominal_ok:
+            reason = "nominal command malformed or not finite"
+        if reason is None and self.tracking is not None and not self.latch.latched:
+            reason = self.tracking.update(obs, self._previous)
+        if reason is not None:
+            self.latch.trip(reason)
+        return fresh, nominal_ok
+
+    def _lift_margins(self, obs: Observation, planned: float, orientation: list[float]
+                      ) -> CycleMargins:
+        """The margins of a cycle during a planned lift; leaves the arm carrying the
+        planned payload's upper bound (``_compute`` puts the payload back).
+
+        The controller plans with the announced payload on the tool
+        (``Observation.payload_planned``); the load feedback and the Decision's predicted
+        loads keep the payload that is on it. The lift lasts while the announced mass
+        exceeds that payload; it is planned with the announced mass's upper bound
+        (``planned_lift_mass``; a log announced and on the tool is no longer lifted).
+        Whether to start a chassis motion from rest is judged with the payload on the
+        tool (``CycleMargins.start_load_offset``): the stop a start must allow comes
+        before the grip. Raises (payload restored) when the loads cannot be predicted.
+        """
+        try:
+            now = self._predict_tof_terms(obs, self._previous, self._previous,
+                                          orientation)[0]
+            self.arm.set_payload(self.planned_lift_mass(planned))
+            then = self._predict_tof_terms(obs, self._previous, self._previous,
+                                           orientation)[0]
+        except Exception:
+            self.arm.set_payload(self._payload)
+            raise
+        relief = (1.0 - self.planned_lift_margin) * self.tof_min0
+        return CycleMargins(self.controller.tof_min - relief,
+                            self.controller.tof_opt - relief,
+                            np.asarray(now, dtype=float) - then)
+
+    def _compute(self, cycle: Cycle, lifting: bool) -> ControlOutput:
+        """The controller's output for this cycle (a crash becomes a fault); after a
+        planned lift's cycle the arm carries the payload on the tool again."""
+        try:
+            return self.controller.compute(cycle)
+        except Exception as exc:  # a controller crash must end in the controlled stop
+            return ControlOutput(Command.stop(self.context.nq),
+                                 fault=f"controller error: {type(exc).__name__}: {exc}")
+        finally:
+            if lifting:
+                self.arm.set_payload(self._payload)
+
+    def _after_the_controller(self, obs: Observation, nominal: Command, out: ControlOutput,
+                              lifting: bool, orientation: Any, orientation_list: list[float]
+                              ) -> tuple[Command, Any, bool]:
+        """The command sent, its predicted (TOF, terms) and whether it is limited: during
+        a planned lift along the path and stopped before the lift where needed; every
+        slow-down or stop of the operator honoured at >= ``stop_decel_min``; the arm
+        slowed to keep the tool clear of the ground; lowering stopped where the measured
+        loads are at risk. A failed load prediction raises ``_PredictionFailed``."""
+        cmd, limited = out.command, out.limited
         stop_loads = None  # the candidate's loads of _stop_before_the_lift, if it is sent
-        limited = out.limited
         if lifting:
             cmd = self._along_the_path(cmd, nominal)
-            try:
-                cmd, stop_loads = self._stop_before_the_lift(cmd, nominal, obs,
-                                                             orientation_list)
-            except Exception as exc:  # never raise in the loop
-                self.latch.trip(f"load prediction failed: {type(exc).__name__}: {exc}")
-                return self._stop(obs, nominal, solve_ms, out.info)
-        # every slow-down or stop of the operator honoured at >= stop_decel_min
+            cmd, stop_loads = _predicting(self._stop_before_the_lift, cmd, nominal, obs,
+                                          orientation_list)
         honoured = honour_slowdown(cmd, nominal, self._previous, self._decel_min,
                                    self.control_dt)
         if honoured is not cmd:
@@ -520,30 +404,13 @@ class Supervisor:
             if lam < 1.0:
                 cmd, stop_loads, limited = Command(cmd.twist, lam * cmd.arm_qd), None, True
         if self._risk is not None and self._risk.any and self.config.measured_stop:
-            try:
-                held = self._stop_lowering(cmd, obs, orientation)
-            except Exception as exc:  # never raise in the loop
-                self.latch.trip(f"load prediction failed: {type(exc).__name__}: {exc}")
-                return self._stop(obs, nominal, solve_ms, out.info)
+            held = _predicting(self._stop_lowering, cmd, obs, orientation)
             if held is not cmd:
                 cmd, stop_loads, limited = held, None, True
-        try:
-            predicted = out.info.get("predicted")
-            if isinstance(predicted, LoadEvaluation) and cmd is out.command:
-                predicted = (predicted.tof, predicted.terms)
-            elif stop_loads is not None:
-                predicted = stop_loads
-            else:
-                predicted = self._predict_tof_terms(obs, cmd, self._previous,
-                                                    orientation_list)
-        except Exception as exc:
-            self.latch.trip(f"load prediction failed: {type(exc).__name__}: {exc}")
-            return self._stop(obs, nominal, solve_ms, out.info)
-        self._previous = cmd
-        info = ({k: v for k, v in out.info.items() if k != "predicted"}
-                if "predicted" in out.info else dict(out.info))
-        return self._decision(cmd, predicted, "limit" if limited else None, nominal,
-                              solve_ms, None, out.plan_min_loads, info)
+        if stop_loads is not None:
+            return cmd, stop_loads, limited
+        return cmd, _predicting(self._predict_tof_terms, obs, cmd, self._previous,
+                                orientation_list), limited
 
     # ---------------------------------------------------------------- helpers
     def planned_lift_mass(self, announced: float) -> float:
@@ -757,7 +624,6 @@ class Supervisor:
             predicted = LoadEvaluation(np.asarray(loads), np.full((4, 11), np.nan),
                                        *(np.zeros((4, 3)),) * 3, np.zeros((4, 6)))
         info = dict(info or {})
-        info.pop("predicted", None)
         info["stop_decel"] = step.decel
         return self._decision(step.command, predicted, "fault", nominal, solve_ms,
                               self.latch.reason, None, info)
@@ -792,12 +658,12 @@ class Supervisor:
         m_list = margins.tolist()
         if at_risk:
             k = risk.worst
-        elif _all_finite(margins):
+        elif all_finite(margins):
             k = m_list.index(min(m_list))  # first minimum, as np.argmin
         else:
             k = int(np.nanargmin(margins)) if np.any(np.isfinite(margins)) else 0
         row = terms[k]
-        if _all_finite(row):
+        if all_finite(row):
             order = row.argsort()[:3].tolist()
             r_list = row.tolist()
             dominant = tuple((self._term_names[j], r_list[j]) for j in order)
@@ -813,34 +679,19 @@ class Supervisor:
                         fault, plan, info)
 
 
-def _all_finite(a: FloatArray) -> bool:
-    """True when every entry of the float array is finite (one reduction, no temporaries:
-    a sum of finite floats can only be non-finite by overflow, then the exact test)."""
-    if math.isfinite(float(a.sum())):
-        return True
-    return bool(np.all(np.isfinite(a)))
+class _PredictionFailed(Exception):
+    """A load prediction after the controller failed (the cycle ends in the stop)."""
+
+    def __init__(self, error: Exception) -> None:
+        super().__init__(str(error))
+        self.error = error
 
 
-def _preset_estimator(arm: Any) -> Any:
-    """The ``payload_estimator = true`` preset option: a default-configured
-    ``tipguard.supervision.estimation.PayloadEstimator`` on the supervisor's arm (pinocchio
-    only)."""
-    if not isinstance(arm, ArmModel):
-        raise ValidationError("payload_estimator", True,
-                              "an arm of type tipguard.physics.arm.ArmModel (the joint-effort "
-                              f"regressor needs pinocchio), not {type(arm).__name__}")
-    return PayloadEstimator(arm)
+def _predicting(fn: Any, *args: Any) -> Any:
+    """``fn(*args)``, a failure raised as ``_PredictionFailed``."""
+    try:
+        return fn(*args)
+    except Exception as exc:
+        raise _PredictionFailed(exc) from exc
 
 
-def build_controller(spec: Any, context: ControllerContext) -> Controller:
-    """A controller from a config dataclass, a registered name or a preset path."""
-    if isinstance(spec, ControllerConfig):
-        cls, _ = controller_classes(type(spec).name)
-        return cls(machine_config(spec, context), context)
-    if isinstance(spec, (str, Path)):
-        name, config = load_preset(spec)
-        cls, _ = controller_classes(name)
-        return cls(machine_config(config, context), context)
-    raise ValidationError("controller_or_preset", spec,
-                          f"a Controller, a config dataclass, one of {sorted(CONTROLLERS)} "
-                          "or a preset path")

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tipguard.control.base import N_WHEELS
+from tipguard.control.load_model import N_WHEELS
 from tipguard.control.mpc.config import CostWeights
 from tipguard.control.mpc.horizon import Horizon, mm
 from tipguard.control.mpc.layout import VariableLayout

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tipguard.control.base import N_WHEELS
+from tipguard.control.load_model import N_WHEELS
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from tipguard.control.base import N_WHEELS, ControllerContext, Cycle, LoadEvaluation
+from tipguard.control.base import ControllerContext, Cycle
+from tipguard.control.load_model import N_WHEELS, LoadEvaluation
 from tipguard.control.mpc.horizon import Horizon, NodeStates, mv
 from tipguard.physics.orientation import rotation_ground_from_chassis
 

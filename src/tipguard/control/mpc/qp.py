@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from tipguard.control.base import N_WHEELS
+from tipguard.control.load_model import N_WHEELS
 from tipguard.control.mpc.horizon import Horizon, mv
 from tipguard.control.mpc.layout import RowLayout, VariableLayout
 from tipguard.control.mpc.rows import INF, Rows

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tipguard.control.base import N_WHEELS, CycleMargins
+from tipguard.control.base import CycleMargins
+from tipguard.control.load_model import N_WHEELS
 from tipguard.control.mpc.horizon import Horizon, mv
 from tipguard.control.mpc.linear_model import AffineLoads
 from tipguard.observation import Command
