@@ -320,9 +320,10 @@ def test_validation_errors():
 
 _RENDER_PROBE = """
 import numpy as np
-from tipguard.simulation.rendering import prepare_offscreen_gl
+from tipguard.simulation.rendering import gl_available, prepare_offscreen_gl
 prepare_offscreen_gl()
-from tipguard.simulation.plant import Plant, PlantConfig, gl_available
+from tipguard.simulation.plant import Plant
+from tipguard.simulation.plant_config import PlantConfig
 assert gl_available()
 plant = Plant(PlantConfig(settle_time=0.0))
 plant.reset()

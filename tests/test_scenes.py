@@ -11,10 +11,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from tipguard.models.mjcf import CORNERS
+from tipguard.models.mjcf import CORNERS, SCENES
 from tipguard.observation import Command
 from tipguard.physics.orientation import rotation_ground_from_chassis
-from tipguard.simulation.plant import SCENES, Plant
+from tipguard.simulation.plant import Plant
 from tipguard.simulation.plant_config import PlantConfig
 
 G = 9.8066
