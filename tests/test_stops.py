@@ -24,7 +24,8 @@ from tipguard.control.safety import SLIDE_TOLERANCE, honour_slowdown, stop_decel
 from tipguard.control.testing import make_observation
 from tipguard.errors import ValidationError
 from tipguard.experiments.runner import run_scenario
-from tipguard.experiments.scenario import TimelineEntry, load_scenario
+from tipguard.experiments.scenario import TimelineEntry
+from tipguard.experiments.scenario_file import load_scenario
 from tipguard.models import load_machine
 from tipguard.observation import Command, Observation
 from tipguard.physics.orientation import rotation_ground_from_chassis
