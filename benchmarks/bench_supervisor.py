@@ -43,7 +43,7 @@ import scipy.sparse as sp
 from tipguard.control.mpc import TofMpc
 from tipguard.control.presets import repeatable_text
 from tipguard.experiments.runner import make_supervisor, run_scenario
-from tipguard.experiments.scenario import load_scenario
+from tipguard.experiments.scenario_file import load_scenario
 
 COLD_CYCLES = 20  # left out of the statistics (start-up)
 #: the clock of every figure: the process's CPU time, which a shared machine's other

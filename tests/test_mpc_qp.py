@@ -21,7 +21,7 @@ from tipguard.control.mpc.rows import INF
 from tipguard.control.mpc.solver import POLISH_FAILED
 from tipguard.control.presets import repeatable_text
 from tipguard.experiments.runner import make_supervisor, run_scenario
-from tipguard.experiments.scenario import load_scenario
+from tipguard.experiments.scenario_file import load_scenario
 
 #: length of the recorded stream [s]
 STREAM_S = 4.0
