@@ -501,7 +501,8 @@ def test_robust_supervisor_wires_estimate_and_margins(arm):
     expected = sized_margins(base, machine, own_arm, bounds.with_estimate(est), corrected,
                              payload_com=est.com_offset)
     np.testing.assert_allclose(sup.tof_min, expected, rtol=1e-9)
-    np.testing.assert_allclose(sup.controller.tof_min, expected, rtol=1e-9)
+    np.testing.assert_allclose(sup.last_margins.tof_min, expected, rtol=1e-9)
+    np.testing.assert_array_equal(sup.controller.tof_min, base)  # never written into
     assert np.all(sup.tof_min > base)
     np.testing.assert_allclose(decision.margins, decision.predicted_loads - expected)
     assert robust.machine is machine  # attributes delegate to the supervisor

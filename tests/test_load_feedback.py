@@ -262,7 +262,7 @@ def test_supervisor_without_struts_decides_exactly_as_without_feedback(models):
 
 def test_supervisor_reports_and_constrains_the_corrected_loads(models):
     """A wheel measured 2 kN lighter than modelled: the decision's loads include c and
-    the controller's margins are shifted by it."""
+    the margins the controller is handed are shifted by it."""
     on, off = _sup_pair(models)
     nominal = Command([0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0])
     obs = make_observation(0.0, arm_q=SIDE_REACH, payload_mass=300.0)
@@ -271,7 +271,8 @@ def test_supervisor_reports_and_constrains_the_corrected_loads(models):
     d = on.step(dataclasses.replace(obs, strut_force=strut), nominal)
     np.testing.assert_allclose(d.predicted_loads - base, [0.0, 0.0, 0.0, -2000.0], atol=1.0)
     np.testing.assert_allclose(d.info["load_correction"], [0.0, 0.0, 0.0, -2000.0], atol=1.0)
-    np.testing.assert_allclose(on.controller.tof_min - on.tof_min, [0, 0, 0, 2000.0], atol=1.0)
+    np.testing.assert_allclose(on.last_margins.tof_min - on.tof_min, [0, 0, 0, 2000.0],
+                               atol=1.0)
 
 
 @pytest.mark.parametrize("strut,reason", [
@@ -296,7 +297,45 @@ def test_struts_dropping_out_restore_the_model_margins(models):
     on.reset()
     strut = base - UNSPRUNG - 1000.0
     on.step(dataclasses.replace(obs, strut_force=strut), nominal)
-    assert np.all(on.controller.tof_min > on.tof_min + 900.0)
+    assert np.all(on.last_margins.tof_min > on.tof_min + 900.0)
     d = on.step(dataclasses.replace(obs, time=0.01), nominal)  # no struts any more
-    np.testing.assert_array_equal(on.controller.tof_min, on.tof_min)
+    np.testing.assert_array_equal(on.last_margins.tof_min, on.tof_min)
     assert "load_correction" not in d.info
+
+
+def test_the_margins_reach_the_controller_as_data_never_written_into_it(models):
+    """A stream with a measured load deficit (the margins handed to the controller move
+    every cycle): the controller's own margins and config are the same objects with the
+    same values after the run, and the same stream after a reset, and through a second
+    supervisor built fresh, gives the same commands bit for bit (no state carried in
+    the controller from one run to the next)."""
+    machine, arm = models
+    nominal = Command([0.3, 0.0, 0.1], [0.1, 0.0, 0.0, 0.05])
+    base = Supervisor(machine, arm, "tof_gradient", load_feedback=False)
+    stream = []
+    for k in range(12):
+        obs = make_observation(0.01 * k, arm_q=SIDE_REACH, payload_mass=300.0)
+        loads = base.step(obs, nominal).predicted_loads
+        deficit = np.array([0.0, 150.0 * k, 0.0, 2500.0 - 100.0 * k])
+        stream.append(dataclasses.replace(obs, strut_force=loads - UNSPRUNG - deficit))
+
+    def run(sup):
+        out = []
+        for obs in stream:
+            d = sup.step(obs, nominal)
+            assert d.fault is None, d.fault
+            out.append(np.concatenate([d.command.twist, d.command.arm_qd]))
+        return np.array(out)
+
+    sup = Supervisor(machine, arm, "tof_gradient", load_feedback=True)
+    ctrl = sup.controller
+    config, tof_min, tof_opt = ctrl.config, ctrl.tof_min.copy(), ctrl.tof_opt.copy()
+    first = run(sup)
+    assert np.abs(sup.last_margins.tof_min - sup.tof_min).max() > 500.0  # they moved
+    assert ctrl.config is config and ctrl.config == type(config)(**config.preset_values())
+    np.testing.assert_array_equal(ctrl.tof_min, tof_min)
+    np.testing.assert_array_equal(ctrl.tof_opt, tof_opt)
+    sup.reset()
+    np.testing.assert_array_equal(run(sup), first)
+    fresh = Supervisor(machine, arm, "tof_gradient", load_feedback=True)
+    np.testing.assert_array_equal(run(fresh), first)

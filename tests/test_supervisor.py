@@ -204,8 +204,8 @@ def test_estimation_hook_sizes_the_margins(models):
     d = sup.step(make_observation(0.0, arm_q=SAFE_Q, payload_mass=200.0), Command.stop(4))
     assert d.fault is None
     assert np.all(sup.tof_min > sup.tof_min0 + 100.0)
-    assert np.allclose(sup.controller.tof_min, sup.tof_min)
-    assert np.allclose(sup.controller.tof_opt - sup.controller.tof_min,
+    assert np.allclose(sup.last_margins.tof_min, sup.tof_min)
+    assert np.allclose(sup.last_margins.tof_opt - sup.last_margins.tof_min,
                        sup.tof_opt0 - sup.tof_min0)
     assert np.allclose(d.margins, d.predicted_loads - sup.tof_min)
 

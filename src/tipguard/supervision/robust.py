@@ -25,13 +25,13 @@ class RobustSupervisor:
        attitude, replaced by the converged estimate);
     2. with ``uncertainty`` bounds: TOF_min,i = ``sized_margins(base_tof_min, machine, arm,
        bounds, obs)`` (:mod:`tipguard.supervision.uncertainty`), the payload bounds first tightened
-       by
-       a converged estimate (``UncertaintyBounds.with_estimate``), and written to the
-       supervisor's and its controller's ``tof_min`` for this cycle (the controller's
-       ``tof_opt`` is shifted by the same Δ_i, so TOF_opt ≥ TOF_min stays true); a
-       planned lift is planned with the bounds' heavier payload
-       (``Supervisor.planned_lift_mass``);
-    3. ``supervisor.step(obs, nominal)``.
+       by a converged estimate (``UncertaintyBounds.with_estimate``), handed to the
+       supervisor as this cycle's TOF_min (``step(obs, nominal, tof_min=)``: the
+       supervisor hands its controller TOF_opt shifted by the same Δ_i, so TOF_opt ≥
+       TOF_min stays true; nothing is written into the controller); a planned lift is
+       planned with the bounds' heavier payload (``Supervisor.planned_lift_mass``);
+    3. ``supervisor.step(obs, nominal, tof_min=...)`` (without bounds: ``step(obs,
+       nominal)``).
 
     Every other attribute is the wrapped supervisor's, so the scenario runner takes it as
     is (``run_scenario(..., supervisor=RobustSupervisor(sup, est, uncertainty=b))``).
@@ -59,9 +59,6 @@ class RobustSupervisor:
         base = supervisor.tof_min if base_tof_min is None else base_tof_min
         self.base_tof_min = np.broadcast_to(np.asarray(base, dtype=float), (4,)).copy()
         self.last_tof_min = self.base_tof_min.copy()
-        controller = getattr(supervisor, "controller", None)
-        opt = getattr(controller, "tof_opt", None)
-        self._base_tof_opt = None if opt is None else np.asarray(opt, dtype=float).copy()
 
     def step(self, obs: Observation, nominal: Any) -> Any:
         """One supervised cycle (class docstring)."""
@@ -82,12 +79,7 @@ class RobustSupervisor:
             except ValueError:
                 tof_min = self.last_tof_min  # e.g. a malformed rotation: the supervisor faults
             self.last_tof_min = tof_min
-            sup.tof_min = tof_min
-            controller = getattr(sup, "controller", None)
-            if controller is not None and hasattr(controller, "tof_min"):
-                controller.tof_min = tof_min
-                if self._base_tof_opt is not None:  # keep TOF_opt − TOF_min (eq. 113)
-                    controller.tof_opt = self._base_tof_opt + (tof_min - self.base_tof_min)
+            return sup.step(obs, nominal, tof_min=tof_min)
         return self.supervisor.step(obs, nominal)
 
     def reset(self) -> None:
@@ -103,6 +95,6 @@ class RobustSupervisor:
 
     def __getattr__(self, name: str) -> Any:
         if name in ("supervisor", "estimator", "uncertainty", "correct_attitude",
-                    "base_tof_min", "last_tof_min", "_base_tof_opt"):
+                    "base_tof_min", "last_tof_min"):
             raise AttributeError(name)
         return getattr(self.supervisor, name)

@@ -229,6 +229,9 @@ class Supervisor:
         self._offset: FloatArray | None = None
         self._residual: Any = None  # this cycle's LoadResidual of the load feedback
         self._risk: WheelRisk | None = None  # this cycle's measured wheel risk
+        self._margins = self._cycle_margins()  # this cycle's, before a planned lift's relief
+        #: the margins the controller was handed in the last cycle (``Cycle.margins``)
+        self.last_margins: CycleMargins = self._margins
 
     def reset(self) -> None:
         """Clear the fault latch and restart from the measured state next cycle."""
@@ -256,9 +259,17 @@ class Supervisor:
                                  self.context.nq, self._last_time, self._clock,
                                  self.config.stale_periods * self.control_dt)
 
-    def step(self, obs: Observation, nominal: Command) -> Decision:
-        """One control cycle: the supervised command for ``nominal`` given ``obs``."""
+    def step(self, obs: Observation, nominal: Command, *,
+             tof_min: FloatArray | None = None) -> Decision:
+        """One control cycle: the supervised command for ``nominal`` given ``obs``.
+
+        ``tof_min``: this cycle's TOF_min,i [N] (4,) as sized by the caller (a
+        ``RobustSupervisor``); None: the preset's, or the supervisor's own sizing. The
+        controller is handed the cycle's margins as data (``Cycle.margins``), never
+        written into."""
         fresh, nominal_ok = self._admit(obs, nominal)
+        if tof_min is not None:
+            self.tof_min = np.asarray(tof_min, dtype=float)
         if self.latch.latched:
             return self._stop(obs if fresh else None, nominal if nominal_ok else None)
         assert self._clock is not None
@@ -276,6 +287,7 @@ class Supervisor:
         orientation = angles_from_rotation(obs.rotation)
         orientation_list = orientation.tolist()  # taken before the controller runs
         self._residual = self._risk = None
+        self._margins = self._cycle_margins()
         try:
             if self.load_feedback is not None:
                 self._apply_load_feedback(obs, orientation_list)
@@ -291,9 +303,10 @@ class Supervisor:
             except Exception as exc:  # never raise in the loop
                 self.latch.trip(f"load prediction failed: {type(exc).__name__}: {exc}")
                 return self._stop(None, nominal)
-            cycle = Cycle(obs, nominal, self._previous, orientation, margins)
         else:
-            cycle = Cycle(obs, nominal, self._previous, orientation)
+            margins = self._margins
+        self.last_margins = margins
+        cycle = Cycle(obs, nominal, self._previous, orientation, margins)
         t0 = time.perf_counter()
         out = self._compute(cycle, lifting)
         solve_ms = (time.perf_counter() - t0) * 1e3
@@ -364,8 +377,7 @@ class Supervisor:
             self.arm.set_payload(self._payload)
             raise
         relief = (1.0 - self.planned_lift_margin) * self.tof_min0
-        return CycleMargins(self.controller.tof_min - relief,
-                            self.controller.tof_opt - relief,
+        return CycleMargins(self._margins.tof_min - relief, self._margins.tof_opt - relief,
                             np.asarray(now, dtype=float) - then)
 
     def _compute(self, cycle: Cycle, lifting: bool) -> ControlOutput:
@@ -489,7 +501,7 @@ class Supervisor:
             return cmd, None
         candidate = Command(np.where(slows, braked, own), cmd.arm_qd)
         loads = self._predict_tof_terms(obs, candidate, self._previous, orientation)
-        if np.all(np.asarray(loads[0]) >= np.asarray(self.controller.tof_min, dtype=float)):
+        if np.all(np.asarray(loads[0]) >= self._margins.tof_min):
             return candidate, loads
         return cmd, None
 
@@ -507,15 +519,15 @@ class Supervisor:
                                                obs, payload_com=com,
                                                control_dt=self.control_dt), dtype=float)
             self.tof_min = tof_min
-            self._set_controller_margins()
         return obs
 
-    def _set_controller_margins(self, shift: FloatArray | float = 0.0) -> None:
-        """The controller's TOF_min,i = the supervisor's (preset or sized) + ``shift``,
-        and TOF_opt,i moved by the same amount from the preset's, so TOF_opt ≥ TOF_min
-        stays true [N]."""
-        self.controller.tof_min = self.tof_min + shift
-        self.controller.tof_opt = self.tof_opt0 + (self.tof_min - self.tof_min0) + shift
+    def _cycle_margins(self, shift: FloatArray | float = 0.0) -> CycleMargins:
+        """The controller's margins of this cycle: TOF_min,i = the supervisor's (preset or
+        sized) + ``shift``, and TOF_opt,i moved by the same amount from the preset's, so
+        TOF_opt ≥ TOF_min stays true [N]; no start-load offset."""
+        return CycleMargins(self.tof_min + shift,
+                            self.tof_opt0 + (self.tof_min - self.tof_min0) + shift,
+                            np.zeros(4))
 
     def _apply_load_feedback(self, obs: Observation, orientation: list[float]) -> None:
         """Shift the controller's margins by the measured-load correction c (eq. L3),
@@ -526,9 +538,7 @@ class Supervisor:
         res = self.load_feedback.update(obs, orientation)
         self._residual = res
         if res is None:  # no strut forces in this observation: the model alone
-            if self._offset is not None:
-                self._set_controller_margins()
-                self._offset = None
+            self._offset = None
             return
         c = res.correction
         share = np.zeros(4)
@@ -539,8 +549,8 @@ class Supervisor:
             response = force_response(self._d_wrench, self.arm.tool_position(obs.arm_q),
                                       self.arm.mount_in_chassis)
             self._tool_force, share = tool_force_share(c, response)
-        self._set_controller_margins(release_shift(c, share, self.tof_min,
-                                                   self.config.release_floor_ratio))
+        self._margins = self._cycle_margins(release_shift(c, share, self.tof_min,
+                                                          self.config.release_floor_ratio))
         self._offset = c
 
     def _measure_truth(self, obs: Observation, orientation: list[float]
