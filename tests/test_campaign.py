@@ -247,6 +247,34 @@ def test_the_passthrough_reference_margin_is_the_supervised_presets_lowest(tmp_p
     assert all_below["completion_to_margin"] == 0.0
 
 
+def test_the_passthrough_reference_margin_is_resolved_for_each_machine() -> None:
+    """With relative margins the passthrough job of each scenario is measured against the
+    margin the supervised preset keeps on that scenario's machine: max(floor, s W̄) with
+    W̄ = g (machine + arm) / 4 of the machine's own model."""
+    from tipguard.control.presets import load_preset
+    from tipguard.experiments.campaign import campaign_jobs, preset_snapshot
+    from tipguard.models import load_machine
+    from tipguard.models.machine_file import describe, models_dir
+
+    cfg = CampaignConfig(scenarios=("side_slope_slew", "compact_turn_at_speed"),
+                         controllers=("tof_mpc",), variants=2, quick=True)
+    jobs = campaign_jobs(cfg, preset_snapshot(cfg.controllers))
+    _, config = load_preset("tof_mpc")
+    for job in jobs:
+        if job.controller != "passthrough":
+            assert job.margin_n is None
+            continue
+        if job.scenario.machine.model is None:
+            machine, arm = load_machine()
+        else:
+            machine, arm = load_machine(models_dir() / "tipguard_compact.xml",
+                                        description=describe("tipguard_compact"))
+        wheel_load = machine.g * (machine.total_mass + arm.total_mass - arm.payload_mass) / 4
+        assert job.margin_n == pytest.approx(
+            max(config.margin_floor_n, config.margin_share * wheel_load), rel=1e-6)
+    assert {round(j.margin_n) for j in jobs if j.margin_n is not None} == {1500, 249}
+
+
 # --------------------------------------------------------------------------- real runs
 def test_a_repeatable_run_does_not_depend_on_the_clock(monkeypatch) -> None:
     """A CPU clock that runs 6 ms per reading makes every solve of the shipped preset a
@@ -286,10 +314,13 @@ def test_small_campaign_end_to_end(tmp_path) -> None:
     ref = [r for r in runs if r["controller"] == "passthrough"]
     assert summary["hazardous_share"] == sum(r["lifted"] for r in ref) / 2
     from tipguard.control.presets import load_preset
+    from tipguard.models import load_machine
 
-    for r in runs:
+    machine, arm = load_machine()
+    wheel_load = machine.g * (machine.total_mass + arm.total_mass - arm.payload_mass) / 4.0
+    for r in runs:  # against the margin the controller keeps on this machine
         assert r["duration_s"] <= QUICK_DURATIONS[r["scenario"]] + 1e-9
-        tof_min = min(load_preset(r["controller"])[1].tof_min)
+        tof_min = min(load_preset(r["controller"])[1].for_machine(wheel_load).tof_min)
         assert r["margin_consumed"] == pytest.approx((tof_min - r["min_load_n"]) / tof_min)
     assert summary["results"]["tof_gradient"]["lifted"] == sum(
         r["lifted"] for r in runs if r["controller"] == "tof_gradient")

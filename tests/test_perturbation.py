@@ -138,7 +138,9 @@ def test_actual_payload() -> None:
     assert com == pytest.approx((0.1, -0.05, 0.12))
     assert actual_payload(0.0, (0, 0, 0), p) == (0.0, 0.0, (0.0, 0.0, 0.0))
     light = Perturbation(payload_mass_error=-0.3)
-    assert actual_payload(750.0, (0, 0, 0), light)[1] == 1000.0  # the plant's limit
+    assert actual_payload(750.0, (0, 0, 0), light, 1000.0)[1] == 1000.0  # the plant's limit
+    assert actual_payload(140.0, (0, 0, 0), light, 150.0)[1] == 150.0  # a lighter rating
+    assert actual_payload(750.0, (0, 0, 0), light)[1] == pytest.approx(750.0 / 0.7)
 
 
 # --------------------------------------------------------------------------- actuation

@@ -59,6 +59,7 @@ from typing import Any
 
 import numpy as np
 
+from tipguard.control.base import arm_mass_without_payload
 from tipguard.control.presets import load_preset, preset_text, repeatable_text
 from tipguard.errors import ValidationError
 from tipguard.experiments.campaign_config import (
@@ -85,9 +86,15 @@ from tipguard.experiments.perturbation import (
 )
 from tipguard.experiments.report import jsonable
 from tipguard.experiments.report import write_json as write_report_json
-from tipguard.experiments.runner import make_supervisor, run_scenario, variant_robot_xml
+from tipguard.experiments.runner import (
+    make_supervisor,
+    run_scenario,
+    supervisor_machine,
+    variant_robot_xml,
+)
 from tipguard.experiments.scenario import Scenario, TimelineEntry
 from tipguard.experiments.scenario_file import load_scenario
+from tipguard.models.machine_file import describe
 from tipguard.models.mjcf import default_model_path, machine_from_model
 from tipguard.simulation.plant import Plant
 from tipguard.supervision.estimation import PayloadEstimator
@@ -97,13 +104,15 @@ from tipguard.supervision.uncertainty import UncertaintyBounds
 
 # --------------------------------------------------------------------------- one run
 def intensify(scenario: Any, severity: float) -> Any:
-    """The scenario with every scripted payload mass × s (clipped to 1000 kg, the plant's
-    limit; declared masses scaled alike) and every tool force × s [N]."""
+    """The scenario with every scripted payload mass × s (clipped to the machine's
+    payload limit, that of the plant: ``MachineDescription.payload_limit_kg``; declared
+    masses scaled alike) and every tool force × s [N]."""
     if severity == 1.0:
         return scenario
+    limit = describe(scenario.machine.model).payload_limit_kg
 
     def mass(m: float) -> float:
-        return min(1000.0, m * severity)
+        return min(limit, m * severity)
 
     events = []
     for ev in scenario.events:
@@ -130,11 +139,7 @@ def build_variant_plant(scenario: Any, perturbation: Perturbation, *,
     ``perturbed_plant_config``), wrapped in its sensing/actuation side."""
     with tempfile.TemporaryDirectory(prefix="tipguard-campaign-") as tmp:
         folder = Path(tmp)
-        if scenario.is_variant:
-            declared = folder / "robot_declared.xml"
-            declared.write_text(variant_robot_xml(scenario), encoding="utf-8")
-        else:
-            declared = Path(scenario.machine.model or default_model_path()).resolve()
+        declared = _declared_robot(scenario, folder) or default_model_path()
         z_c = float(machine_from_model(declared).z_c)
         actual = folder / "robot_actual.xml"
         actual.write_text(actual_robot_xml(scenario, perturbation, z_c), encoding="utf-8")
@@ -220,6 +225,16 @@ def standing_variant(scenario: Any, perturbation: Perturbation, key: Sequence[in
     return perturbation, len(reasons), plant, tuple(reasons)
 
 
+def _declared_robot(scenario: Any, folder: Path) -> Path | None:
+    """The declared machine's variant MJCF written to ``folder`` (``variant_robot_xml``);
+    None for the shipped machine as it is."""
+    if not scenario.is_variant:
+        return None
+    declared = folder / "robot_declared.xml"
+    declared.write_text(variant_robot_xml(scenario), encoding="utf-8")
+    return declared
+
+
 def build_variant_loop(scenario: Any, perturbation: Perturbation, controller: str | Path,
                        *, estimator: bool = False, sized_margins: bool = False,
                        faults: tuple[Fault, ...] = (), plant: Any = None
@@ -234,11 +249,7 @@ def build_variant_loop(scenario: Any, perturbation: Perturbation, controller: st
     wrapped = plant if plant is not None else build_variant_plant(scenario, perturbation,
                                                                   faults=faults)
     with tempfile.TemporaryDirectory(prefix="tipguard-campaign-") as tmp:
-        declared = None
-        if scenario.is_variant:
-            declared = Path(tmp) / "robot_declared.xml"
-            declared.write_text(variant_robot_xml(scenario), encoding="utf-8")
-        sup = make_supervisor(scenario, controller, declared)
+        sup = make_supervisor(scenario, controller, _declared_robot(scenario, Path(tmp)))
     if estimator:
         bounds = None
         if sized_margins:
@@ -254,12 +265,39 @@ def margin_consumed(min_load: float, tof_min: float) -> float:
     return (tof_min - min_load) / tof_min
 
 
-def _preset_tof_min(controller: str | Path) -> float:
+#: the margin a run of a controller without ``tof_min`` is reported against [N]
+UNKNOWN_MARGIN_N = 2000.0
+
+
+def preset_margin(controller: str | Path, static_wheel_load: float) -> float:
+    """The lowest TOF_min,i [N] of a preset on a machine of static wheel load W̄ [N]:
+    its margins resolved for the machine (``ControllerConfig.for_machine``), as the
+    controller built from it keeps them; ``UNKNOWN_MARGIN_N`` for a custom controller
+    without ``tof_min``."""
     try:
         _, config = load_preset(controller)
-        return float(np.min(np.asarray(config.tof_min, dtype=float)))
-    except Exception:  # a custom controller without tof_min: report against 2 kN
-        return 2000.0
+        return float(np.min(np.asarray(config.for_machine(static_wheel_load).tof_min,
+                                       dtype=float)))
+    except Exception:  # a custom controller without tof_min
+        return UNKNOWN_MARGIN_N
+
+
+def supervisor_margin(sup: Any) -> float:
+    """The lowest TOF_min,i [N] a built supervisor's controller keeps before any cycle
+    moves it (``Supervisor.tof_min0``: the preset's margins resolved for the machine);
+    ``UNKNOWN_MARGIN_N`` for a supervisor without one."""
+    margin = getattr(sup, "tof_min0", None)
+    if margin is None:
+        return UNKNOWN_MARGIN_N
+    return float(np.min(np.asarray(margin, dtype=float)))
+
+
+def declared_wheel_load(scenario: Any) -> float:
+    """W̄ [N] of the machine a scenario's supervisor is built from (``build_variant_loop``):
+    g (machine + arm mass) / 4 (``Machine.static_wheel_load``)."""
+    with tempfile.TemporaryDirectory(prefix="tipguard-campaign-") as tmp:
+        machine, arm = supervisor_machine(scenario, _declared_robot(scenario, Path(tmp)))
+    return float(machine.static_wheel_load(arm_mass_without_payload(arm)))
 
 
 @dataclass(frozen=True)
@@ -330,7 +368,7 @@ def run_variant(job: CampaignJob) -> dict[str, Any]:
         plant, sup = build_variant_loop(scenario, perturbation, controller,
                                         estimator=job.estimator,
                                         sized_margins=job.sized_margins, plant=built)
-        tof_min = _preset_tof_min(controller)
+        tof_min = supervisor_margin(sup)
     result = run_scenario(scenario, job.controller, progress=False, duration=job.duration,
                           plant_factory=lambda _s: plant, supervisor=sup)
     s = result.summary
@@ -415,7 +453,8 @@ def campaign_jobs(config: CampaignConfig, snapshot: Mapping[str, str] | None = N
         snapshot = preset_snapshot(config.controllers, config.repeatable)
     conditioned = conditioned or {}
     scenarios = {s: load_scenario(s) for s in config.scenarios}
-    reference_margin = _reference_margin(config.controllers, snapshot)
+    reference_margin = {name: _reference_margin(config.controllers, snapshot, scenario)
+                        for name, scenario in scenarios.items()}
     jobs = []
     for v in config.indices:
         name, p = config.variant(v)
@@ -435,15 +474,20 @@ def campaign_jobs(config: CampaignConfig, snapshot: Mapping[str, str] | None = N
                                     config.ranges,
                                     config.redraw_static and config.redraw_idle,
                                     redraws, tuple(reasons),
-                                    reference_margin if label == REFERENCE else None))
+                                    reference_margin[name] if label == REFERENCE
+                                    else None))
     return jobs
 
 
-def _reference_margin(controllers: Sequence[str], snapshot: Mapping[str, str]
-                      ) -> float | None:
+def _reference_margin(controllers: Sequence[str], snapshot: Mapping[str, str],
+                      scenario: Any) -> float | None:
     """The lowest TOF_min [N] of the supervised presets (their snapshot texts where
-    given): the margin of the passthrough's ``completion_to_margin``; None when only
-    passthrough runs (its own reporting TOF_min then)."""
+    given), resolved for the scenario's declared machine (``preset_margin``): the margin
+    of the passthrough's ``completion_to_margin``; None when only passthrough runs (its
+    own reporting TOF_min then)."""
+    if all(c == REFERENCE for c in controllers):
+        return None
+    wheel_load = declared_wheel_load(scenario)
     margins = []
     with tempfile.TemporaryDirectory(prefix="tipguard-preset-") as tmp:
         for c in controllers:
@@ -453,7 +497,7 @@ def _reference_margin(controllers: Sequence[str], snapshot: Mapping[str, str]
             if snapshot.get(c):
                 path = Path(tmp) / f"{Path(c).stem}.toml"
                 path.write_text(snapshot[c], encoding="utf-8")
-            margins.append(_preset_tof_min(path))
+            margins.append(preset_margin(path, wheel_load))
     return min(margins) if margins else None
 
 

@@ -96,8 +96,6 @@ OBSERVATION_FIELDS: tuple[str, ...] = (
     "rotation", "angular_velocity", "linear_velocity", "accel_body", "angular_acceleration",
     "arm_q", "arm_qd", "arm_qdd", "payload_mass", "arm_effort", "strut_force", "time",
 )
-#: the plant's largest payload, also the largest declaration it accepts [kg]
-MAX_DECLARED_KG = 1000.0
 FAULT_KINDS: tuple[str, ...] = ("nan", "inf", "stale", "stuck", "spike", "solver", "wheel")
 
 
@@ -362,7 +360,8 @@ def perturbed_plant_config(scenario: Any, perturbation: Perturbation, scene: str
     return PlantConfig(**kwargs)
 
 
-def actual_payload(mass: float, com: Any, perturbation: Perturbation
+def actual_payload(mass: float, com: Any, perturbation: Perturbation,
+                   limit: float = math.inf
                    ) -> tuple[float, float, tuple[float, float, float]]:
     """(actual mass [kg], declared mass [kg], actual COM [m]) of a scripted payload.
 
@@ -371,13 +370,14 @@ def actual_payload(mass: float, com: Any, perturbation: Perturbation
     mass is m_decl (1 + e_m) as the distribution states. The actual COM is the scripted
     one + e_c (the supervisor assumes the payload frame origin). A scripted 0 kg stays
     0 kg, declared 0 kg, COM unchanged (nothing in the tool, nothing mis-declared).
-    The declaration is clipped to the plant's 1000 kg (only 750 kg with e_m < −0.25).
+    The declaration is clipped to ``limit``, the largest the plant accepts [kg]
+    (``Plant.payload_limit``: the machine's rating).
     """
     mass = float(mass)
     c = np.asarray(com, dtype=float).reshape(3)
     if mass > 0.0:
         c = c + np.asarray(perturbation.payload_com_error)
-    declared = min(MAX_DECLARED_KG, mass / (1.0 + perturbation.payload_mass_error))
+    declared = min(limit, mass / (1.0 + perturbation.payload_mass_error))
     return mass, declared, (float(c[0]), float(c[1]), float(c[2]))
 
 
@@ -522,7 +522,8 @@ class PerturbedPlant:
         if cfg.payload_mass > 0.0 and self.perturbation.payload_mass_error != 0.0:
             self.plant.set_payload(cfg.payload_mass, cfg.payload_com,
                                    actual_payload(cfg.payload_mass, (0, 0, 0),
-                                                  self.perturbation)[1])
+                                                  self.perturbation,
+                                                  self.plant.payload_limit)[1])
         self._wheel_done = False
         self._apply_wheel_faults()
         return self.observation()
@@ -553,9 +554,10 @@ class PerturbedPlant:
 
     def set_payload(self, mass: float, com_offset: Any = (0.0, 0.0, 0.0),
                     declared_mass: float | None = None) -> None:
-        actual, declared, com = actual_payload(mass, com_offset, self.perturbation)
+        limit = self.plant.payload_limit
+        actual, declared, com = actual_payload(mass, com_offset, self.perturbation, limit)
         if declared_mass is not None:  # a scripted mis-declaration on top
-            declared = min(MAX_DECLARED_KG, float(declared_mass)
+            declared = min(limit, float(declared_mass)
                            / (1.0 + self.perturbation.payload_mass_error))
         self.plant.set_payload(actual, com, declared)
         self._cache = None
@@ -564,7 +566,8 @@ class PerturbedPlant:
         """Announce a scripted payload about to be picked up: the operator declares it
         with the same error as when it is gripped, m_decl = m / (1 + e_m)."""
         self.plant.set_planned_payload(actual_payload(mass, (0.0, 0.0, 0.0),
-                                                      self.perturbation)[1])
+                                                      self.perturbation,
+                                                      self.plant.payload_limit)[1])
         self._cache = None
 
     # ------------------------------------------------------------------ internals

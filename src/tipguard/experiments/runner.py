@@ -44,7 +44,7 @@ from tipguard.experiments.scenario_file import load_scenario
 from tipguard.models import load_machine, machine_from_model
 from tipguard.models.contract_model import contract_model_path
 from tipguard.models.machine_file import describe
-from tipguard.models.mjcf import default_model_path, scene_path
+from tipguard.models.mjcf import scene_path
 from tipguard.observation import Command
 from tipguard.physics.loads import TERM_NAMES, WHEEL_NAMES
 from tipguard.simulation.plant import Plant
@@ -116,9 +116,10 @@ def variant_robot_xml(scenario: Scenario, source: Path | None = None) -> str:
     ``chassis_mass_scale`` and ``body_mass_scale`` applied to the mass and inertia of the
     named bodies' ``<inertial>``."""
     m = scenario.machine
-    src = source if source is not None else (
-        m.model if m.model is not None else default_model_path())
-    tree = ET.parse(src)
+    if source is None:
+        with tempfile.TemporaryDirectory(prefix="tipguard-variant-") as tmp:
+            return variant_robot_xml(scenario, contract_model_path(describe(m.model), tmp))
+    tree = ET.parse(source)
     scales = dict(m.body_mass_scale)
     if m.chassis_mass_scale != 1.0:
         scales["chassis"] = scales.get("chassis", 1.0) * m.chassis_mass_scale
@@ -188,11 +189,18 @@ def make_supervisor(scenario: Scenario, controller: str | Path,
     """``Supervisor.from_preset(controller, machine, arm)``: the machine and arm are read
     from ``robot`` (the variant's MJCF) when the scenario lets the supervisor know the
     variant, else from the shipped model."""
-    if robot is not None and scenario.machine.supervisor_knows_variant:
-        machine, arm = load_machine(robot, description=describe(scenario.machine.model))
-    else:
-        machine, arm = load_machine()
+    machine, arm = supervisor_machine(scenario, robot)
     return Supervisor.from_preset(controller, machine, arm, control_dt=scenario.control_dt)
+
+
+def supervisor_machine(scenario: Scenario, robot: str | Path | None = None
+                       ) -> tuple[Any, Any]:
+    """(``Machine``, ``ArmModel``) the supervisor of a scenario is built from: ``robot``
+    (the variant's MJCF) when the scenario lets the supervisor know the variant, else the
+    shipped model (``make_supervisor``)."""
+    if robot is not None and scenario.machine.supervisor_knows_variant:
+        return load_machine(robot, description=describe(scenario.machine.model))
+    return load_machine()
 
 
 def build_closed_loop(scenario: Scenario, controller: str | Path,

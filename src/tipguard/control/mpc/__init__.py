@@ -29,7 +29,9 @@ at nodes 1..N are affine in it about the reference plan (``linear_model``), and
 with (ξ^nom, q̇^nom, u^nom) the nominal rate-limited by a_max and q̈_max (what the drives
 can follow): without an active load row the plan is that nominal exactly. Loads in the
 QP are in units of the machine's margin, u = TOF_min / 1.5 (1 kN on the reference
-machine; ``rows.load_unit``), so its weights act alike on every machine. ½ Σ t² is σ of
+machine; ``rows.load_unit``), so its weights act alike on every machine; TOF_min^preset
+below is the preset's margin resolved for the machine (``ControllerConfig.for_machine``),
+before the supervisor moves a cycle's TOF_min (load feedback, planned lift). ½ Σ t² is σ of
 eq. 114 restricted to the loads below TOF_opt and to the shortfall the plan causes beyond
 the nominal's own, so a nominal that keeps its loads above TOF_opt is not touched.
 Direction selectivity (``selective``): the velocity boxes are the hull of {0, reference,

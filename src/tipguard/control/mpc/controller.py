@@ -87,9 +87,10 @@ class TofMpc(Controller):
 
     def __init__(self, config: TofMpcConfig, context: ControllerContext) -> None:
         super().__init__(config, context)
-        #: TOF_min^preset of the floors (eqs. M2, M4, M5) [N]: the preset's value as
-        #: written (the margins it derives for the machine are ``self.tof_min``)
-        self.preset_tof_min = np.asarray(config.tof_min, dtype=float)
+        #: TOF_min^preset of the load unit and of the floors (eqs. M2, M4, M5) [N]: the
+        #: preset's margins resolved for the machine (``ControllerConfig.for_machine``),
+        #: before the supervisor moves a cycle's margins
+        self.preset_tof_min = self.tof_min.copy()
         config = self.config  # with margins relative to the machine derived
         assert isinstance(config, TofMpcConfig)
         self.cfg = config
