@@ -319,7 +319,8 @@ def test_lift_off_and_report(tmp_path: Path, passthrough_preset) -> None:
 @pytest.mark.parametrize("name", ["side_slope_slew", "diagonal_reach_turn", "overreach_pickup",
                                   "downhill_brake", "turn_at_speed", "kerb_strike",
                                   "tool_snag", "tool_into_ground", "downhill_unfold",
-                                  "support_released"])
+                                  "support_released", "ice_then_grip", "slope_crossing_slew",
+                                  "heavy_boom_reach"])
 def test_every_scenario_lifts_a_wheel_with_passthrough(name: str, passthrough_preset) -> None:
     r = run_scenario(name, passthrough_preset, progress=False)
     assert r.summary["lifted"], r.summary

@@ -82,6 +82,7 @@ from tipguard.experiments.perturbation import (
     actual_robot_xml,
     draw_perturbation,
     perturbed_plant_config,
+    scripted_variant,
     write_scene,
 )
 from tipguard.experiments.report import jsonable
@@ -212,16 +213,17 @@ def standing_variant(scenario: Any, perturbation: Perturbation, key: Sequence[in
     most ``MAX_REDRAWS``; after that the last draw is kept and fails as it will).
     Returns (perturbation, redraws a, its plant, the reason of each redraw).
     """
-    plant = build_variant_plant(scenario, perturbation)
+    plant = build_variant_plant(scripted_variant(scenario, perturbation), perturbation)
     reasons: list[str] = []
     while len(reasons) < MAX_REDRAWS:
-        reason = unfit_reason(scenario, perturbation, plant, idle)
+        reason = unfit_reason(scripted_variant(scenario, perturbation), perturbation, plant,
+                              idle)
         if reason is None:
             break
         reasons.append(reason)
         perturbation = draw_perturbation([*key, len(reasons)], ranges)
         plant.close()
-        plant = build_variant_plant(scenario, perturbation)
+        plant = build_variant_plant(scripted_variant(scenario, perturbation), perturbation)
     return perturbation, len(reasons), plant, tuple(reasons)
 
 
@@ -365,6 +367,7 @@ def run_variant(job: CampaignJob) -> dict[str, Any]:
                 scenario, job.perturbation, job.redraw_key,
                 job.ranges if job.ranges is not None else PerturbationRanges(),
                 idle=job.redraw_idle)
+        scenario = scripted_variant(scenario, perturbation)
         plant, sup = build_variant_loop(scenario, perturbation, controller,
                                         estimator=job.estimator,
                                         sized_margins=job.sized_margins, plant=built)

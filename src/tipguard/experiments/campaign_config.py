@@ -20,15 +20,22 @@ REACH_AND_DRIVE_SCENARIOS: tuple[str, ...] = (
 CONTACT_SCENARIOS: tuple[str, ...] = (
     "tool_into_ground", "downhill_unfold", "support_released",
 )
+#: hazards of conditions the model does not foresee: ground that grips again under a
+#: sliding machine, a slope crossed while slewing the load, a boom heavier than modelled
+CONDITION_SCENARIOS: tuple[str, ...] = (
+    "ice_then_grip", "slope_crossing_slew", "heavy_boom_reach",
+)
 #: the shipped hazardous scenarios, the campaign's default
-HAZARDOUS_SCENARIOS: tuple[str, ...] = REACH_AND_DRIVE_SCENARIOS + CONTACT_SCENARIOS
+HAZARDOUS_SCENARIOS: tuple[str, ...] = (REACH_AND_DRIVE_SCENARIOS + CONTACT_SCENARIOS
+                                        + CONDITION_SCENARIOS)
 #: ``--quick`` slices [s]: the nominal passthrough lift-off time + 1.5 s (measured:
 #: 3.92, 4.67, 2.69, 8.28, 3.47, 6.43, 6.05 s; 1.8, 4.2, 5.2 s for the contact
-#: scenarios), or the whole scenario
+#: scenarios; 4.21, 7.83, 4.98 s for the condition scenarios), or the whole scenario
 QUICK_DURATIONS: dict[str, float] = {
     "diagonal_reach_turn": 5.5, "downhill_brake": 6.2, "kerb_strike": 4.2,
     "overreach_pickup": 9.0, "side_slope_slew": 5.0, "tool_snag": 8.0, "turn_at_speed": 7.5,
     "tool_into_ground": 3.5, "downhill_unfold": 7.0, "support_released": 7.0,
+    "ice_then_grip": 5.8, "slope_crossing_slew": 9.4, "heavy_boom_reach": 6.5,
 }
 #: the unsupervised reference run of every variant
 REFERENCE = "passthrough"

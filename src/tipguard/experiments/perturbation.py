@@ -118,6 +118,11 @@ class PerturbationRanges:
         strut_bias_n: b_i ~ U(−r, r) per strut force sensor [N] (not in the issue's list:
             the sensor of ``tipguard.supervision.load_feedback``).
         strut_noise_n: σ of the white strut force noise, per sample [N] (fixed).
+        hidden_mass_rel: e_h ~ U(−r, r) on the excess of the body mass factors a
+            scenario hides from the supervisor (``supervisor_knows_variant = false``):
+            s' = 1 + (s − 1)(1 + e_h) (``scripted_variant``) [-].
+        friction_event_rel: s_f ~ U(1 − r, 1 + r) on the μ of every scripted friction
+            change (the ice and the grip of a slide) [-].
     """
 
     payload_mass_rel: float = 0.30
@@ -133,9 +138,13 @@ class PerturbationRanges:
     friction_max: float = 1.0
     strut_bias_n: float = 150.0
     strut_noise_n: float = 100.0
+    hidden_mass_rel: float = 0.5
+    friction_event_rel: float = 0.3
 
     def __post_init__(self) -> None:
         for name, hi, unit in (("strut_bias_n", 1e4, "N"), ("strut_noise_n", 1e4, "N"),
+                               ("hidden_mass_rel", 1.0, "[-]"),
+                               ("friction_event_rel", 0.9, "[-]"),
                                ("payload_mass_rel", 0.9, "[-]"), ("payload_com", 1.0, "m"),
                                ("chassis_mass_rel", 0.9, "[-]"), ("com_height_rel", 0.9, "[-]"),
                                ("attitude_bias_deg", 20.0, "deg"),
@@ -154,7 +163,7 @@ class PerturbationRanges:
     @classmethod
     def none(cls) -> PerturbationRanges:
         """A degenerate distribution: every draw is the nominal machine (μ = 1)."""
-        return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0)
+        return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0)
 
     def describe(self) -> str:
         """One line per component, for ``--help`` and reports."""
@@ -169,7 +178,9 @@ class PerturbationRanges:
             f"{self.lag_max_s:g}) s; extra slope U(0, {self.slope_max_deg:g}) deg towards "
             f"U(0, 360) deg; friction U({self.friction_min:g}, {self.friction_max:g}); "
             f"strut force sensors bias U(-{self.strut_bias_n:g}, {self.strut_bias_n:g}) N + "
-            f"{self.strut_noise_n:g} N RMS noise"
+            f"{self.strut_noise_n:g} N RMS noise; hidden body mass excess x (1 + "
+            f"U(-{self.hidden_mass_rel:g}, {self.hidden_mass_rel:g})); scripted friction "
+            f"changes x U(1 -/+ {self.friction_event_rel:g})"
         )
 
 
@@ -191,6 +202,8 @@ class Perturbation:
         seed: seed of the sensor noise.
         strut_bias: bias of each strut force sensor FL, FR, RR, RL [N] (4,).
         strut_noise: σ of the strut force noise per sample [N].
+        hidden_mass_error: e_h on the hidden body mass excess [-] (``scripted_variant``).
+        friction_event_scale: s_f on the μ of the scripted friction changes [-].
     """
 
     payload_mass_error: float = 0.0
@@ -208,6 +221,8 @@ class Perturbation:
     seed: int = 0
     strut_bias: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     strut_noise: float = 0.0
+    hidden_mass_error: float = 0.0
+    friction_event_scale: float = 1.0
 
     def __post_init__(self) -> None:
         _real("Perturbation.payload_mass_error", self.payload_mass_error, -0.99, 10.0,
@@ -236,6 +251,10 @@ class Perturbation:
             "Perturbation.strut_bias", self.strut_bias, 4, -1e5, 1e5,
             "4 finite values, |.| <= 1e5 N"))
         _real("Perturbation.strut_noise", self.strut_noise, 0.0, 1e5, "0 to 1e5 N")
+        _real("Perturbation.hidden_mass_error", self.hidden_mass_error, -1.0, 1.0,
+              "-1 to 1 [-]")
+        _real("Perturbation.friction_event_scale", self.friction_event_scale, 0.1, 1.9,
+              "0.1 to 1.9 [-]")
 
     @property
     def is_nominal(self) -> bool:
@@ -260,6 +279,8 @@ class Perturbation:
             "seed": self.seed,
             "strut_bias_n": list(self.strut_bias),
             "strut_noise_n": self.strut_noise,
+            "hidden_mass_error": self.hidden_mass_error,
+            "friction_event_scale": self.friction_event_scale,
         }
 
 
@@ -285,10 +306,38 @@ def draw_perturbation(seed: int | np.random.SeedSequence | list[int],
         friction=float(u(r.friction_min, r.friction_max)),
         seed=noise_seed,
     )
-    # drawn after the rest, so adding the strut sensor left every other draw unchanged
-    return dataclasses.replace(
+    # each group drawn after the earlier ones, so adding it left their draws unchanged
+    drawn = dataclasses.replace(
         drawn, strut_bias=tuple(float(x) for x in u(-r.strut_bias_n, r.strut_bias_n, 4)),
         strut_noise=float(r.strut_noise_n))
+    return dataclasses.replace(
+        drawn, hidden_mass_error=float(u(-r.hidden_mass_rel, r.hidden_mass_rel)),
+        friction_event_scale=float(u(1.0 - r.friction_event_rel, 1.0 + r.friction_event_rel)))
+
+
+def scripted_variant(scenario: Any, perturbation: Perturbation) -> Any:
+    """The scenario with its own scripted quantities drawn (the parameters of its hazard
+    family), both sides of the loop alike:
+
+    - a hidden machine variant (``supervisor_knows_variant = false``: a heavier boom than
+      the model knows): each body mass factor s → 1 + (s − 1)(1 + e_h), so the excess
+      the supervisor does not know varies (the supervisor keeps the shipped model);
+    - every scripted friction change μ → min(2, s_f μ) (the ice and the grip of a slide).
+
+    A scenario without either is returned unchanged.
+    """
+    m = scenario.machine
+    machine = m
+    if not m.supervisor_knows_variant and m.body_mass_scale:
+        e = perturbation.hidden_mass_error
+        machine = dataclasses.replace(m, body_mass_scale=tuple(
+            (name, max(0.05, 1.0 + (k - 1.0) * (1.0 + e))) for name, k in m.body_mass_scale))
+    events = tuple(dataclasses.replace(ev, mu=min(2.0, perturbation.friction_event_scale
+                                                  * ev.mu))
+                   if ev.kind == "friction" else ev for ev in scenario.events)
+    if machine == m and events == scenario.events:
+        return scenario
+    return dataclasses.replace(scenario, machine=machine, events=events)
 
 
 # --------------------------------------------------------------------------- geometry
@@ -692,5 +741,5 @@ __all__ = [
     "FAULT_KINDS", "OBSERVATION_FIELDS", "ActuationFilter", "Fault", "Perturbation",
     "PerturbationRanges", "PerturbedPlant", "actual_payload", "actual_robot_xml",
     "biased_observation", "composed_slope", "disable_wheel_actuator", "draw_perturbation",
-    "inject_solver_failure", "perturbed_plant_config", "write_scene",
+    "inject_solver_failure", "perturbed_plant_config", "scripted_variant", "write_scene",
 ]
