@@ -6,6 +6,7 @@ counts against a tight reference solve."""
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import numpy as np
 import pytest
@@ -248,14 +249,14 @@ def test_startup_solves_have_the_cold_time_limit(models):
     assert second.info["status"].startswith("time-out: CPU time"), second.info
 
 
-def slow_second_solve(models, deadline_fraction: float, monkeypatch=None,
+def slow_second_solve(models, deadline_fraction: float,
                       clock_scale: float = 1.0, time_limit_ms: float = 2.0):
     """The second cycle of a drive-and-slew plan with the margins far above the loads,
-    after a converged first, at an accuracy of 1e-12 (≈ 290 ADMM iterations, ≈ 4 ms)
-    against a ``time_limit_ms`` time-out (2 ms); with ``clock_scale`` < 1 the thread's
-    CPU clock reads that share of itself."""
-    import time
-
+    after a converged first, at an accuracy of 1e-12 (≈ 290 ADMM iterations) against a
+    ``time_limit_ms`` time-out (2 ms). The thread's CPU clock is replaced by one that
+    advances ``clock_scale`` × 0.014 ms per ADMM iteration OSQP reports (≈ 4 ms for the
+    solve at scale 1), so the deadline logic is tested independently of the machine's
+    speed and load."""
     nominal = Command(np.array([0.5, 0.0, 0.3]), np.array([0.0, -0.1, 0.2, 0.3]))
     q = np.array([0.0, 0.26, -0.44, 0.6])
     mpc = make_mpc(models, tof_min=(4000.0,) * 4, tof_opt=(5000.0,) * 4,
@@ -265,14 +266,18 @@ def slow_second_solve(models, deadline_fraction: float, monkeypatch=None,
     mpc.solver.prob.update_settings(eps_abs=1e-12, eps_rel=1e-12, polishing=False)
     mpc.solver.realtime = dataclasses.replace(mpc.solver.realtime, time_limit_ms=time_limit_ms)
     mpc.solver.settings = dataclasses.replace(mpc.solver.settings, max_iter=20000)
-    if clock_scale == 1.0:
+    iterations = [0]
+    solve = mpc.solver.prob.solve
+
+    def counted_solve(*args, **kwargs):
+        res = solve(*args, **kwargs)
+        iterations[0] += int(res.info.iter)
+        return res
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(mpc.solver.prob, "solve", counted_solve)
+        patch.setattr(time, "thread_time", lambda: clock_scale * 14e-6 * iterations[0])
         return mpc.compute(cycle_at(q, nominal, first.command))
-    real = time.thread_time
-    monkeypatch.setattr(time, "thread_time", lambda: clock_scale * real())
-    try:
-        return mpc.compute(cycle_at(q, nominal, first.command))
-    finally:
-        monkeypatch.setattr(time, "thread_time", real)
 
 
 def test_a_solve_at_its_deadline_stops_with_an_accepted_iterate(models):
@@ -290,11 +295,11 @@ def test_a_solve_at_its_deadline_stops_with_an_accepted_iterate(models):
 
 
 def test_the_deadline_is_the_threads_cpu_time(models, monkeypatch):
-    """The budget is this thread's CPU time, not the wall clock: with a CPU clock that
-    reads ¼ of itself the same solve runs ≥ 2× the iterations before its deadline, and
-    still no time-out and no fallback."""
+    """The budget is read from this thread's CPU clock (``time.thread_time``), not the
+    wall clock: with that clock running at ¼ of the rate the same solve runs ≥ 2× the
+    iterations before its deadline, and still no time-out and no fallback."""
     plain = slow_second_solve(models, 0.5)
-    slow = slow_second_solve(models, 0.5, monkeypatch, clock_scale=0.25)
+    slow = slow_second_solve(models, 0.5, clock_scale=0.25)
     assert plain.info["status"] == "run time limit reached", plain.info
     assert slow.fault is None and "fallback" not in slow.info, slow.info
     assert not slow.info["status"].startswith("time-out"), slow.info  # an accepted status
