@@ -3,7 +3,8 @@
 The response G against the numpy load formula with the wrench of a force at the tool
 built by hand, the fit recovering a force from its own load pattern while a chassis warp
 (no force at the tool can make it) is left out, and in the plant: a log resting on a
-pile that gives way at once lifts a wheel unsupervised and none under tof_mpc.
+pile that gives way at once lifts a wheel unsupervised and none under tof_mpc, which
+still does part of the reach; a snag pulling the tool lifts nothing under tof_mpc.
 """
 
 from __future__ import annotations
@@ -66,11 +67,18 @@ def test_the_fit_recovers_a_tool_force_and_leaves_a_warp_out(models):
 @pytest.mark.slow
 def test_a_support_that_gives_way_lifts_nothing_under_tof_mpc(tmp_path):
     """The log rests partly on a pile while the operator runs the telescope out; the
-    pile gives way at once. Unsupervised the far wheel lifts; tof_mpc keeps the loads
-    without the support above the release floor and no wheel lifts (contact forces)."""
+    pile gives way at once. Unsupervised the far wheel lifts; tof_mpc carries the
+    estimated support over its horizon, runs the telescope out only as far as the loads
+    without it stay above its deep floor, and no wheel lifts (contact forces). A snag
+    that pulls the tool down and out while the operator extends lifts nothing either."""
     bare = run_scenario("support_released", "passthrough", progress=False).summary
     assert bare["lifted"], bare
     preset = tmp_path / "tof_mpc.toml"
     preset.write_text(repeatable_text("tof_mpc"))
     s = run_scenario("support_released", str(preset), progress=False).summary
     assert not s["lifted"] and not s["tipped"], s
+    assert s["min_load_n"] > 150.0, s
+    assert s["completion"] >= 0.04, s  # the reach the release leaves room for
+    snag = run_scenario("tool_snag", str(preset), progress=False).summary
+    assert not snag["lifted"] and not snag["tipped"], snag
+    assert snag["completion"] >= 0.4, snag

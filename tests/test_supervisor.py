@@ -18,6 +18,7 @@ from tipguard.observation import Command
 from tipguard.physics.loads import TERM_NAMES, WHEEL_NAMES, wheel_loads
 from tipguard.physics.machine import Machine
 from tipguard.physics.state import ChassisState
+from tipguard.supervision.planned_lift import along_the_path
 from tipguard.supervision.supervisor import Decision, Supervisor
 
 SAFE_Q = np.array([0.0, 0.3, -0.5, 0.0])
@@ -347,26 +348,30 @@ def test_planned_lift_moves_the_arm_along_the_nominal_path(models):
     nominal rate — the least-squares fit of the controller's arm command along the
     nominal's direction — within q̈_max of the previous command, a joint the nominal does
     not move stops at its q̈_max, and a command equal to the nominal is left alone."""
-    machine, arm = models
-    sup = Supervisor(machine, arm, TofMpcConfig(time_limit_ms=1e3))
-    step = np.asarray(arm.qdd_max) * sup.control_dt
+    _, arm = models
+    dt = 0.01
+    step = np.asarray(arm.qdd_max) * dt
+
+    def along(cmd, nominal, previous):
+        return along_the_path(cmd, nominal, previous, arm.qdd_max, dt)
+
     nominal = Command(np.zeros(3), np.array([0.2, -0.1, 0.2, 0.0]))
     controller = Command(np.zeros(3), np.array([0.1, -0.05, 0.02, 0.5 * step[3]]))
     # λ by brute force: the share whose multiple of the nominal is nearest the command
     grid = np.linspace(0.0, 1.0, 100001)
     resid = [np.sum((g * nominal.arm_qd[:3] - controller.arm_qd[:3]) ** 2) for g in grid]
     lam = grid[int(np.argmin(resid))]
-    sup._previous = Command(np.zeros(3), np.append(lam * nominal.arm_qd[:3] + 0.001,
-                                                   0.5 * step[3]))
-    out = sup._along_the_path(controller, nominal).arm_qd
+    previous = Command(np.zeros(3), np.append(lam * nominal.arm_qd[:3] + 0.001,
+                                              0.5 * step[3]))
+    out = along(controller, nominal, previous).arm_qd
     np.testing.assert_allclose(out[:3] / nominal.arm_qd[:3], lam, atol=1e-5)
     assert out[3] == 0.0  # the joint the nominal does not move: stopped (within q̈_max)
     # far from the previous command: each joint moves at most q̈_max Δt towards it
-    sup._previous = Command(np.zeros(3), np.zeros(4))
-    np.testing.assert_allclose(np.abs(sup._along_the_path(controller, nominal).arm_qd[:3]),
+    rest = Command(np.zeros(3), np.zeros(4))
+    np.testing.assert_allclose(np.abs(along(controller, nominal, rest).arm_qd[:3]),
                                np.minimum(step[:3], lam * np.abs(nominal.arm_qd[:3])))
     same = Command(np.zeros(3), nominal.arm_qd.copy())
-    assert sup._along_the_path(same, nominal) is same
+    assert along(same, nominal, rest) is same
 
 
 def test_planned_lift_stops_the_chassis_at_the_operators_rate(models):

@@ -156,6 +156,9 @@ class ControllerConfig:
             loads the model predicts without a measured surplus c_i > 0 (what a wheel
             keeps if an external support or pull vanishes at once) are kept
             ≥ r_r TOF_min,i + c_i (the swing of the release on top).
+        release_swing: κ_r of eq. L6 [-], 0 to 2: the suspension's swing below the new
+            static load when a force on the tool vanishes at once, as a share of the
+            load it carried on that wheel (measured 0.6-1.0 on the shipped machine).
         measured_stop: an at-risk wheel also stops the command components that lower it,
             the direction learned from the measured response (eq. W3). Off for
             ``passthrough`` (it reports, never acts).
@@ -199,6 +202,7 @@ class ControllerConfig:
     measured_floor_ratio: float = 0.5
     measured_lead: float = 0.3
     release_floor_ratio: float = 0.5
+    release_swing: float = 1.0
     measured_stop: bool = True
     tool_clearance: float = 0.15
     margin_share: float = 0.0
@@ -253,6 +257,7 @@ class ControllerConfig:
         check_range("measured_floor_ratio", self.measured_floor_ratio, 0.0, 10.0)
         check_range("measured_lead", self.measured_lead, 0.0, 2.0, unit="s")
         check_range("release_floor_ratio", self.release_floor_ratio, 0.0, 1.0)
+        check_range("release_swing", self.release_swing, 0.0, 2.0)
         check_range("tool_clearance", self.tool_clearance, 0.0, 2.0, unit="m")
         check_range("margin_share", self.margin_share, 0.0, 0.9)
         check_range("margin_floor_n", self.margin_floor_n, 0.0, 1e6, unit="N")
@@ -362,6 +367,20 @@ class CycleMargins:
 
 
 @dataclass(frozen=True)
+class ExternalForce:
+    """A force on the tool that the strut loads reveal, as a controller carries it.
+
+    Attributes:
+        force: f̂ on the tool point, {B_C} axes [N] (3,) (eq. X2 of
+            ``tipguard.supervision.external_force``). A controller that predicts over a
+            horizon holds it constant in {B_C} axes and adds its wrench at the mount,
+            W(f̂, p(q_k)) (eq. X1), at every node k at that node's tool point.
+    """
+
+    force: FloatArray
+
+
+@dataclass(frozen=True)
 class Cycle:
     """One control cycle as a controller sees it.
 
@@ -373,6 +392,10 @@ class Cycle:
         orientation: (φ, θ, ψ) of eq. 8 from ``obs.rotation`` [rad].
         margins: the margins of this cycle; None: the controller's own
             (``Controller.margins``).
+        external: the estimated force on the tool, for a controller that carries it
+            (``Controller.carries_external_force``); None: no force estimated (or a
+            controller that does not carry it: its margins then hold the force's share
+            of the measured-load correction).
     """
 
     obs: Observation
@@ -380,6 +403,7 @@ class Cycle:
     previous: Command
     orientation: FloatArray
     margins: CycleMargins | None = None
+    external: ExternalForce | None = None
 
 
 @dataclass(frozen=True)
@@ -413,6 +437,10 @@ class Controller(ABC):
 
     name: ClassVar[str] = "controller"
     config_class: ClassVar[type[ControllerConfig]] = ControllerConfig
+    #: the controller predicts its loads with ``Cycle.external``'s force on the tool
+    #: (its margins are then shifted by the part of the measured-load correction that
+    #: force does not explain, ``tipguard.supervision.external_force``)
+    carries_external_force: ClassVar[bool] = False
 
     def __init__(self, config: ControllerConfig, context: ControllerContext) -> None:
         if not isinstance(config, self.config_class):

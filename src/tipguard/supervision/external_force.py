@@ -1,11 +1,9 @@
 """The external force on the tool that the struts reveal, estimated online.
 
 A force f on the tool (a snag, a pull, a log resting on a pile, the ground) reaches the
-chassis through the arm as a wrench at the mount B_M (quasi-static, axes of {B_C})::
-
-    W(f) = (f, (p − r_M) × f)                                                   (X1)
-
-with p the tool point and r_M the mount in {B_C} [m]. Its effect on the wheel loads is
+chassis through the arm as the wrench W(f) = (f, (p − r_M) × f) at the mount B_M (X1,
+``tipguard.physics.tool_force``; p the tool point and r_M the mount in {B_C} [m]). Its
+effect on the wheel loads is
 linear, e = ∂TOF/∂W · W(f) = G f (G (4, 3), from the load model's constant
 ∂TOF/∂^{B_M}F, eqs. 59-61). The measured-load correction c of the load feedback
 (``tipguard.supervision.load_feedback``, eq. L3) contains it; the least-squares fit::
@@ -43,6 +41,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from tipguard.physics.tool_force import tool_force_wrench
+
 FloatArray = NDArray[np.float64]
 
 
@@ -51,12 +51,11 @@ def force_response(d_wrench: FloatArray, tool_point: FloatArray,
     """G of (X1): the wheel-load change per unit force on the tool [N/N] (4, 3), columns
     f_x, f_y, f_z in {B_C}."""
     d_wrench = np.asarray(d_wrench, dtype=float).reshape(4, 6)
-    lever = np.asarray(tool_point, dtype=float) - np.asarray(mount, dtype=float)
     g = np.empty((4, 3))
     for k in range(3):
         f = np.zeros(3)
         f[k] = 1.0
-        g[:, k] = d_wrench @ np.concatenate([f, np.cross(lever, f)])
+        g[:, k] = d_wrench @ tool_force_wrench(f, tool_point, mount)
     return g
 
 
@@ -69,10 +68,11 @@ def tool_force_share(correction: FloatArray, response: FloatArray
 
 
 def release_shift(correction: FloatArray, share: FloatArray, tof_min: FloatArray,
-                  ratio: float) -> FloatArray:
+                  ratio: float, swing: float = 1.0) -> FloatArray:
     """The shift of the controller's TOF_min,i [N] (4,): TOF_min,i^ctrl − TOF_min,i of
-    (L6) for the correction c, its tool-force share ê and the floor ratio r_r."""
+    (L6) for the correction c, its tool-force share ê, the floor ratio r_r and the
+    swing κ_r."""
     c = np.asarray(correction, dtype=float)
     carried = np.minimum(np.maximum(np.asarray(share, dtype=float), 0.0), np.maximum(c, 0.0))
     tof_min = np.asarray(tof_min, dtype=float)
-    return np.maximum(-c, ratio * tof_min + 2.0 * carried - c - tof_min)
+    return np.maximum(-c, ratio * tof_min + (1.0 + swing) * carried - c - tof_min)

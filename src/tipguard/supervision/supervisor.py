@@ -34,6 +34,7 @@ from tipguard.control.base import (
     ControlOutput,
     Cycle,
     CycleMargins,
+    ExternalForce,
     angles_from_rotation,
 )
 from tipguard.control.load_model import LoadEvaluation, LoadModel
@@ -65,6 +66,7 @@ from tipguard.supervision.measured_truth import (
     posture_jacobian,
     stop_lowering,
 )
+from tipguard.supervision.planned_lift import along_the_path
 from tipguard.supervision.plausibility import (
     PlausibilityLimits,
     all_finite,
@@ -229,6 +231,9 @@ class Supervisor:
         self._offset: FloatArray | None = None
         self._residual: Any = None  # this cycle's LoadResidual of the load feedback
         self._risk: WheelRisk | None = None  # this cycle's measured wheel risk
+        #: this cycle's force on the tool, for a controller that carries it
+        self._external: ExternalForce | None = None
+        self._carried_share = np.zeros(4)  # ê of a carried force, else 0 [N]
         self._margins = self._cycle_margins()  # this cycle's, before a planned lift's relief
         #: the margins the controller was handed in the last cycle (``Cycle.margins``)
         self.last_margins: CycleMargins = self._margins
@@ -286,7 +291,8 @@ class Supervisor:
             self._previous = self.controller.clip_command(obs.twist, obs.arm_qd)
         orientation = angles_from_rotation(obs.rotation)
         orientation_list = orientation.tolist()  # taken before the controller runs
-        self._residual = self._risk = None
+        self._residual = self._risk = self._external = None
+        self._carried_share = np.zeros(4)
         self._margins = self._cycle_margins()
         try:
             if self.load_feedback is not None:
@@ -306,7 +312,7 @@ class Supervisor:
         else:
             margins = self._margins
         self.last_margins = margins
-        cycle = Cycle(obs, nominal, self._previous, orientation, margins)
+        cycle = Cycle(obs, nominal, self._previous, orientation, margins, self._external)
         t0 = time.perf_counter()
         out = self._compute(cycle, lifting)
         solve_ms = (time.perf_counter() - t0) * 1e3
@@ -403,7 +409,9 @@ class Supervisor:
         cmd, limited = out.command, out.limited
         stop_loads = None  # the candidate's loads of _stop_before_the_lift, if it is sent
         if lifting:
-            cmd = self._along_the_path(cmd, nominal)
+            assert self._previous is not None  # set before the controller runs
+            cmd = along_the_path(cmd, nominal, self._previous,
+                                 np.asarray(self.arm.qdd_max, dtype=float), self.control_dt)
             cmd, stop_loads = _predicting(self._stop_before_the_lift, cmd, nominal, obs,
                                           orientation_list)
         honoured = honour_slowdown(cmd, nominal, self._previous, self._decel_min,
@@ -442,36 +450,6 @@ class Supervisor:
             e_m, e_abs = float(bounds.payload_mass_rel), float(bounds.payload_mass_abs)
         return (1.0 + max(self.config.planned_lift_mass_error, e_m)) * announced + e_abs
 
-    def _along_the_path(self, cmd: Command, nominal: Command) -> Command:
-        """During a planned lift, the arm moves along the operator's path: every joint the
-        nominal moves gets the same share λ of its nominal rate, the share of the
-        controller's arm command along the nominal's direction (its least-squares fit),
-
-            λ = clip(⟨q̇_cmd, q̇_nom⟩ / ⟨q̇_nom, q̇_nom⟩, 0, 1)   (joints with q̇_nom,j ≠ 0),
-            q̇_j = clip(λ q̇_nom,j, q̇_prev,j − q̈_max,j Δt, q̇_prev,j + q̈_max,j Δt),
-
-        so the approach to the lift is slowed or held as a whole, not reshaped joint by
-        joint: a reach whose tilt is held while the boom still lowers ends with the tool
-        in the ground (campaign overreach_pickup variants), and one held at its start
-        posture by the most limited joint (λ = the smallest share) grips the log there,
-        worse than at the end of the nominal approach. Joints the nominal does not move
-        stop, at their q̈_max. A command that is the nominal's is left as it is
-        (passthrough).
-        """
-        nom = np.asarray(nominal.arm_qd, dtype=float)
-        qd = np.asarray(cmd.arm_qd, dtype=float)
-        if np.array_equal(qd, nom):
-            return cmd
-        moving = np.abs(nom) > 1e-9
-        lam = 0.0
-        if np.any(moving):
-            n_m = nom[moving]
-            lam = float(np.clip(np.dot(qd[moving], n_m) / np.dot(n_m, n_m), 0.0, 1.0))
-        assert self._previous is not None  # set before the controller runs
-        prev = self._previous.arm_qd
-        step = np.asarray(self.arm.qdd_max, dtype=float) * self.control_dt
-        return Command(cmd.twist, np.clip(lam * nom, prev - step, prev + step))
-
     def _stop_before_the_lift(self, cmd: Command, nominal: Command, obs: Observation,
                               orientation: list[float]
                               ) -> tuple[Command, tuple[FloatArray, FloatArray] | None]:
@@ -501,7 +479,7 @@ class Supervisor:
             return cmd, None
         candidate = Command(np.where(slows, braked, own), cmd.arm_qd)
         loads = self._predict_tof_terms(obs, candidate, self._previous, orientation)
-        if np.all(np.asarray(loads[0]) >= self._margins.tof_min):
+        if np.all(np.asarray(loads[0]) + self._carried_share >= self._margins.tof_min):
             return candidate, loads
         return cmd, None
 
@@ -534,7 +512,10 @@ class Supervisor:
         TOF_min,i − c_i and TOF_opt,i − c_i (on top of any sized margins), never below
         the release floor of ``tipguard.supervision.external_force`` (eq. L6: the loads
         without the force on the tool, should it vanish at once). ``_offset`` (the
-        decision's reported loads) keeps c itself."""
+        decision's reported loads) keeps c itself. A controller that carries the force
+        on the tool (``Controller.carries_external_force``: tof_mpc) is handed f̂ as
+        ``Cycle.external`` and predicts its share G(p_k) f̂ at every node itself; its
+        margins are shifted by ê less (by the part c − ê no tool force explains)."""
         res = self.load_feedback.update(obs, orientation)
         self._residual = res
         if res is None:  # no strut forces in this observation: the model alone
@@ -542,15 +523,25 @@ class Supervisor:
             return
         c = res.correction
         share = np.zeros(4)
+        carried = False
         if hasattr(self.arm, "tool_position"):  # an arm model with a tool point
             if self._d_wrench is None:
                 self._d_wrench = np.asarray(self.context.loads.evaluate_tof(
                     np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(6))[4], dtype=float)
             response = force_response(self._d_wrench, self.arm.tool_position(obs.arm_q),
                                       self.arm.mount_in_chassis)
-            self._tool_force, share = tool_force_share(c, response)
-        self._margins = self._cycle_margins(release_shift(c, share, self.tof_min,
-                                                          self.config.release_floor_ratio))
+            carried = self.controller.carries_external_force
+            # a carried force is the one the filtered residual d (L2) shows, without the
+            # lead (L4) and oscillation (L5) allowances, which are margins, not a force
+            self._tool_force, share = tool_force_share(res.filtered if carried else c,
+                                                       response)
+        shift = release_shift(c, share, self.tof_min, self.config.release_floor_ratio,
+                              self.config.release_swing)
+        if carried:  # the controller predicts ê itself (at every node, at its posture)
+            self._external = ExternalForce(self._tool_force.copy())
+            self._carried_share = share
+            shift = shift + share
+        self._margins = self._cycle_margins(shift)
         self._offset = c
 
     def _measure_truth(self, obs: Observation, orientation: list[float]

@@ -84,6 +84,7 @@ class TofMpc(Controller):
 
     name: ClassVar[str] = "tof_mpc"
     config_class: ClassVar[type[ControllerConfig]] = TofMpcConfig
+    carries_external_force: ClassVar[bool] = True
 
     def __init__(self, config: TofMpcConfig, context: ControllerContext) -> None:
         super().__init__(config, context)

@@ -10,11 +10,22 @@ about the reference plan (the last solution shifted, rolled out from the current
 with F = ^{B_M}F the arm wrench on the chassis (eq. 62, pinocchio derivatives) and
 ∂TOF/∂(·) from the casadi Function of eqs. 64-111. With the node states of
 ``tipguard.control.mpc.horizon`` this is TOF (4N) = c + L u [N].
+
+**An external force on the tool** (``Cycle.external``: f̂ estimated from the strut loads,
+``tipguard.supervision.external_force``) is carried over the horizon with the
+constant-disturbance model: f̂ is held constant in {B_C} axes, and every linearisation
+node m adds its wrench at that node's tool point and its posture derivative
+(``tipguard.physics.tool_force``, eqs. X1, X3),
+
+    F_m ← F_m + W(f̂, p(q_m)),   ∂F/∂q|_m ← ∂F/∂q|_m + ∂W/∂q(f̂, ∂p/∂q|_m),
+
+∂p/∂q by forward differences of the arm's ``tool_position`` (step ``TOOL_FD_STEP``), so
+the predicted loads of every node include the force where the plan takes the tool.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -23,6 +34,10 @@ from tipguard.control.base import ControllerContext, Cycle
 from tipguard.control.load_model import N_WHEELS, LoadEvaluation
 from tipguard.control.mpc.horizon import Horizon, NodeStates, mv
 from tipguard.physics.orientation import rotation_ground_from_chassis
+from tipguard.physics.tool_force import tool_force_wrench, tool_force_wrench_jacobian
+
+#: forward-difference step of the tool point's posture derivative ∂p/∂q [rad, m]
+TOOL_FD_STEP = 1e-6
 
 
 @dataclass(frozen=True)
@@ -40,15 +55,34 @@ class Prediction:
     lins: list[Any]
 
 
+def with_tool_force(lin: Any, arm: Any, q: np.ndarray, force: np.ndarray) -> Any:
+    """The arm linearisation ``lin`` at posture q with the wrench of the tool force f̂
+    added, and its posture derivative (module docstring, eqs. X1, X3)."""
+    q = np.asarray(q, dtype=float)
+    p0 = np.asarray(arm.tool_position(q), dtype=float)
+    jac = np.empty((3, q.size))
+    for j in range(q.size):
+        dq = q.copy()
+        dq[j] += TOOL_FD_STEP
+        jac[:, j] = (np.asarray(arm.tool_position(dq), dtype=float) - p0) / TOOL_FD_STEP
+    mount = arm.mount_in_chassis
+    return replace(lin, wrench=lin.wrench + tool_force_wrench(force, p0, mount),
+                   d_q=lin.d_q + tool_force_wrench_jacobian(force, jac))
+
+
 def _arm_wrenches(context: ControllerContext, horizon: Horizon, orientation: np.ndarray,
-                  states: NodeStates, u: np.ndarray) -> tuple[np.ndarray, list[Any]]:
-    """Wrench per node, first-order from the nearest earlier linearisation node."""
+                  states: NodeStates, u: np.ndarray, force: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, list[Any]]:
+    """Wrench per node, first-order from the nearest earlier linearisation node; with
+    ``force`` (f̂ on the tool [N], {B_C} axes) its wrench included (``with_tool_force``)."""
     arm = context.arm
     lins = []
     for m in horizon.lin_nodes:
         rot = rotation_ground_from_chassis(orientation[0], orientation[1], states.psi[m])
-        lins.append(arm.linearise(states.q[m], states.qd[m], u[m, 3:], rot, states.xi[m],
-                                  u[m, :3]))
+        lin = arm.linearise(states.q[m], states.qd[m], u[m, 3:], rot, states.xi[m], u[m, :3])
+        if force is not None:
+            lin = with_tool_force(lin, arm, states.q[m], force)
+        lins.append(lin)
     wrench = np.zeros((horizon.n, 6))
     per_node = []
     for k in range(horizon.n):
@@ -71,10 +105,14 @@ def _arm_wrenches(context: ControllerContext, horizon: Horizon, orientation: np.
 def predict(context: ControllerContext, horizon: Horizon, cycle: Cycle, u: np.ndarray,
             xi0: np.ndarray, qd0: np.ndarray) -> Prediction:
     """Nonlinear loads at nodes 1..N of the plan u (N, 3+nq) from (ξ_0, q̇_0) and the
-    cycle's measured joint positions and heading."""
+    cycle's measured joint positions and heading; with ``cycle.external`` the force on
+    the tool is in every node's wrench (module docstring)."""
     states = horizon.rollout(xi0, np.asarray(cycle.obs.arm_q, dtype=float), qd0,
                              float(cycle.orientation[2]), u)
-    wrench, lins = _arm_wrenches(context, horizon, cycle.orientation, states, u)
+    force = None
+    if cycle.external is not None and hasattr(context.arm, "tool_position"):
+        force = np.asarray(cycle.external.force, dtype=float)
+    wrench, lins = _arm_wrenches(context, horizon, cycle.orientation, states, u, force)
     o = np.repeat(cycle.orientation[None, :], horizon.n, axis=0)
     o[:, 2] = states.psi
     ev = context.loads.evaluate_many(o, states.xi, u[:, :3], wrench)

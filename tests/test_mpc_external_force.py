@@ -1,0 +1,105 @@
+"""A force on the tool carried over tof_mpc's horizon (eqs. X1, X3).
+
+The same loads two ways: the MPC's predicted loads with the estimated force at every
+node against the numpy load formula (``physics/loads.py``) with the arm's RNEA wrench
+and the force's wrench built here by hand at that node's tool point; the affine model
+with the force against central finite differences of the prediction; and the wrench's
+posture derivative against finite differences of the tool point.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from test_tof_mpc import (
+    CRITICAL_Q,
+    central_jacobian,
+    cycle_at,
+    make_mpc,
+    plan_rollout,
+)
+from tipguard.control.base import ExternalForce
+from tipguard.control.mpc.linear_model import affine_loads
+from tipguard.observation import Command
+from tipguard.physics.loads import wheel_loads
+from tipguard.physics.orientation import rotation_ground_from_chassis
+from tipguard.physics.state import ChassisState
+from tipguard.physics.tool_force import tool_force_wrench_jacobian
+
+#: a log resting on a pile (upwards), with a sideways and a backwards pull [N]
+FORCE = np.array([-300.0, 800.0, 5000.0])
+
+
+@pytest.fixture(scope="module")
+def models():
+    from tipguard.models import load_arm
+    from tipguard.models.mjcf import machine_from_model
+
+    return machine_from_model(), load_arm()
+
+
+def _cycle(models, force=FORCE):
+    models[1].set_payload(350.0)
+    rot = rotation_ground_from_chassis(0.05, -0.04, 0.3)
+    cyc = cycle_at(CRITICAL_Q, Command([0.5, 0, 0], [0.2, 0, 0, 0.1]),
+                   Command([0.3, 0.1, 0.2], [0.1, 0.05, -0.1, 0.1]), rotation=rot)
+    return dataclasses.replace(cyc, external=ExternalForce(np.asarray(force, dtype=float)))
+
+
+def test_the_predicted_loads_of_every_node_carry_the_tool_force(models):
+    """With a linearisation at every node the MPC's loads equal the numpy formula with
+    the arm's wrench plus (f, (p(q_k) − r_M) × f) at node k's tool point."""
+    mpc = make_mpc(models, arm_linearisation_nodes=10)
+    arm = mpc.context.arm
+    cyc = _cycle(models)
+    u = np.random.default_rng(3).normal(size=(mpc.n, mpc.nu)) * 0.3
+    pred = mpc.predict_loads(cyc, u).loads.tof
+    roll = plan_rollout(mpc, cyc, u)
+    expected = np.empty_like(pred)
+    for k in range(mpc.n):
+        a = u[k]
+        xi = roll.xi[k]
+        orient = np.array([cyc.orientation[0], cyc.orientation[1], roll.psi[k]])
+        w = arm.wrench_on_chassis(roll.q[k], roll.qd[k], a[3:],
+                                  rotation_ground_from_chassis(*orient), [0.0, 0.0, xi[2]],
+                                  [xi[0], xi[1], 0.0], [a[0], a[1], 0.0], [0.0, 0.0, a[2]])
+        lever = arm.tool_position(roll.q[k]) - arm.mount_in_chassis
+        w = np.asarray(w) + np.concatenate([FORCE, np.cross(lever, FORCE)])
+        state = ChassisState.from_vectors(orient, xi, a[:3])
+        expected[k] = wheel_loads(mpc.context.machine, state, w).total
+    np.testing.assert_allclose(pred, expected, atol=1e-6 * np.abs(expected).max())
+    # the force matters: without it the loads differ by its share (kN)
+    bare = mpc.predict_loads(dataclasses.replace(cyc, external=None), u).loads.tof
+    assert np.abs(pred - bare).max() > 1000.0
+
+
+def test_the_affine_loads_with_the_tool_force_match_finite_differences(models):
+    """L of the affine model (with ∂W/∂q of the force, eq. X3) against central
+    differences of the nonlinear prediction, every node linearised."""
+    mpc = make_mpc(models, arm_linearisation_nodes=10)
+    cyc = _cycle(models)
+    u = np.random.default_rng(1).normal(size=(mpc.n, mpc.nu)) * 0.3
+    pred = mpc.predict_loads(cyc, u)
+    model = affine_loads(mpc.horizon, pred, u, 0.0, u[0])
+    np.testing.assert_allclose(model.c + model.l_mat @ u.ravel(), pred.loads.tof.ravel(),
+                               atol=1e-6)
+    fd = central_jacobian(lambda x: mpc.predict_loads(cyc, x).loads.tof.ravel(), u)
+    assert np.max(np.abs(fd - model.l_mat)) < 1e-3 * max(1.0, np.max(np.abs(fd)))
+
+
+def test_the_wrench_derivative_is_the_tool_points(models):
+    """∂W/∂q of (X3) against central differences of (f, (p(q) − r_M) × f)."""
+    arm = models[1]
+    q = CRITICAL_Q.astype(float)
+
+    def wrench(x):
+        return np.concatenate([FORCE, np.cross(arm.tool_position(x) - arm.mount_in_chassis,
+                                               FORCE)])
+
+    jac_p = central_jacobian(lambda x: arm.tool_position(x), q, h=1e-6)
+    fd = central_jacobian(wrench, q, h=1e-6)
+    np.testing.assert_allclose(tool_force_wrench_jacobian(FORCE, jac_p), fd,
+                               atol=1e-4 * np.abs(fd).max())
