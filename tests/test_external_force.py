@@ -20,7 +20,13 @@ from tipguard.experiments.runner import run_scenario
 from tipguard.models import load_machine
 from tipguard.physics.loads import wheel_loads
 from tipguard.physics.state import ChassisState
-from tipguard.supervision.external_force import force_response, tool_force_share
+from tipguard.supervision.external_force import (
+    force_response,
+    release_shift,
+    tool_force_estimate,
+    tool_force_share,
+)
+from tipguard.supervision.load_feedback import LoadResidual
 
 
 @pytest.fixture(scope="module")
@@ -82,3 +88,39 @@ def test_a_support_that_gives_way_lifts_nothing_under_tof_mpc(tmp_path):
     snag = run_scenario("tool_snag", str(preset), progress=False).summary
     assert not snag["lifted"] and not snag["tipped"], snag
     assert snag["completion"] >= 0.4, snag
+
+
+def test_a_force_is_carried_from_the_filtered_residual_beyond_the_deadband(models):
+    """tof_mpc's fit is to the filtered residual d (its correction c also holds margins:
+    the lead of a falling load); a force whose share of every wheel is within the noise
+    deadband is not carried, and a controller that does not carry forces gets the fit to
+    c."""
+    machine, arm = models
+    g = force_response(_d_wrench(machine), np.array([0.4, -3.2, 0.6]), arm.mount_in_chassis)
+    f = np.array([0.0, 0.0, 5000.0])
+    lead = np.array([0.0, -3000.0, -2000.0, 0.0])  # margins of (L4)-(L5), not a force
+    res = LoadResidual(np.zeros(4), np.zeros(4), g @ f, g @ f + lead, np.zeros(4))
+    force, share, carried = tool_force_estimate(res, g, True, 150.0)
+    assert carried
+    np.testing.assert_allclose(force, f, atol=1e-6 * 5000.0)
+    np.testing.assert_allclose(share, g @ f, atol=1e-6 * 5000.0)
+    small = LoadResidual(np.zeros(4), np.zeros(4), g @ (f * 1e-3), g @ f + lead, np.zeros(4))
+    assert not tool_force_estimate(small, g, True, 150.0)[2]
+    _, share_c, carried_c = tool_force_estimate(res, g, False, 150.0)
+    assert not carried_c
+    np.testing.assert_allclose(share_c, tool_force_share(g @ f + lead, g)[1])
+
+
+def test_the_release_floor_counts_the_swing(models):
+    """(L6): with κ_r the wheel that carries e⁺ keeps r_r TOF_min + (1 + κ_r) e⁺ in the
+    model's loads plus c; a wheel the force unloads keeps TOF_min − c."""
+    c = np.array([2500.0, -5000.0, -4000.0, 2000.0])
+    share = np.array([2400.0, -4800.0, -4100.0, 2600.0])
+    tof_min = np.full(4, 1500.0)
+    shift = release_shift(c, share, tof_min, 0.3, 0.65)
+    carried = np.minimum(np.maximum(share, 0.0), np.maximum(c, 0.0))
+    floor = tof_min + shift + c  # on TOF_i, the model's load
+    np.testing.assert_allclose(floor[[0, 3]], 450.0 + 1.65 * carried[[0, 3]])
+    np.testing.assert_allclose(floor[[1, 2]], tof_min[[1, 2]])
+    assert np.all(release_shift(c, share, tof_min, 0.5, 1.0)
+                  == np.maximum(-c, 0.5 * tof_min + 2.0 * carried - c - tof_min))

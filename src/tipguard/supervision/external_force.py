@@ -3,9 +3,8 @@
 A force f on the tool (a snag, a pull, a log resting on a pile, the ground) reaches the
 chassis through the arm as the wrench W(f) = (f, (p − r_M) × f) at the mount B_M (X1,
 ``tipguard.physics.tool_force``; p the tool point and r_M the mount in {B_C} [m]). Its
-effect on the wheel loads is
-linear, e = ∂TOF/∂W · W(f) = G f (G (4, 3), from the load model's constant
-∂TOF/∂^{B_M}F, eqs. 59-61). The measured-load correction c of the load feedback
+effect on the wheel loads is linear, e = ∂TOF/∂W · W(f) = G f (G (4, 3), from the load
+model's constant ∂TOF/∂^{B_M}F, eqs. 59-61). The measured-load correction c of the load feedback
 (``tipguard.supervision.load_feedback``, eq. L3) contains it; the least-squares fit::
 
     f̂ = argmin ‖G f − c‖²,   ê = G f̂                                            (X2)
@@ -14,29 +13,35 @@ is the part of c a force at the tool explains. G's columns span the loads a rigi
 support shares out (total, pitch, roll); what is left, c − ê, is what no force at the
 tool can produce — the chassis warping on its springs over a kerb (one diagonal pair
 gains what the other loses) — and is not a force that can vanish. The estimate is
-re-made every cycle from the filtered residual, so it follows a force that moves with
-the tool; over the MPC horizon it is held as part of c (the constant-disturbance model).
+re-made every cycle, so it follows a force that moves with the tool. A controller that
+carries it over its horizon (tof_mpc, ``Cycle.external``) is fitted to the filtered
+residual d (L2) instead of c, holds f̂ constant in {B_C} axes and adds its wrench at
+every node's tool point (``tipguard.control.mpc.linear_model``); its margins are then
+shifted by ê less (``tool_force_estimate``). For the others the force's share stays
+part of c (the constant-disturbance model).
 
 ``ê`` is what the wheels lose or gain if the force vanishes at once. The supervisor's
 controller keeps TOF_i + c_i ≥ TOF_min,i (eq. L3), and also the loads without the force
 above the release floor::
 
     e⁺_i = min(max(ê_i, 0), max(c_i, 0))
-    TOF_min,i^ctrl = max(TOF_min,i − c_i, r_r TOF_min,i + 2 e⁺_i − c_i)            (L6)
+    TOF_min,i^ctrl = max(TOF_min,i − c_i, r_r TOF_min,i + (1 + κ_r) e⁺_i − c_i)      (L6)
 
-(r_r = ``release_floor_ratio``). e⁺_i is the load the force carries on wheel i that the
-struts do measure there (a wheel's share of the fit beyond its own measured surplus is
-the fit's, not the wheel's). When the force — a log resting on a pile, a tool propped
-on the ground, a snag — vanishes, the wheel keeps TOF_i + c_i − e⁺_i, and the
-suspension swings below that by about what was released (measured: a 5 kN support
-under the tool released at once dips the far wheel by 0.6-1.0 ê below its new static
-load), so the controller keeps TOF_i + c_i − e⁺_i ≥ r_r TOF_min,i + e⁺_i (soft, as
-every load constraint: where no command can hold it, the shortfall is only minimised).
-The part of c no tool force explains (a chassis warped over a kerb) is credited as it
-is.
+(r_r = ``release_floor_ratio``, κ_r = ``release_swing``). e⁺_i is the load the force
+carries on wheel i that the struts do measure there (a wheel's share of the fit beyond
+its own measured surplus is the fit's, not the wheel's). When the force — a log resting
+on a pile, a tool propped on the ground, a snag — vanishes, the wheel keeps
+TOF_i + c_i − e⁺_i, and the suspension swings below that by κ_r e⁺_i (measured: a 5 kN
+support under the tool released at once dips the far wheel by 0.54-0.62 e⁺ below its
+new static load), so the controller keeps TOF_i + c_i − (1 + κ_r) e⁺_i ≥ r_r TOF_min,i
+(soft, as every load constraint: where no command can hold it, the shortfall is only
+minimised). The part of c no tool force explains (a chassis warped over a kerb) is
+credited as it is.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -65,6 +70,24 @@ def tool_force_share(correction: FloatArray, response: FloatArray
     best, and its share of the correction."""
     force = np.linalg.lstsq(response, np.asarray(correction, dtype=float), rcond=None)[0]
     return force, response @ force
+
+
+def tool_force_estimate(residual: Any, response: FloatArray, carries: bool,
+                        deadband: float) -> tuple[FloatArray, FloatArray, bool]:
+    """(f̂ [N] (3,), ê [N] (4,), carried) of (X2) for one update of the load feedback
+    (``LoadResidual``) and the response G (4, 3).
+
+    For a controller that carries the force over its horizon (``carries``) the force is
+    the one the filtered residual d (L2) shows, without the lead (L4) and oscillation
+    (L5) allowances of c (margins, not a force), and it is carried only when its share
+    of some wheel exceeds ``deadband`` [N] (the noise deadband of L5); otherwise the
+    fit is to the correction c and nothing is carried."""
+    if carries:
+        force, share = tool_force_share(residual.filtered, response)
+        if float(np.abs(share).max()) > deadband:
+            return force, share, True
+    force, share = tool_force_share(residual.correction, response)
+    return force, share, False
 
 
 def release_shift(correction: FloatArray, share: FloatArray, tof_min: FloatArray,

@@ -56,7 +56,7 @@ from tipguard.supervision.estimation import (
 from tipguard.supervision.external_force import (
     force_response,
     release_shift,
-    tool_force_share,
+    tool_force_estimate,
 )
 from tipguard.supervision.load_feedback import LoadFeedback, LoadFeedbackConfig
 from tipguard.supervision.measured_truth import (
@@ -234,6 +234,9 @@ class Supervisor:
         #: this cycle's force on the tool, for a controller that carries it
         self._external: ExternalForce | None = None
         self._carried_share = np.zeros(4)  # ê of a carried force, else 0 [N]
+        #: a force whose share of every wheel is below this is not carried [N]
+        self._force_deadband = self.config.load_feedback_deadband_ratio * float(
+            np.mean(self.tof_min0))
         self._margins = self._cycle_margins()  # this cycle's, before a planned lift's relief
         #: the margins the controller was handed in the last cycle (``Cycle.margins``)
         self.last_margins: CycleMargins = self._margins
@@ -530,11 +533,8 @@ class Supervisor:
                     np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(6))[4], dtype=float)
             response = force_response(self._d_wrench, self.arm.tool_position(obs.arm_q),
                                       self.arm.mount_in_chassis)
-            carried = self.controller.carries_external_force
-            # a carried force is the one the filtered residual d (L2) shows, without the
-            # lead (L4) and oscillation (L5) allowances, which are margins, not a force
-            self._tool_force, share = tool_force_share(res.filtered if carried else c,
-                                                       response)
+            self._tool_force, share, carried = tool_force_estimate(
+                res, response, self.controller.carries_external_force, self._force_deadband)
         shift = release_shift(c, share, self.tof_min, self.config.release_floor_ratio,
                               self.config.release_swing)
         if carried:  # the controller predicts ê itself (at every node, at its posture)
