@@ -88,7 +88,7 @@ def test_run_writes_summary_and_pictures(setup, tmp_path: Path) -> None:
 def test_run_repeatable_keeps_the_preset_it_ran(setup, tmp_path: Path) -> None:
     """``run --repeatable`` with tof_mpc: the preset with the solver's iteration budget
     is written next to the report, and the summary names it."""
-    from tipguard.cli.commands.compare import repeatable_overrides
+    from tipguard.cli.arguments import repeatable_overrides
     from tipguard.control.presets import ITERATION_BUDGET, load_preset
 
     sc, pre = setup

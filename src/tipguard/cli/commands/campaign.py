@@ -18,7 +18,7 @@ import argparse
 import textwrap
 from pathlib import Path
 
-from tipguard.cli.commands.compare import add_engine_arguments, add_repeatable_argument
+from tipguard.cli.arguments import add_engine_arguments, add_repeatable_argument
 from tipguard.control.presets import find_preset
 from tipguard.errors import ValidationError
 from tipguard.experiments.campaign import load_records, run_campaign, write_json

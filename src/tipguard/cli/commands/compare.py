@@ -12,7 +12,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from tipguard.control.presets import iteration_budget, load_preset
+from tipguard.cli.arguments import (
+    add_engine_arguments,
+    add_repeatable_argument,
+    add_run_arguments,
+    check_duration,
+    repeatable_overrides,
+)
+from tipguard.control.presets import load_preset
 from tipguard.errors import ValidationError
 from tipguard.experiments.engine import RunJob, run_many
 from tipguard.experiments.metrics import compare_record
@@ -20,32 +27,6 @@ from tipguard.experiments.report import compare_table, plural, write_json
 from tipguard.experiments.scenario_file import available_scenarios, find_scenario, load_scenario
 
 DEFAULT_CONTROLLERS = ("passthrough", "itom_gradient", "fa_scaling", "tof_gradient", "tof_mpc")
-
-
-def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
-    """--engine / --address / --workers, shared by compare and tune."""
-    parser.add_argument("--engine", choices=("local", "dask"), default="local",
-                        help="local process pool (default) or a Dask distributed cluster")
-    parser.add_argument("--address", default=None, metavar="ADDR",
-                        help="Dask scheduler address (default: start a LocalCluster)")
-    parser.add_argument("--workers", type=int, default=2, metavar="N",
-                        help="local processes / LocalCluster workers (default 2)")
-
-
-def add_repeatable_argument(parser: argparse.ArgumentParser) -> None:
-    """--repeatable, shared by run, compare, tune and campaign."""
-    parser.add_argument("--repeatable", action="store_true",
-                        help="run tof_mpc on its solver's iteration budget alone (no CPU "
-                        "deadline or time-out): the same runs on any machine and load; "
-                        "the real-time budget is not enforced")
-
-
-def repeatable_overrides(controller: str, repeatable: bool) -> dict[str, float]:
-    """The preset overrides of ``--repeatable`` for one controller (none without it)."""
-    if not repeatable:
-        return {}
-
-    return iteration_budget(controller)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -58,9 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", default=None, metavar="PATH", help="write the records here")
     parser.add_argument("--out", default=None, metavar="DIR",
                         help="also write each run's full report under DIR/<scenario>-<ctrl>/")
-    parser.add_argument("--duration", type=float, default=None, metavar="S",
-                        help="run only the first S seconds of each scenario")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_run_arguments(parser, "each scenario")
     add_repeatable_argument(parser)
     add_engine_arguments(parser)
 
@@ -81,8 +60,7 @@ def validate_inputs(scenarios: list[str], controllers: list[str]) -> list[str]:
 
 def execute(args: argparse.Namespace) -> int:
     """Run the grid, print the table, write the JSON; returns the exit code."""
-    if args.duration is not None and not args.duration > 0:
-        raise ValidationError("--duration", args.duration, "> 0 s")
+    check_duration(args.duration)
     names = args.scenarios or available_scenarios()
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     paths = validate_inputs(names, controllers)

@@ -11,9 +11,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from tipguard.cli.commands.compare import add_repeatable_argument, repeatable_overrides
+from tipguard.cli.arguments import (
+    add_repeatable_argument,
+    add_run_arguments,
+    check_duration,
+    repeatable_overrides,
+)
 from tipguard.control.presets import available_presets, load_preset
-from tipguard.errors import ValidationError
 from tipguard.experiments.engine import write_preset_with_overrides
 from tipguard.experiments.report import summary_table
 from tipguard.experiments.runner import run_scenario
@@ -34,9 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="output folder (default ./tipguard-out/<scenario>-<controller>)")
     parser.add_argument("--video", action="store_true",
                         help="render an MP4 offscreen (MUJOCO_GL=egl)")
-    parser.add_argument("--duration", type=float, default=None, metavar="S",
-                        help="run only the first S seconds of the scenario")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_run_arguments(parser, "the scenario")
     add_repeatable_argument(parser)
     parser.add_argument("--list", action="store_true",
                         help="list the shipped scenarios and controller presets, then exit")
@@ -51,8 +53,7 @@ def execute(args: argparse.Namespace) -> int:
         print("scenarios:   " + ", ".join(available_scenarios()))
         print("controllers: " + ", ".join(available_presets()))
         return 0
-    if args.duration is not None and not args.duration > 0:
-        raise ValidationError("--duration", args.duration, "> 0 s")
+    check_duration(args.duration)
     scenario = load_scenario(args.scenario or DEFAULT_SCENARIO)
     controller = args.controller or ("tof_mpc" if args.scenario is None
                                      else scenario.default_controller)

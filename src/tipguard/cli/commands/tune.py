@@ -21,12 +21,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from tipguard.cli.commands.compare import (
+from tipguard.cli.arguments import (
     add_engine_arguments,
     add_repeatable_argument,
+    add_run_arguments,
+    check_duration,
     repeatable_overrides,
-    validate_inputs,
 )
+from tipguard.cli.commands.compare import validate_inputs
 from tipguard.control.presets import find_preset, load_preset
 from tipguard.errors import ValidationError
 from tipguard.experiments.engine import RunJob, run_many, write_preset_with_overrides
@@ -47,9 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="randomised variants per scenario besides the original")
     parser.add_argument("--out", default="tipguard-out/tune", metavar="DIR",
                         help="folder for tune.json and tradeoff.png")
-    parser.add_argument("--duration", type=float, default=None, metavar="S",
-                        help="run only the first S seconds of each scenario")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_run_arguments(parser, "each scenario")
     add_repeatable_argument(parser)
     add_engine_arguments(parser)
 
@@ -194,8 +194,7 @@ def execute(args: argparse.Namespace) -> int:
     check_param(args.controller, param, args.param)
     if args.variants < 0 or args.variants > 1000:
         raise ValidationError("--variants", args.variants, "an integer in [0, 1000]")
-    if args.duration is not None and not args.duration > 0:
-        raise ValidationError("--duration", args.duration, "> 0 s")
+    check_duration(args.duration)
     paths = validate_inputs(list(args.scenarios), [args.controller])
     budget = repeatable_overrides(args.controller, args.repeatable)
     if param in budget:
