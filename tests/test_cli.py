@@ -135,7 +135,7 @@ def test_compare_table_and_json(setup, tmp_path: Path) -> None:
     assert [r["controller"] for r in records] == [str(pre), str(grad)]
     for r in records:
         assert set(r) == {"scenario", "controller", "lifted", "tipped", "min_load_n",
-                          "completion", "p99_step_ms"}
+                          "completion", "completion_to_lift", "p99_step_ms"}
         assert r["scenario"] == "tiny" and r["lifted"] is False
     assert "| scenario" in p.stdout
 
@@ -226,12 +226,34 @@ def test_readme_main_command(tmp_path: Path) -> None:
 def test_compare_table_layout() -> None:
     from tipguard.experiments.report import compare_table
 
-    rec = {"scenario": "s", "controller": "c", "lifted": True, "tipped": False,
-           "min_load_n": 1823.4, "completion": 0.945, "p99_step_ms": 2.345}
+    rec = {"scenario": "s", "controller": "passthrough", "lifted": True, "tipped": False,
+           "min_load_n": 1823.4, "completion": 0.945, "completion_to_lift": 0.612,
+           "p99_step_ms": 2.345}
     table = compare_table([rec, {**rec, "controller": "d", "lifted": None, "tipped": None,
                                  "min_load_n": None, "completion": None,
-                                 "p99_step_ms": None, "error": "boom"}])
+                                 "completion_to_lift": None, "p99_step_ms": None,
+                                 "error": "boom"}])
     lines = table.splitlines()
     assert len(lines) == 4 and len({len(line) for line in lines}) == 1
     assert "| yes " in lines[2] and "1823" in lines[2] and "94.5" in lines[2]
+    assert "stop-only ref." in lines[0] and lines[2].count("61.2") == lines[3].count("61.2") == 1
     assert "boom" in lines[3] and "error" in lines[0]
+
+
+def test_completion_is_reported_against_the_stop_only_reference() -> None:
+    """Each controller's mean completion over the scenarios passthrough ran on, against
+    the mean of passthrough's completion before its lift-off on the same scenarios."""
+    from tipguard.experiments.report import completion_against_reference
+
+    def rec(scenario, controller, completion, to_lift):
+        return {"scenario": scenario, "controller": controller, "completion": completion,
+                "completion_to_lift": to_lift}
+
+    records = [rec("a", "passthrough", 1.0, 0.50), rec("b", "passthrough", 0.9, 0.70),
+               rec("a", "tof_mpc", 0.40, 0.40), rec("b", "tof_mpc", 0.90, 0.90),
+               rec("c", "tof_mpc", 0.10, 0.10)]  # no reference for c: left out
+    lines = completion_against_reference(records).splitlines()
+    assert lines[0].startswith("passthrough: completion 95.0 % against the stop-only "
+                               "reference 60.0 % (2 scenarios)")
+    assert lines[1].startswith("tof_mpc: completion 65.0 % against") and "60.0 %" in lines[1]
+    assert completion_against_reference(records[2:]) == ""

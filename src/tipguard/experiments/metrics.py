@@ -281,12 +281,17 @@ def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, 
     }
 
 
+#: the keys of a ``tipguard compare`` record (besides "error")
+COMPARE_KEYS = ("scenario", "controller", "lifted", "tipped", "min_load_n", "completion",
+                "completion_to_lift", "p99_step_ms")
+
+
 def compare_record(summary: Mapping[str, Any]) -> dict[str, Any]:
     """The compare JSON record {scenario, controller, lifted, tipped, min_load_n,
-    completion, p99_step_ms} of a summary, plus "error" when the run was cut short by a
-    plant divergence or a supervisor exception (the numbers then cover the run so far)."""
-    record = {k: summary[k] for k in ("scenario", "controller", "lifted", "tipped",
-                                      "min_load_n", "completion", "p99_step_ms")}
+    completion, completion_to_lift, p99_step_ms} of a summary, plus "error" when the run
+    was cut short by a plant divergence or a supervisor exception (the numbers then cover
+    the run so far)."""
+    record = {k: summary[k] for k in COMPARE_KEYS}
     error = summary.get("supervisor_error") or summary.get("plant_error")
     if error:
         record["error"] = error

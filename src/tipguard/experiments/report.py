@@ -227,21 +227,55 @@ def _dominant_text(summary: Mapping[str, Any]) -> str:
     return f"{term} ({summary['dominant_term_n'] / 1e3:+.2f} kN)"
 
 
+def stop_only_reference(records: Sequence[Mapping[str, Any]]) -> dict[str, float]:
+    """Per scenario: passthrough's completion before its first lift-off
+    (``completion_to_lift``), the share of the task a supervisor that stops every motion
+    at the instant of the lift-off would keep (``metrics``); scenarios without a
+    passthrough record (the preset named ``passthrough`` or a file ``passthrough.toml``)
+    are left out."""
+    return {str(r["scenario"]): float(r["completion_to_lift"]) for r in records
+            if Path(str(r["controller"])).stem == "passthrough"
+            and r.get("completion_to_lift") is not None}
+
+
 def compare_table(records: Sequence[Mapping[str, Any]]) -> str:
-    """Scenarios × controllers markdown table of compare records."""
+    """Scenarios × controllers markdown table of compare records, each run's completion
+    next to its scenario's stop-only reference (``stop_only_reference``)."""
+    reference = stop_only_reference(records)
     rows = []
     for r in records:
+        ref = reference.get(str(r["scenario"]))
         rows.append({
             "scenario": r["scenario"], "controller": r["controller"],
             "lifted": r["lifted"], "tipped": r["tipped"],
             "min load [N]": r["min_load_n"],
             "completion [%]": None if r.get("completion") is None
             else 100.0 * float(r["completion"]),
+            "stop-only ref. [%]": None if ref is None else 100.0 * ref,
             "p99 step [ms]": r["p99_step_ms"],
             **({"error": r["error"]} if r.get("error") else {}),
         })
     cols = ["scenario", "controller", "lifted", "tipped", "min load [N]", "completion [%]",
-            "p99 step [ms]"]
+            "stop-only ref. [%]", "p99 step [ms]"]
     if any("error" in r for r in rows):
         cols.append("error")
     return markdown_table(rows, cols)
+
+
+def completion_against_reference(records: Sequence[Mapping[str, Any]]) -> str:
+    """One line per controller: its mean completion over the scenarios that have a
+    stop-only reference, against the mean reference of the same scenarios ("" when
+    passthrough did not run)."""
+    reference = stop_only_reference(records)
+    if not reference:
+        return ""
+    lines = []
+    for controller in dict.fromkeys(str(r["controller"]) for r in records):
+        done = [(float(r["completion"]), reference[str(r["scenario"])]) for r in records
+                if r["controller"] == controller and r.get("completion") is not None
+                and str(r["scenario"]) in reference]
+        if done:
+            ours, ref = np.mean(done, axis=0)
+            lines.append(f"{controller}: completion {100 * ours:.1f} % against the stop-only "
+                         f"reference {100 * ref:.1f} % ({plural(len(done), 'scenario')})")
+    return "\n".join(lines)

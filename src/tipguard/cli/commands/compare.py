@@ -1,10 +1,11 @@
 """``tipguard compare [SCENARIO ...] --controllers a,b,c [--json PATH]``.
 
-Runs every scenario with every controller (in parallel, ``tipguard.experiments.engine``) and prints
-a
-scenarios × controllers markdown table; ``--json`` writes the records
+Runs every scenario with every controller (in parallel, ``tipguard.experiments.engine``)
+and prints a scenarios × controllers markdown table; ``--json`` writes the records
 {"scenario", "controller", "lifted", "tipped", "min_load_n", "completion",
-"p99_step_ms"} (plus "error" for a run that failed).
+"completion_to_lift", "p99_step_ms"} (plus "error" for a run that failed). Each run's
+completion stands next to the stop-only reference of its scenario: passthrough's
+completion before its first lift-off.
 """
 
 from __future__ import annotations
@@ -22,8 +23,13 @@ from tipguard.cli.arguments import (
 from tipguard.control.presets import load_preset
 from tipguard.errors import ValidationError
 from tipguard.experiments.engine import RunJob, run_many
-from tipguard.experiments.metrics import compare_record
-from tipguard.experiments.report import compare_table, plural, write_json
+from tipguard.experiments.metrics import COMPARE_KEYS, compare_record
+from tipguard.experiments.report import (
+    compare_table,
+    completion_against_reference,
+    plural,
+    write_json,
+)
 from tipguard.experiments.scenario_file import available_scenarios, find_scenario, load_scenario
 
 DEFAULT_CONTROLLERS = ("passthrough", "itom_gradient", "fa_scaling", "tof_gradient", "tof_mpc")
@@ -81,14 +87,16 @@ def execute(args: argparse.Namespace) -> int:
     records = []
     for job, res in zip(jobs, results, strict=True):
         if "error" in res:
-            records.append({"scenario": Path(job.scenario).stem, "controller": job.controller,
-                            "lifted": None, "tipped": None, "min_load_n": None,
-                            "completion": None, "p99_step_ms": None, "error": res["error"]})
+            records.append({**dict.fromkeys(COMPARE_KEYS), "scenario": Path(job.scenario).stem,
+                            "controller": job.controller, "error": res["error"]})
         else:
             rec = compare_record(res)
             rec["controller"] = job.controller
             records.append(rec)
     print(compare_table(records))
+    against = completion_against_reference(records)
+    if against:
+        print(against)
     if args.json:
         write_json(records, args.json)
         print(f"wrote {args.json}")
