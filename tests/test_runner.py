@@ -138,6 +138,40 @@ def test_completion_counts_only_nominal_direction() -> None:
     assert c == pytest.approx(1.0) and parts == {"path": 1.0}
 
 
+def test_completion_is_the_net_displacement_along_the_nominal() -> None:
+    """Moving away and coming back earns nothing; a reversal takes back what it undoes:
+    60 steps forward then 20 back = 40 of the 100 asked for, on the chassis and the arm."""
+    n = 100
+    nom = np.zeros((n, 3))
+    nom[:, 0] = 1.0
+    qd = np.zeros((n, 4))
+    qd[:, 1] = -0.2
+    there_and_back = np.concatenate([np.ones(50), -np.ones(50)])[:, None]
+    c, parts = completion(nom, qd, there_and_back * nom, there_and_back * qd, 0.01)
+    assert c == pytest.approx(0.0, abs=1e-12) and set(parts) == {"path", "arm"}
+    assert max(parts.values()) == pytest.approx(0.0, abs=1e-12)
+    partial = np.concatenate([np.ones(60), -np.ones(20), np.zeros(20)])[:, None]
+    c, parts = completion(nom, qd, partial * nom, partial * qd, 0.01)
+    assert c == pytest.approx(0.4) and parts["path"] == pytest.approx(0.4)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_net_completion_never_exceeds_the_forward_progress(seed: int) -> None:
+    """Against the forward-only count (each step's progress clipped at 0, computed here
+    by hand): the net displacement is never larger, and equal when nothing reverses."""
+    rng = np.random.default_rng(seed)
+    n = 80
+    nom = np.zeros((n, 3))
+    nom[:, 0] = 0.8
+    measured = nom * rng.uniform(-0.5, 1.5, size=(n, 1))
+    forward = min(1.0, np.clip(measured[:, 0], 0.0, None).sum() / nom[:, 0].sum())
+    c, _ = completion(nom, np.zeros((n, 1)), measured, np.zeros((n, 1)), 0.01)
+    assert c <= forward + 1e-12
+    c_fwd, _ = completion(nom, np.zeros((n, 1)), np.abs(measured), np.zeros((n, 1)), 0.01)
+    assert c_fwd == pytest.approx(min(1.0, np.abs(measured[:, 0]).sum() / nom[:, 0].sum()))
+
+
 # ----------------------------------------------------------------- closed loop
 
 

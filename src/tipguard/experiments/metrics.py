@@ -7,16 +7,19 @@ n_G = R_y(Θ) R_x(Φ) e_z (eq. 8 with Ψ = 0), or when >= 2 wheels are lifted at
 more than ``tip_two_wheels_s``. The run stops at the tip-over time.
 
 Task completion (``scenario.Task``) compares what the machine achieved with what the
-nominal command asked for, counting motion only in the nominal direction:
+nominal command asked for, as the net displacement along the nominal direction:
 
-    path    = Σ_k max(0, v_xy,k · û_k) dt / Σ_k ‖v_nom,xy,k‖ dt
-    heading = Σ_k max(0, ψ̇_k s_ψ,k) dt / Σ_k |ψ̇_nom,k| dt
-    arm     = mean_j Σ_k max(0, q̇_j,k s_j,k) dt / Σ_k |q̇_nom,j,k| dt
+    path    = clip(Σ_k (v_xy,k · û_k) dt / Σ_k ‖v_nom,xy,k‖ dt, 0, 1)
+    heading = clip(Σ_k (ψ̇_k s_ψ,k) dt / Σ_k |ψ̇_nom,k| dt, 0, 1)
+    arm     = mean_j clip(Σ_k (q̇_j,k s_j,k) dt / Σ_k |q̇_nom,j,k| dt, 0, 1)
 
 where û_k, s_ψ,k, s_j,k are the direction (unit vector, sign) of the nominal at step k,
 held through pauses of the nominal (so the drives' lag after a stop counts as progress
-in the direction last asked for); each part is clipped to [0, 1] and completion is their
-weighted mean over the components the nominal task contains (non-zero denominator).
+in the direction last asked for). The sums are signed: motion against the nominal
+direction takes back progress, so moving away and coming back earns nothing (a
+supervisor that moves the arm off the operator's path and returns it is credited only
+with the net progress). Completion is the parts' weighted mean over the components the
+nominal task contains (non-zero denominator).
 
 Completion before the first lift-off (``completion_to_lift``) is the same figure with
 the progress counted only up to the first step at which a wheel is lifted (the whole
@@ -117,6 +120,11 @@ def _held(x: np.ndarray, eps: float) -> np.ndarray:
     return out
 
 
+def _share(achieved: float, asked: float) -> float:
+    """The net progress ``achieved`` as a share of ``asked`` (> 0), clipped to [0, 1]."""
+    return float(min(1.0, max(0.0, achieved / asked)))
+
+
 def completion(
     nominal_twist: np.ndarray,
     nominal_arm_qd: np.ndarray,
@@ -130,9 +138,9 @@ def completion(
 
     Arrays are per step: twists (N, 3) [m/s, m/s, rad/s], joint rates (N, n) [rad/s, m/s];
     measured rows may be fewer than nominal rows (a run stopped at tip-over): the missing
-    steps count as no progress. Progress is motion along the direction last asked for
-    (held through pauses, so the drives' lag after a stop still counts), and each part is
-    capped at the nominal amount.
+    steps count as no progress. Progress is the signed motion along the direction last
+    asked for (held through pauses, so the drives' lag after a stop still counts; motion
+    against it takes progress back), and each part is clipped to [0, 1].
     """
     m = measured_twist.shape[0]
     v_nom = nominal_twist[:, :2]
@@ -144,22 +152,22 @@ def completion(
         moving = speed_nom > eps
         unit[moving] = v_nom[moving] / speed_nom[moving, None]
         unit = _held(unit, 0.5)
-        ach = np.clip(np.sum(measured_twist[:, :2] * unit[:m], axis=1), 0, None).sum() * dt
-        parts["path"] = float(min(1.0, ach / denom))
+        ach = np.sum(measured_twist[:, :2] * unit[:m]) * dt
+        parts["path"] = _share(ach, denom)
     yaw_sign = _held(np.sign(nominal_twist[:, 2:3]) * (np.abs(nominal_twist[:, 2:3]) > eps),
                      0.5)[:, 0]
     denom = np.abs(nominal_twist[:, 2]).sum() * dt
     if denom > eps:
-        ach = np.clip(measured_twist[:, 2] * yaw_sign[:m], 0, None).sum() * dt
-        parts["heading"] = float(min(1.0, ach / denom))
+        ach = np.sum(measured_twist[:, 2] * yaw_sign[:m]) * dt
+        parts["heading"] = _share(ach, denom)
     fractions = []
     for j in range(nominal_arm_qd.shape[1]):
         qd_nom = nominal_arm_qd[:, j:j + 1]
         denom = np.abs(qd_nom).sum() * dt
         if denom > eps:
             sign = _held(np.sign(qd_nom) * (np.abs(qd_nom) > eps), 0.5)[:, 0]
-            ach = np.clip(measured_arm_qd[:, j] * sign[:m], 0, None).sum() * dt
-            fractions.append(min(1.0, ach / denom))
+            ach = np.sum(measured_arm_qd[:, j] * sign[:m]) * dt
+            fractions.append(_share(ach, denom))
     if fractions:
         parts["arm"] = float(np.mean(fractions))
     w = dict(zip(("path", "heading", "arm"), weights, strict=True))
