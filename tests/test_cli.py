@@ -135,7 +135,8 @@ def test_compare_table_and_json(setup, tmp_path: Path) -> None:
     assert [r["controller"] for r in records] == [str(pre), str(grad)]
     for r in records:
         assert set(r) == {"scenario", "controller", "lifted", "tipped", "min_load_n",
-                          "completion", "completion_to_lift", "p99_step_ms"}
+                          "completion", "completion_to_lift", "ok_while_lifted_steps",
+                          "p99_step_ms"}
         assert r["scenario"] == "tiny" and r["lifted"] is False
     assert "| scenario" in p.stdout
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -12,7 +13,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tipguard.experiments.metrics import centre_of_pressure, completion, ground_normal, lift_mask
+from tipguard.experiments.metrics import (
+    centre_of_pressure,
+    completion,
+    ground_normal,
+    lift_mask,
+    summarise,
+)
 from tipguard.experiments.runner import build_closed_loop, make_plant, run_scenario
 from tipguard.experiments.scenario_file import load_scenario
 from tipguard.models import load_machine
@@ -208,6 +215,26 @@ def test_static_loads_weight_cop_and_prediction(tmp_path: Path, passthrough_pres
     assert err < 400.0, err
     assert not r.summary["lifted"] and not r.summary["tipped"]
     assert r.summary["min_load_n"] == pytest.approx(loads.min())
+
+
+def test_a_level_read_ok_against_a_lifted_wheel_is_counted(tmp_path: Path,
+                                                          passthrough_preset) -> None:
+    """``ok_while_lifted_steps`` counts the steps whose level reads "ok" while a true load
+    is below the lift threshold: none at rest; on the same log with the level forced to
+    "ok" and the true load of steps 5-9 set to 0 N (one wheel) and 0.5 N (below the 1 N
+    threshold, steps 12-13), exactly those 7 steps."""
+    sc = load_scenario(write_scenario(tmp_path, "static", STATIC))
+    r = run_scenario(sc, passthrough_preset, progress=False)
+    assert r.summary["ok_while_lifted_steps"] == 0
+    log = dict(r.log)
+    log["level"] = np.full(len(log["level"]), "ok")
+    log["loads"] = np.array(log["loads"], copy=True)
+    log["loads"][5:10, 2] = 0.0
+    log["loads"][12:14, 0] = 0.5
+    forged = dataclasses.replace(r, log=log)
+    assert summarise(forged, sc)["ok_while_lifted_steps"] == 7
+    log["level"][5:8] = "limit"
+    assert summarise(forged, sc)["ok_while_lifted_steps"] == 4
 
 
 def test_payload_and_tool_force_events(tmp_path: Path, passthrough_preset) -> None:

@@ -227,7 +227,9 @@ def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, 
     the first lift-off), intervention share [0-1] (the share of the steps whose command
     differs from the nominal), step times [ms] (mean, p50, p99, max), max tilt [deg], and
     the largest prediction error max_k,i |TOF_i,k − N_i,k| [N] (model against the plant's
-    ground truth, over every wheel and step)."""
+    ground truth, over every wheel and step), and ``ok_while_lifted_steps``: the control
+    steps whose level read "ok" while a wheel's true load was below the lift threshold
+    (a supervisor must never report "ok" against what the plant shows: 0)."""
     scenario = scenario or result.meta.get("scenario")
     log = result.log
     meta = result.meta
@@ -250,6 +252,9 @@ def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, 
     comp_lift, _ = completion_until(result, int(np.argmax(any_lift)) if any_lift.any() else n,
                                     scenario)
     step = log["step_ms"]
+    ok_while_lifted = 0
+    if n and "level" in log and len(log["level"]) == n:
+        ok_while_lifted = int(np.sum((log["level"] == "ok") & (loads.min(axis=1) < thr)))
     finite_pred = log["predicted_loads"][np.isfinite(log["predicted_loads"]).all(axis=1)] \
         if n else np.zeros((0, 4))
     err = None
@@ -283,6 +288,7 @@ def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, 
         "p99_step_ms": float(np.percentile(step, 99)) if n else float("nan"),
         "step_ms_max": float(np.max(step)) if n else float("nan"),
         "max_prediction_error_n": err,
+        "ok_while_lifted_steps": ok_while_lifted,
         "plant_error": meta.get("plant_error", ""),
         "first_fault": meta.get("first_fault", ""),
         "supervisor_error": meta.get("supervisor_error", ""),
@@ -291,12 +297,11 @@ def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, 
 
 #: the keys of a ``tipguard compare`` record (besides "error")
 COMPARE_KEYS = ("scenario", "controller", "lifted", "tipped", "min_load_n", "completion",
-                "completion_to_lift", "p99_step_ms")
+                "completion_to_lift", "ok_while_lifted_steps", "p99_step_ms")
 
 
 def compare_record(summary: Mapping[str, Any]) -> dict[str, Any]:
-    """The compare JSON record {scenario, controller, lifted, tipped, min_load_n,
-    completion, completion_to_lift, p99_step_ms} of a summary, plus "error" when the run
+    """The compare JSON record (``COMPARE_KEYS``) of a summary, plus "error" when the run
     was cut short by a plant divergence or a supervisor exception (the numbers then cover
     the run so far)."""
     record = {k: summary[k] for k in COMPARE_KEYS}

@@ -187,6 +187,8 @@ def summary_table(summary: Mapping[str, Any]) -> str:
         {"quantity": "tip time [s]", "value": summary.get("tip_time_s")},
         {"quantity": "first lift-off [s]", "value": summary.get("lift_off_time_s")},
         {"quantity": "time with a wheel lifted [s]", "value": summary.get("lifted_time_s")},
+        {"quantity": "steps read \"ok\" with a wheel lifted",
+         "value": summary.get("ok_while_lifted_steps")},
         {"quantity": "max tilt [deg]", "value": summary.get("max_tilt_deg")},
         {"quantity": "task completion [%]", "value": 100.0 * summary.get("completion", 0.0)},
         {"quantity": "intervention share [%] (1)",

@@ -3,7 +3,8 @@
 Runs every scenario with every controller (in parallel, ``tipguard.experiments.engine``)
 and prints a scenarios × controllers markdown table; ``--json`` writes the records
 {"scenario", "controller", "lifted", "tipped", "min_load_n", "completion",
-"completion_to_lift", "p99_step_ms"} (plus "error" for a run that failed). Each run's
+"completion_to_lift", "ok_while_lifted_steps", "p99_step_ms"} (plus "error" for a run
+that failed); a run that read "ok" while a wheel was lifted is named after the table. Each run's
 completion stands next to the stop-only reference of its scenario: passthrough's
 completion before its first lift-off.
 """
@@ -97,6 +98,11 @@ def execute(args: argparse.Namespace) -> int:
     against = completion_against_reference(records)
     if against:
         print(against)
+    for r in records:
+        if r.get("ok_while_lifted_steps"):
+            print(f"{r['scenario']} / {r['controller']}: level \"ok\" in "
+                  f"{plural(int(r['ok_while_lifted_steps']), 'step')} with a wheel's true "
+                  "load below the lift threshold")
     if args.json:
         write_json(records, args.json)
         print(f"wrote {args.json}")
