@@ -31,7 +31,11 @@ from tipguard.experiments.campaign_config import (
     REACH_AND_DRIVE_SCENARIOS,
     CampaignConfig,
 )
-from tipguard.experiments.campaign_summary import clopper_pearson_upper, summarise_campaign
+from tipguard.experiments.campaign_summary import (
+    clopper_pearson_upper,
+    format_table,
+    summarise_campaign,
+)
 from tipguard.experiments.scenario_file import load_scenario
 
 
@@ -157,6 +161,7 @@ def test_summary_counts_and_json_schema(tmp_path) -> None:
                "traceback": "..."}  # a job that could not be set up: excluded
     recs[12] = {**recs[12], "error": "PlantDivergence: boom"}  # a run error: a failure
     recs[0] = {**recs[0], "lift_off_time_s": 0.0}  # lifted before any command: static
+    recs[14] = {**recs[14], "ok_while_lifted_steps": 3}  # read "ok" against the plant
     s = summarise_campaign(recs, cfg)
     valid = [0, 1, 2, 3, 4, 6, 7, 8]  # 5: setup error, 9: tof_mpc result missing
     assert s["variants"] == 8 and s["excluded_variants"] == [5, 9]
@@ -166,6 +171,8 @@ def test_summary_counts_and_json_schema(tmp_path) -> None:
     assert r["failure_rate_ub95"] == pytest.approx(clopper_pearson_upper(2, 8))
     assert r["completion_mean"] == pytest.approx(np.mean([0.5 + 0.05 * v for v in valid]))
     assert r["margin_consumed_max"] == 1.0
+    assert r["ok_while_lifted_runs"] == 1
+    assert "tof_mpc: 1 runs read level \"ok\"" in format_table(s)
     assert r["hazardous_variants"] == 7 and r["hazardous_failures"] == 2
     assert r["static_variants"] == 1 and r["failures_excluding_static"] == 2
     assert r["failure_rate_ub95_excluding_static"] == pytest.approx(
@@ -185,7 +192,6 @@ def test_completion_before_the_first_lift_off_and_the_reference() -> None:
     reference completion; per scenario too. A record without the field counts with its
     completion when it did not lift, and leaves the mean unknown when it did (a chunk
     written before the field existed)."""
-    from tipguard.experiments.campaign_summary import format_table
 
     cfg = CampaignConfig(controllers=("tof_mpc",), variants=4)
     recs = []
@@ -365,7 +371,6 @@ def test_ci_sized_campaign(tmp_path) -> None:
     4 min on 2 idle cores). The campaign counts (>= 90 % hazardous: 29/30 measured; the
     --quick slices cut 3 of those lifts off) and the JSON has the specified shape; the
     figures are printed (the goal, zero lift-off, is reported, not asserted)."""
-    from tipguard.experiments.campaign_summary import format_table
 
     cfg = CampaignConfig(controllers=("tof_mpc",), variants=30)
     summary = run_campaign(cfg, workers=2)

@@ -394,6 +394,7 @@ def run_variant(job: CampaignJob) -> dict[str, Any]:
         "completion": float(s["completion"]),
         "completion_to_lift": float(s["completion_to_lift"]),
         "completion_to_margin": float(to_margin),
+        "ok_while_lifted_steps": int(s.get("ok_while_lifted_steps", 0)),
         "first_fault": s.get("first_fault", ""),
         "error": error,
         "duration_s": float(s["duration_s"]),

@@ -158,6 +158,7 @@ def _controller_results(rows: Sequence[Mapping[str, Any]], n: int, hazardous: se
     haz_fail = sum(_failed(r) for r in haz_rows)
     faulted = sum(bool(r.get("first_fault")) for r in rows)
     held = sum(bool(r.get("held_at_lift")) for r in rows)
+    ok_lifted = sum(bool(r.get("ok_while_lifted_steps")) for r in rows)
     dyn_rows = [r for r in rows if int(r.get("variant", -1)) not in static]
     dyn_fail = sum(_failed(r) for r in dyn_rows)
     return {
@@ -177,6 +178,7 @@ def _controller_results(rows: Sequence[Mapping[str, Any]], n: int, hazardous: se
         "min_load_n_p05": _nan_stat(lambda a: np.nanpercentile(a, 5), mins),
         "latched_fault_runs": int(faulted),
         "lifted_while_held": int(held),
+        "ok_while_lifted_runs": int(ok_lifted),
         "hazardous_variants": len(haz_rows),
         "hazardous_failures": int(haz_fail),
         "hazardous_failure_rate_ub95": (clopper_pearson_upper(int(haz_fail),
@@ -253,6 +255,10 @@ def format_table(summary: Mapping[str, Any]) -> str:
             f"{(cons if cons is not None else math.nan):>10.3f}"
             f"{(mn if mn is not None else math.nan):>9.0f}")
     lines += COLUMN_NOTES
+    for label, r in summary["results"].items():
+        if r.get("ok_while_lifted_runs") and label != REFERENCE:
+            lines.append(f"{label}: {r['ok_while_lifted_runs']} runs read level \"ok\" "
+                         "while a wheel's true load was below the lift threshold")
     ref = summary.get("reference_completion")
     if ref is not None:
         lines.append(
