@@ -27,7 +27,6 @@ when any component of ē exceeds its limit (``twist``, ``arm_qd``).
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -111,11 +110,28 @@ class TrackingMonitor:
         """Forget the history (after the supervisor's reset)."""
         self._last: tuple[Any, ...] | None = None
         self._same = 0
-        self._commands: deque[np.ndarray] = deque(maxlen=self._steady_n + 1)
+        # the last steady_n + 1 commands sent, as rows of a ring buffer (allocated on the
+        # first command, when its width is known); _count of them are valid
+        self._commands: np.ndarray | None = None
+        self._count = 0
+        self._next = 0
         self._err: np.ndarray | None = None
+        self._limit: np.ndarray | None = None
         #: the last fault was a tracking error (the machine does not follow its command:
         #: a slide, a locked wheel), not a stuck sensor
         self.lost_tracking = False
+
+    def _remember(self, u: np.ndarray) -> bool:
+        """Store the command ``u`` in the window of the last ``steady_n`` + 1 commands;
+        True when the window is full (the command has a history of ``steady_time``)."""
+        rows = self._steady_n + 1
+        if self._commands is None or self._commands.shape[1] != u.size:
+            self._commands = np.empty((rows, u.size))
+            self._count = self._next = 0
+        self._commands[self._next] = u
+        self._next = (self._next + 1) % rows
+        self._count = min(self._count + 1, rows)
+        return self._count == rows
 
     def _values(self, obs: Any) -> tuple[Any, ...]:
         return tuple(np.asarray(getattr(obs, f), dtype=float) for f in _VALUE_FIELDS)
@@ -145,9 +161,8 @@ class TrackingMonitor:
             return None
         u = np.concatenate([np.asarray(previous.twist, dtype=float),
                             np.asarray(previous.arm_qd, dtype=float)])
-        self._commands.append(u)
-        steady = (len(self._commands) > self._steady_n and float(np.max(np.abs(
-            np.asarray(self._commands) - u[None, :]))) <= lim.steady_tolerance)
+        steady = self._remember(u) and float(np.max(np.abs(
+            self._commands - u[None, :]))) <= lim.steady_tolerance
         if not steady:
             self._err = None
             return None
@@ -160,7 +175,10 @@ class TrackingMonitor:
             e[3:][held] = 0.0
         err = np.zeros_like(e) if self._err is None else self._err  # from 0 when steady
         self._err = err + self.beta * (e - err)
-        limit = np.concatenate([np.asarray(lim.twist), np.full(u.size - 3, lim.arm_qd)])
+        if self._limit is None or self._limit.size != u.size:
+            self._limit = np.concatenate([np.asarray(lim.twist, dtype=float),
+                                          np.full(u.size - 3, lim.arm_qd)])
+        limit = self._limit
         over = np.flatnonzero(self._err > limit)
         if over.size:
             j = int(over[0])
