@@ -93,20 +93,21 @@ def test_a_support_that_gives_way_lifts_nothing_under_tof_mpc(tmp_path):
 def test_a_force_is_carried_from_the_filtered_residual_beyond_the_deadband(models):
     """tof_mpc's fit is to the filtered residual d (its correction c also holds margins:
     the lead of a falling load); a force whose share of every wheel is within the noise
-    deadband is not carried, and a controller that does not carry forces gets the fit to
-    c."""
+    deadband, or larger than the machine's weight, is not carried, and a controller that
+    does not carry forces gets the fit to c."""
     machine, arm = models
     g = force_response(_d_wrench(machine), np.array([0.4, -3.2, 0.6]), arm.mount_in_chassis)
     f = np.array([0.0, 0.0, 5000.0])
     lead = np.array([0.0, -3000.0, -2000.0, 0.0])  # margins of (L4)-(L5), not a force
     res = LoadResidual(np.zeros(4), np.zeros(4), g @ f, g @ f + lead, np.zeros(4))
-    force, share, carried = tool_force_estimate(res, g, True, 150.0)
+    force, share, carried = tool_force_estimate(res, g, True, 150.0, 6e4)
     assert carried
     np.testing.assert_allclose(force, f, atol=1e-6 * 5000.0)
     np.testing.assert_allclose(share, g @ f, atol=1e-6 * 5000.0)
     small = LoadResidual(np.zeros(4), np.zeros(4), g @ (f * 1e-3), g @ f + lead, np.zeros(4))
-    assert not tool_force_estimate(small, g, True, 150.0)[2]
-    _, share_c, carried_c = tool_force_estimate(res, g, False, 150.0)
+    assert not tool_force_estimate(small, g, True, 150.0, 6e4)[2]
+    assert not tool_force_estimate(res, g, True, 150.0, 4000.0)[2]  # beyond the weight
+    _, share_c, carried_c = tool_force_estimate(res, g, False, 150.0, 6e4)
     assert not carried_c
     np.testing.assert_allclose(share_c, tool_force_share(g @ f + lead, g)[1])
 

@@ -73,18 +73,22 @@ def tool_force_share(correction: FloatArray, response: FloatArray
 
 
 def tool_force_estimate(residual: Any, response: FloatArray, carries: bool,
-                        deadband: float) -> tuple[FloatArray, FloatArray, bool]:
+                        deadband: float, max_force: float
+                        ) -> tuple[FloatArray, FloatArray, bool]:
     """(f̂ [N] (3,), ê [N] (4,), carried) of (X2) for one update of the load feedback
     (``LoadResidual``) and the response G (4, 3).
 
     For a controller that carries the force over its horizon (``carries``) the force is
     the one the filtered residual d (L2) shows, without the lead (L4) and oscillation
-    (L5) allowances of c (margins, not a force), and it is carried only when its share
-    of some wheel exceeds ``deadband`` [N] (the noise deadband of L5); otherwise the
-    fit is to the correction c and nothing is carried."""
+    (L5) allowances of c (margins, not a force). It is carried only when its share of
+    some wheel exceeds ``deadband`` [N] (the noise deadband of L5) and |f̂| ≤
+    ``max_force`` [N] (the machine's weight: a larger force on the tool is none the
+    machine could stand against, so the residual is a model error, not a force);
+    otherwise the fit is to the correction c and nothing is carried."""
     if carries:
         force, share = tool_force_share(residual.filtered, response)
-        if float(np.abs(share).max()) > deadband:
+        if (float(np.abs(share).max()) > deadband
+                and float(np.linalg.norm(force)) <= max_force):
             return force, share, True
     force, share = tool_force_share(residual.correction, response)
     return force, share, False

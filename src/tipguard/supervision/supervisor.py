@@ -36,6 +36,7 @@ from tipguard.control.base import (
     CycleMargins,
     ExternalForce,
     angles_from_rotation,
+    static_wheel_load,
 )
 from tipguard.control.load_model import LoadEvaluation, LoadModel
 from tipguard.control.presets import build_controller
@@ -159,6 +160,10 @@ class Supervisor:
         self._d_wrench: FloatArray | None = None  # ∂TOF/∂^{B_M}F, constant (eqs. 59-61)
         #: the last estimate of the force on the tool f̂ (eq. X2) [N], {B_C} axes
         self._tool_force = np.zeros(3)
+        #: a tool force within the noise deadband of every wheel, or above the machine's
+        #: weight, is not carried (``tool_force_estimate``) [N]
+        self._force_limits = (self.config.load_feedback_deadband_ratio * float(np.mean(
+            self.tof_min0)), 4.0 * static_wheel_load(self.context))
         self._clearance = ToolClearanceConfig(clearance=self.config.tool_clearance)
         self._load_sensor = LoadFeedback(self.machine, self.arm, self.context.loads,
                                          control_dt=self.control_dt)
@@ -234,9 +239,6 @@ class Supervisor:
         #: this cycle's force on the tool, for a controller that carries it
         self._external: ExternalForce | None = None
         self._carried_share = np.zeros(4)  # ê of a carried force, else 0 [N]
-        #: a force whose share of every wheel is below this is not carried [N]
-        self._force_deadband = self.config.load_feedback_deadband_ratio * float(
-            np.mean(self.tof_min0))
         self._margins = self._cycle_margins()  # this cycle's, before a planned lift's relief
         #: the margins the controller was handed in the last cycle (``Cycle.margins``)
         self.last_margins: CycleMargins = self._margins
@@ -295,8 +297,7 @@ class Supervisor:
         orientation = angles_from_rotation(obs.rotation)
         orientation_list = orientation.tolist()  # taken before the controller runs
         self._residual = self._risk = self._external = None
-        self._carried_share = np.zeros(4)
-        self._margins = self._cycle_margins()
+        self._carried_share, self._margins = np.zeros(4), self._cycle_margins()
         try:
             if self.load_feedback is not None:
                 self._apply_load_feedback(obs, orientation_list)
@@ -534,7 +535,7 @@ class Supervisor:
             response = force_response(self._d_wrench, self.arm.tool_position(obs.arm_q),
                                       self.arm.mount_in_chassis)
             self._tool_force, share, carried = tool_force_estimate(
-                res, response, self.controller.carries_external_force, self._force_deadband)
+                res, response, self.controller.carries_external_force, *self._force_limits)
         shift = release_shift(c, share, self.tof_min, self.config.release_floor_ratio,
                               self.config.release_swing)
         if carried:  # the controller predicts ê itself (at every node, at its posture)
