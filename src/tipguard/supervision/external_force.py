@@ -17,7 +17,8 @@ re-made every cycle, so it follows a force that moves with the tool. A controlle
 carries it over its horizon (tof_mpc, ``Cycle.external``) is fitted to the filtered
 residual d (L2) instead of c, holds f̂ constant in {B_C} axes and adds its wrench at
 every node's tool point (``tipguard.control.mpc.linear_model``); its margins are then
-shifted by ê less (``tool_force_estimate``). For the others the force's share stays
+shifted by ê less (``tool_force_estimate``; the supervisor carries a force once the
+residual filter has run for its τ). For the others the force's share stays
 part of c (the constant-disturbance model).
 
 ``ê`` is what the wheels lose or gain if the force vanishes at once. The supervisor's

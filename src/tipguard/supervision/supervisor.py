@@ -235,13 +235,12 @@ class Supervisor:
         self._payload: float | None = None
         self._offset: FloatArray | None = None
         self._residual: Any = None  # this cycle's LoadResidual of the load feedback
+        self._fed = 0.0  # how long the load feedback has run without a gap [s]
         self._risk: WheelRisk | None = None  # this cycle's measured wheel risk
-        #: this cycle's force on the tool, for a controller that carries it
-        self._external: ExternalForce | None = None
+        self._external: ExternalForce | None = None  # a tool force the controller carries
         self._carried_share = np.zeros(4)  # ê of a carried force, else 0 [N]
         self._margins = self._cycle_margins()  # this cycle's, before a planned lift's relief
-        #: the margins the controller was handed in the last cycle (``Cycle.margins``)
-        self.last_margins: CycleMargins = self._margins
+        self.last_margins: CycleMargins = self._margins  #: as handed to the controller last
 
     def reset(self) -> None:
         """Clear the fault latch and restart from the measured state next cycle."""
@@ -523,8 +522,9 @@ class Supervisor:
         res = self.load_feedback.update(obs, orientation)
         self._residual = res
         if res is None:  # no strut forces in this observation: the model alone
-            self._offset = None
+            self._offset, self._fed = None, 0.0
             return
+        self._fed += self.control_dt  # a force is carried once the filter (L2) has settled
         c = res.correction
         share = np.zeros(4)
         carried = False
@@ -535,7 +535,8 @@ class Supervisor:
             response = force_response(self._d_wrench, self.arm.tool_position(obs.arm_q),
                                       self.arm.mount_in_chassis)
             self._tool_force, share, carried = tool_force_estimate(
-                res, response, self.controller.carries_external_force, *self._force_limits)
+                res, response, self.controller.carries_external_force
+                and self._fed >= self.load_feedback.config.time_constant, *self._force_limits)
         shift = release_shift(c, share, self.tof_min, self.config.release_floor_ratio,
                               self.config.release_swing)
         if carried:  # the controller predicts ê itself (at every node, at its posture)
