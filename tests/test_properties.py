@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from newton_euler import LOAD_INPUTS, MACHINE_PARAMS
@@ -110,7 +110,7 @@ def test_non_finite_observation_gives_a_latched_stop(supervisors, controller, ob
     sup = supervisors[controller]
     sup.reset()
     first = sup.step(obs, NOMINAL)
-    assert first.level != "fault"
+    assume(first.level != "fault")  # a first cycle that latched keeps its first reason
     d = sup.step(_set(_at(obs, DT), field, index, bad), NOMINAL)
     _assert_stop(d, first.command)
     assert "not finite" in d.fault
@@ -127,6 +127,7 @@ def test_non_finite_nominal_gives_a_latched_stop(supervisors, controller, obs, i
     sup = supervisors[controller]
     sup.reset()
     first = sup.step(obs, NOMINAL)
+    assume(first.fault is None)  # a first cycle that latched keeps its first reason
     values = np.concatenate([NOMINAL.twist, NOMINAL.arm_qd])
     values[index] = bad
     d = sup.step(_at(obs, DT), Command(values[:3], values[3:]))
@@ -222,10 +223,13 @@ def test_implausible_observation_gives_the_fault_behaviour(supervisors, controll
        sign=st.sampled_from([-1.0, 1.0]))
 def test_implausible_strut_force_gives_the_fault_behaviour(supervisors, controller, obs,
                                                           index, value, sign) -> None:
-    """|strut force| beyond ``PlausibilityLimits.strut_force`` (1e6 N) -> latched stop."""
+    """|strut force| beyond ``PlausibilityLimits.strut_force`` (1e6 N) -> latched stop,
+    from a supervisor running without a fault (a first cycle that already latched a stop,
+    e.g. tof_mpc on strut forces no plan can meet, keeps its first reason)."""
     sup = supervisors[controller]
     sup.reset()
     first = sup.step(obs, NOMINAL)
+    assume(first.fault is None)
     d = sup.step(_set(_at(obs, DT), "strut_force", index, sign * value), NOMINAL)
     _assert_stop(d, first.command)
     assert "strut_force" in d.fault
@@ -252,9 +256,36 @@ def test_time_going_back_is_a_stale_fault(supervisors, controller, obs, back) ->
     sup = supervisors[controller]
     sup.reset()
     first = sup.step(_at(obs, 1.0), NOMINAL)
+    assume(first.fault is None)  # a first cycle that latched keeps its first reason
     d = sup.step(_at(obs, 1.0 - back), NOMINAL)
     _assert_stop(d, first.command)
     assert "stale" in d.fault
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+@settings(max_examples=5, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(first=clean_observations(), second=clean_observations())
+def test_a_reset_supervisor_starts_as_a_new_one(supervisors, controller, first,
+                                                second) -> None:
+    """After ``reset()`` the supervisor (the MPC's solver included) gives, on the same
+    observations, the commands of a supervisor built afresh, whatever it ran before: the
+    same faults and levels, and commands equal to 1e-9 (pinocchio's work buffers of the
+    arm model keep their last values, which moves the last bits of a few sums)."""
+    from tipguard.models.mjcf import machine_from_model
+    from tipguard.supervision.supervisor import Supervisor
+
+    used = supervisors[controller]
+    used.reset()
+    for k in range(3):  # some history: solves, estimates, filters
+        used.step(_at(second, k * DT), NOMINAL)
+    used.reset()
+    fresh = Supervisor(machine_from_model(), load_arm(), used.config, control_dt=DT)
+    for k in range(3):
+        a, b = used.step(_at(first, k * DT), NOMINAL), fresh.step(_at(first, k * DT), NOMINAL)
+        assert a.fault == b.fault and a.level == b.level
+        np.testing.assert_allclose(a.command.twist, b.command.twist, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(a.command.arm_qd, b.command.arm_qd, rtol=0, atol=1e-9)
 
 
 # --------------------------------------------------------------------------- physics

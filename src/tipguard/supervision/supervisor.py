@@ -158,8 +158,6 @@ class Supervisor:
             lead_time=self.config.measured_lead),
             self.control_dt)
         self._d_wrench: FloatArray | None = None  # ∂TOF/∂^{B_M}F, constant (eqs. 59-61)
-        #: the last estimate of the force on the tool f̂ (eq. X2) [N], {B_C} axes
-        self._tool_force = np.zeros(3)
         #: a tool force within the noise deadband of every wheel, or above the machine's
         #: weight, is not carried (``tool_force_estimate``) [N]
         self._force_limits = (self.config.load_feedback_deadband_ratio * float(np.mean(
@@ -238,6 +236,8 @@ class Supervisor:
         self._fed = 0.0  # how long the load feedback has run without a gap [s]
         self._risk: WheelRisk | None = None  # this cycle's measured wheel risk
         self._external: ExternalForce | None = None  # a tool force the controller carries
+        #: the last estimate of the force on the tool f̂ (eq. X2) [N], {B_C} axes
+        self._tool_force = np.zeros(3)
         self._carried_share = np.zeros(4)  # ê of a carried force, else 0 [N]
         self._margins = self._cycle_margins()  # this cycle's, before a planned lift's relief
         self.last_margins: CycleMargins = self._margins  #: as handed to the controller last

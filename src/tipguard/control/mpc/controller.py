@@ -137,6 +137,12 @@ class TofMpc(Controller):
                                cfg.realtime)
 
     def reset(self) -> None:
+        """Forget the plan, the start inhibit and the failure count. A solver that has
+        solved since its setup is set up again: OSQP keeps its last iterate and its
+        adapted step size ρ across solves, so a reset controller then starts exactly as a
+        new one (the same commands on the same stream)."""
+        if getattr(getattr(self, "solver", None), "used", False):
+            self.solver = self._make_solver()
         #: the last cycle's plan (None after a reset): reference and warm start
         self.last: Plan | None = None
         #: start inhibit (eq. M4): the wheels short of the start floor last cycle

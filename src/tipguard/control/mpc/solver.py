@@ -89,6 +89,8 @@ class OsqpSolver:
         self.settings = settings
         self.realtime = realtime
         self.accept_inaccurate = accept_inaccurate
+        #: a solve has run since the setup (OSQP's iterate and ρ are no longer initial)
+        self.used = False
         n_rows = structure.rows.size
         self.prob = osqp.OSQP()
         self.prob.setup(sp.csc_matrix(structure.p_upper), np.zeros(structure.variables.size),
@@ -136,6 +138,7 @@ class OsqpSolver:
         """
         t0 = time.perf_counter()
         c0 = time.thread_time()
+        self.used = True
         cold = y0 is None
         limit = (self.realtime.cold_time_limit_ms if cold or startup
                  else self.realtime.time_limit_ms)
