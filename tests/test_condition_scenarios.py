@@ -1,8 +1,9 @@
 """Hazards of conditions the model does not foresee, closed loop in the MuJoCo plant.
 
-A slope crossed while the load is slewed down- and uphill, and a boom heavier than the
-supervisor's model: the operator alone lifts a wheel (the plant's contact forces), the
-supervised machine keeps every true wheel load above a stated floor. The family's own
+A slope crossed while the load is slewed down- and uphill, a boom heavier than the
+supervisor's model, and ice then grip in an uphill turn: the operator alone lifts a wheel
+(the plant's contact forces), the supervised machine keeps every true wheel load above a
+stated floor. The family's own
 parameters drawn by the campaign (``scripted_variant``) are checked without the plant.
 """
 
@@ -24,12 +25,14 @@ from tipguard.experiments.runner import run_scenario
 from tipguard.experiments.scenario_file import load_scenario
 
 #: the lowest true wheel load the supervised machine keeps in these scenarios [N]
-#: (measured with tof_mpc: 1442 N crossing the slope, 1400 N with the heavy boom)
-SUPERVISED_FLOOR_N = 1000.0
+#: (measured with tof_mpc: 1442 N crossing the slope, 1521 N with the heavy boom; on ice
+#: the stop follows the slide, and the grip still takes the downhill wheels to 146 N)
+SUPERVISED_FLOOR_N = {"slope_crossing_slew": 1000.0, "heavy_boom_reach": 1000.0,
+                      "ice_then_grip": 50.0}
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["slope_crossing_slew", "heavy_boom_reach"])
+@pytest.mark.parametrize("name", sorted(SUPERVISED_FLOOR_N))
 def test_the_operator_lifts_a_wheel_and_tof_mpc_keeps_every_wheel_loaded(name, tmp_path):
     bare = run_scenario(name, "passthrough", progress=False)
     assert bare.summary["lifted"], bare.summary
@@ -38,7 +41,7 @@ def test_the_operator_lifts_a_wheel_and_tof_mpc_keeps_every_wheel_loaded(name, t
     sup = run_scenario(name, str(preset), progress=False)
     loads = np.asarray(sup.log["loads"])
     assert not sup.summary["lifted"] and not sup.summary["tipped"], sup.summary
-    assert loads.min() > SUPERVISED_FLOOR_N, loads.min(axis=0)
+    assert loads.min() > SUPERVISED_FLOOR_N[name], loads.min(axis=0)
     assert float(np.min(bare.log["loads"])) < 1.0
 
 

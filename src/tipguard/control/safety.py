@@ -168,19 +168,22 @@ def stop_step(context: ControllerContext, config: ControllerConfig, obs: Observa
     return StopStep(Command(new_twist, np.zeros(context.nq)), decel, loads)
 
 
-def follow_the_slide(previous: Command, measured_twist: np.ndarray,
-                     v_max: np.ndarray) -> Command:
+def follow_the_slide(previous: Command, measured_twist: np.ndarray) -> Command:
     """The stop's starting command when the machine slides (module docstring): each twist
     component whose measured value departs from ``previous`` by more than
-    ``SLIDE_TOLERANCE`` is the measured one, clipped to ±v_max [m/s, m/s, rad/s]; the
-    arm command unchanged. ``previous`` itself when none departs."""
+    ``SLIDE_TOLERANCE`` is the measured one [m/s, m/s, rad/s]; the arm command unchanged.
+    ``previous`` itself when none departs.
+
+    The measured twist is not clipped to the preset's ``v_max``: that bounds what the
+    operator may ask for, not the motion the machine already has. A slide faster than
+    v_max followed only up to v_max would be arrested by the difference the moment the
+    tyres grip; the drives' own limit bounds what the wheels can follow."""
     prev = np.asarray(previous.twist, dtype=float)
     meas = np.asarray(measured_twist, dtype=float)
     away = np.abs(meas - prev) > np.asarray(SLIDE_TOLERANCE)
     if not away.any():
         return previous
-    v_max = np.asarray(v_max, dtype=float)
-    return Command(np.where(away, np.clip(meas, -v_max, v_max), prev), previous.arm_qd)
+    return Command(np.where(away, meas, prev), previous.arm_qd)
 
 
 def hold_command(n_arm: int) -> Command:

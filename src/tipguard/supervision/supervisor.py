@@ -617,7 +617,7 @@ class Supervisor:
         if self._previous is None and obs is not None:
             previous = self.controller.clip_command(obs.twist, np.zeros(nq))
         elif obs is not None and self.tracking is not None and self.tracking.lost_tracking:
-            previous = follow_the_slide(previous, obs.twist, self.controller.v_max)
+            previous = follow_the_slide(previous, obs.twist)
         step = stop_step(self.context, self.config, obs, previous, self.control_dt)
         self._previous = step.command
         loads = step.predicted_loads
