@@ -12,10 +12,13 @@ from hypothesis import strategies as st
 
 from tipguard.errors import ValidationError
 from tipguard.experiments.campaign import (
+    IDLE_SLIDE_M,
     STANDING_MIN_LOAD_N,
     build_variant_plant,
     campaign_jobs,
+    idle_drift,
     idle_lifts,
+    idle_run,
     idle_scenario,
     intensify,
     margin_consumed,
@@ -36,6 +39,7 @@ from tipguard.experiments.campaign_summary import (
     format_table,
     summarise_campaign,
 )
+from tipguard.experiments.perturbation import scripted_variant
 from tipguard.experiments.scenario_file import load_scenario
 
 
@@ -463,6 +467,27 @@ def test_variants_lifted_by_their_disturbance_alone_are_redrawn() -> None:
     assert standing_variant(scenario, drawn, (cfg.seed, 33), cfg.ranges)[1] == 0
     assert idle.duration == scenario.duration
     assert idle_scenario(load_scenario("turn_at_speed")).duration == 1.0
+
+
+def test_a_draw_that_slides_at_rest_is_redrawn() -> None:
+    """The draw with index 11 of seed 2027 (slope_crossing_slew, 12.8° of extra slope on
+    its 10° side slope at μ 0.39) stands on its wheels but slides: left idle, its chassis
+    moves 0.44 m in a second (measured), a standing draw (index 2) a fraction of a
+    millimetre. The first is redrawn ("slides"), and the draw kept holds still."""
+    cfg = CampaignConfig(seed=2027)
+    name, drawn = cfg.variant(11)
+    assert name == "slope_crossing_slew"
+    scenario = scripted_variant(intensify(load_scenario(name), cfg.severity), drawn)
+    assert idle_drift(idle_run(scenario, drawn), scenario) > IDLE_SLIDE_M
+    p, _, plant, reasons = standing_variant(scenario, drawn, (cfg.seed, 11),
+                                            cfg.ranges, idle=True)
+    plant.close()
+    assert reasons[0] == "slides"
+    kept = scripted_variant(intensify(load_scenario(name), cfg.severity), p)
+    assert idle_drift(idle_run(kept, p), kept) < IDLE_SLIDE_M
+    name, drawn = cfg.variant(2)
+    scenario = scripted_variant(intensify(load_scenario(name), cfg.severity), drawn)
+    assert idle_drift(idle_run(scenario, drawn), scenario) < 0.01
 
 
 def test_a_draw_that_barely_stands_is_redrawn() -> None:

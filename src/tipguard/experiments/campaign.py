@@ -7,8 +7,9 @@ campaign is reproducible from (scenarios, N, seed, severity) alone. The severity
 multiplies the scripted payload masses and tool forces (``intensify``) so that >= 90 % of
 the variants are hazardous (``DEFAULT_SEVERITY``). The distribution is conditioned on
 draws a command-shaping supervisor can save (``standing_variant``): one whose machine
-cannot stand at rest, or that lifts a wheel left idle (every command zero, the scripted
-grip or pull still applied: ``idle_lifts``), is redrawn. Every variant runs closed loop
+cannot stand at rest, that lifts a wheel left idle (every command zero, the scripted
+grip or pull still applied: ``idle_lifts``), or that slides left idle (``idle_drift``),
+is redrawn. Every variant runs closed loop
 (``tipguard.experiments.runner.run_scenario`` on a ``PerturbedPlant``) once without supervision
 (``passthrough``: is the variant hazardous?) and once per controller. The truth side of
 the mismatch is hidden from the supervisor: it keeps the scenario's declared machine,
@@ -175,27 +176,59 @@ def idle_scenario(scenario: Any) -> Any:
     return dataclasses.replace(scenario, timeline=(rest,), duration=duration)
 
 
-def idle_lifts(scenario: Any, perturbation: Perturbation) -> bool:
-    """Whether the perturbed machine, idle (``idle_scenario``, unsupervised), has a wheel
-    lifted — by the scenario's scripted disturbances alone, or because it barely stands:
-    the runner's lift criterion (ground-truth load < 1 N for >= 2 steps) on the plant's
-    contact forces. Runs on a plant of its own (``run_scenario`` closes the plant)."""
+def idle_run(scenario: Any, perturbation: Perturbation) -> Any:
+    """The perturbed machine left idle (``idle_scenario``, unsupervised): its RunResult.
+    Runs on a plant of its own (``run_scenario`` closes the plant)."""
     idle = idle_scenario(scenario)
     plant = build_variant_plant(idle, perturbation)
-    result = run_scenario(idle, REFERENCE, progress=False, plant_factory=lambda _s: plant)
-    return bool(result.summary["lifted"])
+    return run_scenario(idle, REFERENCE, progress=False, plant_factory=lambda _s: plant)
+
+
+def idle_lifts(scenario: Any, perturbation: Perturbation) -> bool:
+    """Whether the perturbed machine, idle (``idle_run``), has a wheel lifted — by the
+    scenario's scripted disturbances alone, or because it barely stands: the runner's
+    lift criterion (ground-truth load < 1 N for >= 2 steps) on the plant's contact
+    forces."""
+    return bool(idle_run(scenario, perturbation).summary["lifted"])
+
+
+def idle_drift(result: Any, scenario: Any) -> float:
+    """How far the idle machine's chassis moved over the ground [m] (the horizontal
+    distance of its COM from where it stood at t = 0, largest over the run) before the
+    scenario's first scripted friction change: with every command zero, a machine that
+    stands moves millimetres (its springs settle); one whose tyres cannot hold it on the
+    slope slides (extra slope beyond the friction's angle, μ < tan α)."""
+    position = np.asarray(result.log["chassis_position"], dtype=float)
+    time = np.asarray(result.log["time"], dtype=float)
+    changes = [ev.t for ev in scenario.events if ev.kind == "friction"]
+    keep = time < min(changes) if changes else np.ones(time.size, dtype=bool)
+    if position.shape[0] == 0 or not keep.any():
+        return 0.0
+    moved = position[keep, :2] - position[0, :2]
+    return float(np.max(np.linalg.norm(moved, axis=1)))
+
+
+#: drift of the idle machine that makes a draw one that slides at rest [m]
+#: (``idle_drift``; a standing machine moves a few millimetres)
+IDLE_SLIDE_M = 0.1
 
 
 def unfit_reason(scenario: Any, perturbation: Perturbation, plant: Any,
                  idle: bool = True) -> str | None:
     """Why a draw is no test of a supervisor that shapes the operator's commands, or
-    None: "static" (a wheel < ``STANDING_MIN_LOAD_N`` at rest, before any command) or
-    "idle" (with ``idle``: ``idle_lifts``, a wheel lifted with every command zero: by the
-    scripted payload or tool force, or a machine that barely stands)."""
+    None: "static" (a wheel < ``STANDING_MIN_LOAD_N`` at rest, before any command);
+    with ``idle`` (``idle_run``, every command zero) "idle" (a wheel lifted: by the
+    scripted payload or tool force, or a machine that barely stands) or "slides" (the
+    chassis moved more than ``IDLE_SLIDE_M`` before any scripted friction change: its
+    tyres cannot hold it on the drawn slope, so no command keeps it in place)."""
     if rest_min_load(plant) < STANDING_MIN_LOAD_N:
         return "static"
-    if idle and idle_lifts(scenario, perturbation):
-        return "idle"
+    if idle:
+        result = idle_run(scenario, perturbation)
+        if result.summary["lifted"]:
+            return "idle"
+        if idle_drift(result, scenario) > IDLE_SLIDE_M:
+            return "slides"
     return None
 
 

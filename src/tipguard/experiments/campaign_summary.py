@@ -109,6 +109,7 @@ def summarise_campaign(records: Sequence[Mapping[str, Any]], config: CampaignCon
         "redraws_total": int(sum(int(ref[v].get("redraws", 0) or 0) for v in valid)),
         "redraws_static": reasons.count("static"),
         "redraws_idle": reasons.count("idle"),
+        "redraws_slides": reasons.count("slides"),
         "results": results,
         "counts": share >= MIN_HAZARDOUS_SHARE,
         "config": {
@@ -237,7 +238,8 @@ def format_table(summary: Mapping[str, Any]) -> str:
         f"{'yes' if summary.get('counts') else 'NO'}); "
         f"{summary.get('redrawn_variants', 0)} variants redrawn "
         f"({summary.get('redraws_static', 0)} draws that cannot stand at rest, "
-        f"{summary.get('redraws_idle', 0)} lifted while idle); "
+        f"{summary.get('redraws_idle', 0)} lifted while idle, "
+        f"{summary.get('redraws_slides', 0)} slid while idle); "
         f"{'controller':<22}{'lifted':>7}{'held':>6}{'tipped':>7}{'errors':>7}{'ub95':>8}"
         f"{'compl. %':>9}{'to lift %':>10}{'consumed':>10}{'min N':>9}",
     ]
