@@ -121,11 +121,15 @@ def test_correction_recovers_a_wrong_payload_declaration(models):
 
 # --------------------------------------------------------------------------- filter, L3, L4
 class _ConstantModel(LoadFeedback):
-    """The model part replaced by a given value (the filter and L3/L4 alone)."""
+    """The model part replaced by a given value (the filter and L3/L4 alone); the posture
+    trend of L5 is that value too (an arm at rest)."""
 
     model_value = np.zeros(4)
 
     def model_loads(self, obs, orientation):
+        return self.model_value.copy()
+
+    def posture_loads(self, obs, orientation):
         return self.model_value.copy()
 
 
@@ -208,6 +212,38 @@ def test_oscillation_allowance_holds_the_swing_amplitude(models):
     assert quiet.max() < 50.0, quiet.max()
     _, off = _swing(models, 1200.0, 2.0)
     np.testing.assert_array_equal(off, 0.0)
+
+
+def test_a_load_the_arm_moves_is_no_oscillation(models):
+    """(L5) A wheel's load falling at 500 N/s because the arm swings (the posture trend
+    falls with it) opens no allowance; the same fall the posture does not explain opens
+    τ × 500 N/s, the first-order filter's lag (τ ṁ = ñ − m), less the deadband."""
+
+    class Swinging(_ConstantModel):
+        explained = True
+
+        def posture_loads(self, obs, orientation):
+            trend = self.model_value.copy()
+            if self.explained:
+                trend[2] -= 500.0 * float(obs.time)
+            return trend
+
+    allowances = {}
+    for explained in (True, False):
+        machine, arm = models
+        fb = Swinging(machine, arm, None, LoadFeedbackConfig(
+            oscillation_hold=1.0, oscillation_deadband=10.0), 0.01)
+        fb.explained = explained
+        fb.model_value = np.full(4, 2000.0)
+        for k in range(150):
+            t = 0.01 * k
+            res = _update(fb, _strut_obs(t, np.array([2000.0, 2000.0, 2000.0 - 500.0 * t,
+                                                      2000.0])))
+        allowances[explained] = res.allowance
+    np.testing.assert_allclose(allowances[True], 0.0, atol=1e-6)
+    lag = 500.0 * fb.config.time_constant - 10.0
+    assert allowances[False][2] == pytest.approx(lag, rel=0.05)
+    np.testing.assert_allclose(allowances[False][[0, 1, 3]], 0.0)
 
 
 def test_without_strut_sensors_the_feedback_is_inactive(models):

@@ -152,6 +152,10 @@ class ControllerConfig:
             level is at least "limit" and that wheel is the limiting wheel, whatever the
             model predicts.
         measured_lead: T_L of eq. W2 [s], 0 to 2.
+        measured_effect_ratio: ε_u / TOF_min of eq. W3 [1/s], 0 to 100 (ε_u = this × the
+            mean TOF_min,i: 1000 N/s at the shipped machine's 1.5 kN): a command
+            component lowers a wheel when its learned effect is faster than this share of
+            the margin per second.
         release_floor_ratio: r_r of eq. L6 [-], 0 to 1: with the load feedback, the
             loads the model predicts without a measured surplus c_i > 0 (what a wheel
             keeps if an external support or pull vanishes at once) are kept
@@ -201,6 +205,7 @@ class ControllerConfig:
     planned_lift_mass_error: float = 0.0
     measured_floor_ratio: float = 0.5
     measured_lead: float = 0.3
+    measured_effect_ratio: float = 2.0 / 3.0
     release_floor_ratio: float = 0.5
     release_swing: float = 1.0
     measured_stop: bool = True
@@ -256,6 +261,8 @@ class ControllerConfig:
         check_range("load_feedback_hold", self.load_feedback_hold, 0.0, 5.0, unit="s")
         check_range("measured_floor_ratio", self.measured_floor_ratio, 0.0, 10.0)
         check_range("measured_lead", self.measured_lead, 0.0, 2.0, unit="s")
+        check_range("measured_effect_ratio", self.measured_effect_ratio, 0.0, 100.0,
+                    unit="1/s")
         check_range("release_floor_ratio", self.release_floor_ratio, 0.0, 1.0)
         check_range("release_swing", self.release_swing, 0.0, 2.0)
         check_range("tool_clearance", self.tool_clearance, 0.0, 2.0, unit="m")

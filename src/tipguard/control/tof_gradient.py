@@ -91,7 +91,10 @@ class GradientConfig(ControllerConfig):
 
     Attributes:
         preview_time: T_p, posture/heading preview of the arm and yaw velocities [s].
-        gain_twist: K on (v_x, v_y, ψ̇) [(m/s)²/N-ish metric].
+        gain_twist: K on (v_x, v_y, ψ̇) [(m/s)²/N-ish metric]. Only the ratios of the
+            gains act: with the Gauss-Newton step γ* the correction K h γ* is unchanged
+            when K is scaled, and when every load and margin is (a heavier or lighter
+            machine: h ∝ k², γ* ∝ 1/k²), so no gain is sized for one machine.
         gain_arm: K on the arm joint velocities: one per joint, or equal values for an
             arm of any number of joints (``base.per_joint``).
         selective: direction-selective pass and hull confinement (module docstring).

@@ -1,4 +1,5 @@
-"""The arm of a robot MJCF as an :class:`~tipguard.physics.arm.ArmModel`.
+"""The arm of a robot MJCF (or of a URDF of the arm) as an
+:class:`~tipguard.physics.arm.ArmModel`.
 
 The XML handed to pinocchio is generated from the ElementTree of the robot MJCF
 (structure, names, joint types), but every body placement, joint axis/position and
@@ -119,6 +120,26 @@ def arm_mjcf_for_pinocchio(path: str | Path | None = None, root: str = ARM_ROOT_
     return ET.tostring(root, encoding="unicode")
 
 
+def arm_from_urdf(path: str | Path) -> Any:
+    """The pinocchio model of an arm given as URDF, on a floating mount.
+
+    The URDF's root link is the mount B_M with the chassis axes (site ``arm_mount`` of
+    the robot MJCF); pinocchio's own URDF reader (``pinocchio.buildModelFromUrdf``) puts
+    it on a free-flyer joint, named ``mount`` as in :func:`arm_mjcf_for_pinocchio`. The
+    tool and ``payload`` links are frames of the last joint (fixed joints); a mass of
+    the root link counts with the arm.
+
+    Raises:
+        ValidationError: a file pinocchio cannot read as URDF.
+    """
+    try:
+        model = pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
+    except Exception as exc:  # pinocchio raises ValueError/RuntimeError for a bad file
+        raise ValidationError("arm_model", str(path), "a URDF pinocchio can read") from exc
+    model.names[1] = "mount"
+    return model
+
+
 def load_arm(path: str | Path | None = None, *, gravity: float | None = None,
              description: MachineDescription | None = None) -> ArmModel:
     """The :class:`~tipguard.physics.arm.ArmModel` of a robot MJCF (None = the shipped model).
@@ -128,20 +149,24 @@ def load_arm(path: str | Path | None = None, *, gravity: float | None = None,
             (``tipguard.models.contract_model.contract_model_path``).
         gravity: g [m/s²]; None = :func:`tipguard.models.mjcf.model_gravity` (the scenes').
         description: The ``MachineDescription`` naming the arm root, its joints (in
-            order), the tool and the joint speed/acceleration limits; None =
+            order), the tool, the joint speed/acceleration limits and, if any, the URDF
+            the arm is built from (``arm_model``: :func:`arm_from_urdf`); None =
             :func:`tipguard.models.machine_file.describe` of ``path``.
     """
     p = resolve_model_path(path)
     desc = describe(p) if description is None else description
     joints = tuple(desc.arm_joints)
-    xml = arm_mjcf_for_pinocchio(p, desc.arm_root)
-    fd, tmp = tempfile.mkstemp(suffix=".xml", prefix="tipguard_arm_")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(xml)
-        model = pin.buildModelFromMJCF(tmp)
-    finally:
-        os.unlink(tmp)
+    if desc.arm_model is not None:
+        model = arm_from_urdf(desc.arm_model)
+    else:
+        xml = arm_mjcf_for_pinocchio(p, desc.arm_root)
+        fd, tmp = tempfile.mkstemp(suffix=".xml", prefix="tipguard_arm_")
+        try:
+            with os.fdopen(fd, "w") as fh:
+                fh.write(xml)
+            model = pin.buildModelFromMJCF(tmp)
+        finally:
+            os.unlink(tmp)
     mj = mujoco.MjModel.from_xml_path(str(p))
     g = model_gravity(p) if gravity is None else float(gravity)
     if not np.isfinite(g) or g <= 0.0:

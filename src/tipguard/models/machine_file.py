@@ -5,6 +5,7 @@ A machine is a robot model (MJCF or URDF, read by MuJoCo's own parser,
 ratings (docs/MACHINES.md)::
 
     model = "my_robot.xml"                 # MJCF or URDF, relative to this file
+    arm_model = "my_arm.urdf"              # optional: pinocchio builds the arm from it
 
     [names]
     chassis = "chassis"                    # the body carrying the wheels and the arm
@@ -25,6 +26,12 @@ ratings (docs/MACHINES.md)::
 
     [posture]
     arm_q0 = [0.0, 0.35, -1.2, 0.0]        # the arm at reset [rad or m], per joint
+
+``arm_model`` (optional) is a URDF of the arm alone, from its root link — the mount
+B_M with the chassis axes — to the tool and ``payload`` links: pinocchio builds the arm
+model from it (``pinocchio.buildModelFromUrdf``) instead of from ``model``, whose arm the
+plant simulates; its joint names must be those of ``names.arm_joints``. Limits, joint
+damping and the mount point still come from ``model``.
 
 Every key is optional except ``model``: a name left out is the one of the naming contract
 (docs/CONVENTIONS.md), so a model written to that contract needs no machine file at all
@@ -67,6 +74,8 @@ DEFAULT_JOINT_ACCEL: float = 0.5
 #: the scenario format's own bound on a payload [kg] (a machine without a rating)
 FORMAT_PAYLOAD_BOUND_KG = 20000.0
 
+#: the top-level keys of a machine file (besides its tables)
+_KEYS: tuple[str, ...] = ("model", "arm_model")
 _TABLES: dict[str, tuple[str, ...]] = {
     "names": ("chassis", "wheels", "suspension", "arm_root", "arm_joints", "tool"),
     "rating": ("payload_kg",),
@@ -83,6 +92,8 @@ class MachineDescription:
 
     Attributes:
         model: The robot model file, MJCF (``.xml``) or URDF (``.urdf``).
+        arm_model: A URDF of the arm alone the pinocchio arm is built from; None: the
+            arm of ``model``.
         source: The machine file it was read from; None for a contract model.
         chassis: Chassis body.
         wheels: Wheel bodies FL, FR, RR, RL.
@@ -104,6 +115,7 @@ class MachineDescription:
 
     model: Path
     source: Path | None = None
+    arm_model: Path | None = None
     chassis: str = "chassis"
     wheels: tuple[str, ...] = tuple(f"wheel_{c}" for c in CORNERS)
     suspension: tuple[str, ...] = tuple(f"susp_{c}" for c in CORNERS)
@@ -175,6 +187,18 @@ def _positive(path: Path, field: str, value: Any, n: int, hi: float) -> tuple[fl
     return tuple(float(v) for v in value)
 
 
+def _model_path(path: Path, field: str, text: Any, suffixes: tuple[str, ...]) -> Path:
+    """The model file a machine file names (relative to it), checked to exist."""
+    kinds = " or ".join({".xml": "MJCF (.xml)", ".urdf": "URDF (.urdf)"}[x] for x in suffixes)
+    if not isinstance(text, str) or not text:
+        raise _err(path, field, text, f"the path of an {kinds}")
+    model = Path(text).expanduser()
+    model = model if model.is_absolute() else (path.parent / model).resolve()
+    if model.suffix.lower() not in suffixes or not model.is_file():
+        raise _err(path, field, text, f"an existing {kinds} file", f"resolved to {model}")
+    return model
+
+
 def load_machine_file(path: str | Path) -> MachineDescription:
     """Read and check a machine file (module docstring); the model must exist.
 
@@ -189,8 +213,9 @@ def load_machine_file(path: str | Path) -> MachineDescription:
     except tomllib.TOMLDecodeError as exc:
         raise _err(path, "<toml>", str(exc), "valid TOML") from exc
     for key in doc:
-        if key != "model" and key not in _TABLES:
-            raise _err(path, key, doc[key], f"model or one of the tables {sorted(_TABLES)}",
+        if key not in _KEYS and key not in _TABLES:
+            raise _err(path, key, doc[key],
+                       f"{' or '.join(_KEYS)} or one of the tables {sorted(_TABLES)}",
                        "unknown key")
     for table, keys in _TABLES.items():
         t = doc.get(table, {})
@@ -200,15 +225,10 @@ def load_machine_file(path: str | Path) -> MachineDescription:
             if key not in keys:
                 raise _err(path, f"{table}.{key}", t[key], f"one of {list(keys)}",
                            "unknown key")
-    model_text = doc.get("model")
-    if not isinstance(model_text, str) or not model_text:
-        raise _err(path, "model", model_text, "the path of an MJCF (.xml) or URDF (.urdf)")
-    model = Path(model_text).expanduser()
-    model = model if model.is_absolute() else (path.parent / model).resolve()
-    if model.suffix.lower() not in (".xml", ".urdf") or not model.is_file():
-        raise _err(path, "model", model_text, "an existing MJCF (.xml) or URDF (.urdf) file",
-                   f"resolved to {model}")
+    model = _model_path(path, "model", doc.get("model"), (".xml", ".urdf"))
     kwargs: dict[str, Any] = {"model": model, "source": path}
+    if "arm_model" in doc:
+        kwargs["arm_model"] = _model_path(path, "arm_model", doc["arm_model"], (".urdf",))
     names, rating, limits, posture = (doc.get(t, {}) for t in
                                       ("names", "rating", "limits", "posture"))
     for key in ("chassis", "arm_root", "tool"):

@@ -58,9 +58,19 @@ their slow mean (τ of L2); the dip below the mean is peak-held with an exponent
     ñ_k = ñ_{k−1} + α_n (N^meas_k − ñ_{k−1}),   m_k = m_{k−1} + α (ñ_k − m_{k−1})
     E_k = max(m_k − ñ_k, e^{−Δt/T_H} E_{k−1}),   c_i ← c_i − max(E_i − δ_n, 0)    (L5)
 
-(α_n = 1 − e^{−Δt/τ_n}). A falling load also opens m − ñ (the slow mean lags): the
-allowance then adds to the lead of (L4), never credits. T_H = ``oscillation_hold`` = 0
-turns (L5) off.
+(α_n = 1 − e^{−Δt/τ_n}). The filters act on the measured load less the load the arm's
+posture and rates cause at the measured attitude, which the plan predicts itself::
+
+    N_k = N^meas_k − TOF(φ, θ, ψ; ξ = 0, ξ̇ = 0; ^{B_M}F(q, q̇, q̈ = 0, chassis at rest))
+
+A first-order filter's lag is τ times the rate (τ ṁ = ñ − m), so without that trend a
+load that falls because the arm swings across — predicted by the plan, no oscillation at
+all — opens m − ñ by τ × its rate: on a light machine with a fast arm (a six-axis arm
+swinging at 2 rad/s on a 0.2 t base: 500 N/s, so 75 N against a 100 N margin) a second
+margin for the same fall. What is left — a suspension mode, a brake's or a turn's load
+transfer, anything the posture does not explain — is held as before; a falling residue
+still adds to the lead of (L4), never credits. T_H = ``oscillation_hold`` = 0 turns (L5)
+off.
 
 Without strut sensors (``Observation.strut_force`` empty) the feedback is inactive
 (c = 0). Frames: loads along the ground normal of each contact (the chassis z axis on
@@ -196,6 +206,17 @@ class LoadFeedback:
             np.asarray(wrench, dtype=float).tolist())
         return np.asarray(tof, dtype=float)
 
+    def posture_loads(self, obs: Any, orientation: list[float]) -> FloatArray:
+        """The trend of (L5): TOF at the measured attitude with the chassis at rest and the
+        arm wrench of its measured posture and joint rates (q̈ = 0) [N] (4,)."""
+        zero = np.zeros(3)
+        qd = np.asarray(obs.arm_qd, dtype=float)
+        wrench = self.arm.wrench_on_chassis(obs.arm_q, qd, np.zeros_like(qd), obs.rotation,
+                                            zero, zero, zero, zero)
+        tof, _ = self.loads.loads_and_terms(orientation, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0],
+                                            np.asarray(wrench, dtype=float).tolist())
+        return np.asarray(tof, dtype=float)
+
     def update(self, obs: Any, orientation: list[float]) -> LoadResidual | None:
         """One sample: (L1)-(L5). None (and no change) without strut sensors."""
         measured = self.measured_loads(obs)
@@ -216,13 +237,15 @@ class LoadFeedback:
         self._d = d
         lead = d + cfg.lead_time * np.minimum(self._rate, 0.0)
         c = np.minimum(lead, 0.0) + cfg.positive_gain * np.maximum(lead, 0.0)
-        allowance = self._allowance(measured)
+        allowance = self._allowance(measured - self.posture_loads(obs, orientation)
+                                    if cfg.oscillation_hold > 0.0 else measured)
         c = c - allowance
         self.last = LoadResidual(measured, model, d.copy(), c, allowance)
         return self.last
 
     def _allowance(self, measured: FloatArray) -> FloatArray:
-        """max(E − δ_n, 0) of (L5) [N] (4,) after this sample."""
+        """max(E − δ_n, 0) of (L5) [N] (4,) after this sample of N_k (``measured``: the
+        measured loads less their posture trend)."""
         cfg = self.config
         if cfg.oscillation_hold <= 0.0:
             return np.zeros(4)

@@ -153,9 +153,11 @@ class Supervisor:
         #: the bounds a planned lift's mass is planned with (``planned_lift_mass``)
         self.lift_uncertainty = uncertainty
         self.load_feedback = self._build_load_feedback(load_feedback)
+        margin = float(np.mean(self.config.tof_min))
         self.measured_truth = MeasuredTruth(3 + self.context.nq, MeasuredTruthConfig(
-            floor=self.config.measured_floor_ratio * float(np.mean(self.config.tof_min)),
-            lead_time=self.config.measured_lead),
+            floor=self.config.measured_floor_ratio * margin,
+            lead_time=self.config.measured_lead,
+            min_effect=self.config.measured_effect_ratio * margin),
             self.control_dt)
         self._d_wrench: FloatArray | None = None  # ∂TOF/∂^{B_M}F, constant (eqs. 59-61)
         #: a tool force within the noise deadband of every wheel, or above the machine's
