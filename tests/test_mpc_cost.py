@@ -57,7 +57,7 @@ def plan_with_room(mpc: TofMpc, target: float, room: float | None) -> np.ndarray
     solver.setup(sp.triu(sp.csc_matrix(p)).tocsc(), q, sp.vstack(rows).tocsc(),
                  np.concatenate(lo), np.concatenate(hi), eps_abs=1e-9, eps_rel=1e-9,
                  max_iter=100000, polishing=True, verbose=False)
-    result = solver.solve()
+    result = solver.solve(raise_error=False)
     assert result.info.status == "solved"
     return result.x.reshape(h.n, nu)
 
