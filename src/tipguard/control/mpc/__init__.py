@@ -26,11 +26,9 @@ at nodes 1..N are affine in it about the reference plan (``linear_model``), and
          ξ_k ∈ box_ξ,  q̇_k ∈ box_q̇,  q_min − s_q ≤ q_k ≤ q_max + s_q,
          |ξ̇_j| ≤ a_max,  |q̈_j| ≤ q̈_max,  s, t, s_q ≥ 0,
 
-with (ξ^nom, q̇^nom) the operator's command within the velocity limits at every node and
-u^nom the accelerations of that command rate-limited by a_max and q̈_max (what the drives
-can follow): without an active load row the plan is that nominal exactly; with one that
-leaves little room ahead, the first nodes still move towards the command (``cost``).
-Loads in the QP are in units of the machine's margin, u = TOF_min / 1.5 (1 kN on the reference
+with (ξ^nom, q̇^nom, u^nom) the nominal rate-limited by a_max and q̈_max (what the drives
+can follow): without an active load row the plan is that nominal exactly. Loads in the
+QP are in units of the machine's margin, u = TOF_min / 1.5 (1 kN on the reference
 machine; ``rows.load_unit``), so its weights act alike on every machine; TOF_min^preset
 below is the preset's margin resolved for the machine (``ControllerConfig.for_machine``),
 before the supervisor moves a cycle's TOF_min (load feedback, planned lift). ½ Σ t² is σ of

@@ -248,9 +248,7 @@ class TofMpc(Controller):
                 l_s, c_s, u_ref, fam.floor(margins, self.preset_tof_min,
                                            cfg.rows.stop_floor_fraction), self.load_unit)
             families["ss"] = fam.Rows(0.0, fam.INF)
-        q_plan = tracking_gradient(
-            horizon, self.w_v, self.w_u, problem.v0, problem.u_nom,
-            np.concatenate([problem.nominal.twist, problem.nominal.arm_qd]))
+        q_plan = tracking_gradient(horizon, self.w_v, self.w_u, problem.v0, problem.u_nom)
         return (families, q_plan, np.concatenate([xi_lo, qd_lo]),
                 np.concatenate([xi_hi, qd_hi]), cap1)
 

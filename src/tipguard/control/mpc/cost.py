@@ -4,17 +4,8 @@
          + Σ_j Δt_j |u_j − u_j^nom|²_{W_u} + Σ_k ρ_k 1ᵀs_k + ½ μ |s|² + ½ w_σ Σ_k Δt_{k-1} |t_k|²
          + ρ_q Σ s_q  (+ ρ_k 1ᵀs_s,k + ½ μ |s_s|², + ρ_k 1ᵀz_k + ½ μ c² |z|²)
 
-with (ξ^nom, q̇^nom) the operator's command within the velocity limits, the same at every
-node, and u^nom the accelerations of that command rate-limited by a_max and q̈_max. The
-rate-limited nominal reaches every node's velocity as closely as the acceleration box
-allows, so without an active load row the plan is that nominal exactly. Where a load
-row limits how far the plan may go within the horizon (the room ahead is short), the
-tracking term spreads the shortfall as one offset from the tracked velocity over the
-nodes. Tracked against the operator's command, the first nodes — the ones the command
-executes — keep moving towards it; tracked against the rate-limited ramp (slow at the
-first nodes when the machine starts from rest), the same offset would fall on them and
-hold them (or turn them back) while the later nodes move, so a machine short of room at
-the end of its horizon would wait for ever with room left to move. ρ_k = ρ (2 − (k−1)/(N−1)): with
+with (ξ^nom, q̇^nom, u^nom) the nominal rate-limited by a_max and q̈_max, so that without
+an active load row the plan is that nominal exactly. ρ_k = ρ (2 − (k−1)/(N−1)): with
 equal weights Σ_k s_k is path-independent when every node is violated (the loads are
 affine in ξ̇ and Σ Δt ξ̇ = ξ_N − ξ_0), so "violate now, recover later" would tie with
 holding and re-planning would never recover. The deep tier's s' = c z, c = ρ/ρ', so z
@@ -87,10 +78,11 @@ def constant_gradient(horizon: Horizon, layout: VariableLayout, cost: CostWeight
 
 
 def tracking_gradient(horizon: Horizon, w_v: np.ndarray, w_u: np.ndarray, v0: np.ndarray,
-                      u_nom: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """The linear cost of the plan's block (N·nu,): tracking of the nominal velocity
-    ``target`` (nu,) at every node and regularisation of u − u^nom (module docstring)."""
-    err = v0[None, :] - target[None, :]  # offsets at u = 0, (1, nu) for every node
+                      u_nom: np.ndarray) -> np.ndarray:
+    """The linear cost of the plan's block (N·nu,): tracking of the rate-limited
+    nominal's node velocities v_k^nom and regularisation of u − u^nom."""
+    v_nom = v0[None, :] + mm(horizon.sv, u_nom)  # (n, nu)
+    err = v0[None, :] - v_nom  # offsets at u = 0
     lin_track = 2.0 * w_v[None, :] * mm(horizon.sv.T, node_weights(horizon)[:, None] * err)
     lin_reg = -2.0 * w_u[None, :] * horizon.dts[:, None] * u_nom
     return (lin_track + lin_reg).reshape(-1)
