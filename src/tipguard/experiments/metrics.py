@@ -27,6 +27,12 @@ run when none is): for the unsupervised run (passthrough) it is the share of the
 operator gets done before the machine lifts a wheel — what a supervisor that stopped
 every motion at that very instant (no margin, no stopping distance) would keep, the
 reference ``tipguard campaign`` reports its controllers' completion against.
+
+Route deviation (``route_deviation``) is the angle θ_k between the commanded and the
+nominal chassis twist of each step (``tipguard.control.route``: 0 for a twist scaled
+along the nominal, whose route it drives more slowly), as its mean weighted by the
+commanded speed, Σ_k θ_k |m(ξ_k)| / Σ_k |m(ξ_k)| (a held machine leaves no route), and
+its maximum over the steps; both [deg], 0 for a run that never moves.
 """
 
 from __future__ import annotations
@@ -38,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from tipguard.control.route import route_angle, route_metric
 from tipguard.experiments.scenario import Scenario
 from tipguard.physics.loads import TERM_NAMES, WHEEL_NAMES
 from tipguard.physics.orientation import rotation_ground_from_chassis
@@ -220,6 +227,19 @@ def limiting_moment(log: Mapping[str, np.ndarray]) -> dict[str, Any]:
             "dominant_term": term, "dominant_term_n": value}
 
 
+def route_deviation(command_twist: np.ndarray, nominal_twist: np.ndarray
+                    ) -> tuple[float, float]:
+    """(speed-weighted mean, max) of the route angle θ_k between the commanded and the
+    nominal twists (K, 3) (module docstring) [deg]."""
+    if len(command_twist) == 0:
+        return 0.0, 0.0
+    theta = np.degrees(np.asarray(route_angle(command_twist, nominal_twist), dtype=float))
+    speed = np.linalg.norm(route_metric(command_twist), axis=-1)
+    total = float(speed.sum())
+    return (float((theta * speed).sum() / total) if total > 0.0 else 0.0,
+            float(theta.max()))
+
+
 def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, Any]:
     """Summary dict of a run: min load per wheel [N], the limiting wheel and its dominant
     term (:func:`limiting_moment`), lift-off (first time [s], wheels), tipped (time,
@@ -229,7 +249,8 @@ def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, 
     the largest prediction error max_k,i |TOF_i,k − N_i,k| [N] (model against the plant's
     ground truth, over every wheel and step), and ``ok_while_lifted_steps``: the control
     steps whose level read "ok" while a wheel's true load was below the lift threshold
-    (a supervisor must never report "ok" against what the plant shows: 0)."""
+    (a supervisor must never report "ok" against what the plant shows: 0), and the route
+    deviation (:func:`route_deviation`: ``route_deviation_deg`` and its max)."""
     scenario = scenario or result.meta.get("scenario")
     log = result.log
     meta = result.meta
@@ -257,6 +278,7 @@ def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, 
         ok_while_lifted = int(np.sum((log["level"] == "ok") & (loads.min(axis=1) < thr)))
     finite_pred = log["predicted_loads"][np.isfinite(log["predicted_loads"]).all(axis=1)] \
         if n else np.zeros((0, 4))
+    route_mean, route_max = route_deviation(log["command_twist"], log["nominal_twist"])
     err = None
     if finite_pred.shape[0] == n and n:
         err = float(np.max(np.abs(log["predicted_loads"] - loads)))
@@ -282,6 +304,8 @@ def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, 
         "completion_parts": parts,
         "completion_to_lift": comp_lift,
         "intervention_share": float(np.mean(log["changed"])) if n else 0.0,
+        "route_deviation_deg": route_mean,
+        "route_deviation_max_deg": route_max,
         "faults": int(np.sum(log["fault"])) if n else 0,
         "step_ms_mean": float(np.mean(step)) if n else float("nan"),
         "step_ms_p50": float(np.percentile(step, 50)) if n else float("nan"),

@@ -193,6 +193,9 @@ def summary_table(summary: Mapping[str, Any]) -> str:
         {"quantity": "task completion [%]", "value": 100.0 * summary.get("completion", 0.0)},
         {"quantity": "intervention share [%] (1)",
          "value": 100.0 * summary.get("intervention_share", 0.0)},
+        {"quantity": "route deviation mean / max [deg] (3)",
+         "value": f"{_fmt(summary.get('route_deviation_deg'))} / "
+                  f"{_fmt(summary.get('route_deviation_max_deg'))}"},
         {"quantity": "step time mean / p99 / max [ms]",
          "value": f"{_fmt(summary.get('step_ms_mean'))} / {_fmt(summary.get('p99_step_ms'))}"
                   f" / {_fmt(summary.get('step_ms_max'))}"},
@@ -210,7 +213,10 @@ def summary_table(summary: Mapping[str, Any]) -> str:
              "the nominal.\n"
              "(2) the model's largest error against the plant's ground truth, over every "
              "wheel and step;\n    a large one points at what the model cannot see (a "
-             "kerb, a pull on the tool, the chassis' swing).")
+             "kerb, a pull on the tool, the chassis' swing).\n"
+             "(3) the angle between the commanded and the nominal chassis twist "
+             "(v_x, v_y, 1 m × ψ̇),\n    its mean weighted by the commanded speed: 0 "
+             "for a twist only scaled along the nominal path.")
     return markdown_table(rows) + "\n\n" + markdown_table(facts) + "\n" + notes
 
 

@@ -108,6 +108,41 @@ the active rows grow with it and ADMM slows. In the QP s' = (ρ/ρ') z, so z cos
 s and OSQP's dual tolerance eps_rel ‖q‖∞ is unchanged (with s' at ρ' itself the looser
 tolerance lets a warm-started "hold" pass as optimal).
 
+**Active arm** (``arm_free``, ``w_arm_posture`` w_p; eqs. A1, A2), for machines with no
+operator on the arm. A1: with ``selective`` the chassis keeps its hull, but each arm
+joint the nominal does not move (|q̇^nom_j| ≤ ``rows.ARM_AT_REST``) is boxed to its full
+rate limits,
+
+    −q̇_max,j ≤ q̇_k,j ≤ q̇_max,j,
+
+except against the displacement P_j = Σ Δt_c q̇^nom_j the nominal has asked of it so far:
+while the joint is not past the nominal's posture on P_j's side (d_j below), that side
+is closed to the hull {0, q̇_0,j} (``rows.free_arm_box``: the free arm does not undo the
+task's work). So the plan may swing, lower or retract the boom towards the loaded side
+when the load rows ask for it; a joint the nominal moves is slowed or held, never
+reversed. The joint-position rows, the acceleration boxes and the supervisor's tool
+clearance (C1) hold as for every plan. A2: the arm returns to the
+posture the nominal would have reached. With d = q − q^nom the offset the commands sent
+so far have added to the nominal's own rates,
+
+    d ← clip(d + Δt_c (q̇_sent − q̇^nom), q − q_max, q − q_min),
+
+the cost gains Σ_k Δt_{k−1} |q_k − q_k^nom|²_{W_p}, q_k − q_k^nom = S_q,k (u − u^nom)_arm +
+d (``cost.posture_gradient``): once the load rows are inactive the plan brings d back to
+0 (at w_p = 100 /(rad² s) within about a second, at 20 in about five).
+
+**Path preservation** (``path_preserving``, eqs. P1, P2). Limiting the twist per
+component changes the route (a turn whose yaw rate is slowed while the speed is kept
+drives a wider arc). P1: the twist of node k lies on the line of the nominal twist d,
+ξ_k = λ_k d, as two equality rows e_k,iᵀ ξ_k = 0 (e_k,1, e_k,2 ⊥ d in the metric
+(v_x, v_y, ℓ ψ̇) of ``tipguard.control.route``) — at every node when ξ_0 is on the
+line or at rest (λ_k = λ_0 is then feasible), else at the nodes where the rate-limited
+nominal has reached it (the nominal plan is then feasible); off while the start
+inhibit holds a component. P2: the command of a plan whose node 1 is on the line is
+λ d, λ = min_c ξ_c / d_c over the components d moves (the command law's per-component
+result scaled down to its most limited share: no component faster). The route angle of
+the command against the nominal is in ``Decision.info["route_angle_rad"]``.
+
 **Faults.** A QP that is not solved (infeasible, solver error, CPU time over
 ``time_limit_ms``) is a fault; an iteration-limit, deadline or "inaccurate" iterate is
 used only if it passes the hard-row check (``accept_inaccurate``, ``constraint_tol``).

@@ -119,6 +119,9 @@ class CostWeights:
             runs to ``max_iter``; μ = 100 with ρ = 30 keeps the marginal cost of a 50 N
             violation (35-65 /kN) and bounds the multipliers ≈ 10× lower.
         rho_deep: ρ', the L1 penalty below the deep floor [1/kN], ≥ ``rho_slack``.
+        w_arm_posture: w_p, weight of the posture return (eq. A2) on q_k − q_k^nom, the
+            distance from the posture the nominal would have reached, one per arm joint
+            (or equal values) [1/(rad²·s), 1/(m²·s)]; 0: off. Used with ``arm_free``.
     """
 
     w_twist: tuple[float, ...] = (40.0, 40.0, 40.0)
@@ -131,6 +134,7 @@ class CostWeights:
     rho_joint: float = 100.0
     slack_quadratic: float = 100.0
     rho_deep: float = 300.0
+    w_arm_posture: tuple[float, ...] = (0.0,)
 
     def __post_init__(self) -> None:
         for key in ("w_twist", "w_accel"):
@@ -138,6 +142,7 @@ class CostWeights:
             check_range(key, getattr(self, key), 0.0, 1e8)
         _per_joint(self, "w_arm")
         _per_joint(self, "w_arm_accel")
+        _per_joint(self, "w_arm_posture")
         check_range("w_sigma", self.w_sigma, 0.0, 1e8)
         check_range("sigma_deadband_ratio", self.sigma_deadband_ratio, 0.0, 10.0)
         check_range("rho_slack", self.rho_slack, 0.0, 1e12, lo_open=True)
@@ -173,6 +178,14 @@ class RowSettings:
         deep_floor_fraction: f_d [-], 0..1 (eq. M5): below TOF_min,i − (1 − f_d)
             TOF_min,i^preset a load row's shortfall costs ``rho_deep``. 0: off (no
             extra variables).
+        arm_free: each arm joint the nominal does not move has the box ±q̇_max (eq.
+            A1; closed against the displacement the nominal has asked of it), also with
+            ``selective`` (the chassis stays selective): the plan may move the arm where
+            the nominal does not, to keep the wheels loaded. For machines with no
+            operator on the arm.
+        path_preserving: the plan's twists lie on the line of the nominal twist d,
+            ξ_k = λ_k d (eqs. P1, P2): the chassis is slowed along its path, not per
+            component.
     """
 
     selective: bool = True
@@ -183,9 +196,11 @@ class RowSettings:
     hold_decel: tuple[float, ...] = (0.0, 0.0, 0.0)
     start_floor_fraction: float = 0.0
     deep_floor_fraction: float = 0.0
+    arm_free: bool = False
+    path_preserving: bool = False
 
     def __post_init__(self) -> None:
-        _check_bools(self, "selective", "relax_to_reference")
+        _check_bools(self, "selective", "relax_to_reference", "arm_free", "path_preserving")
         check_range("dynamic_factor", self.dynamic_factor, 0.0, 2.0)
         st = self.stop_time
         if isinstance(st, bool) or not isinstance(st, (int, float)) or not (

@@ -18,7 +18,12 @@ from tipguard.control.base import (
 )
 from tipguard.control.mpc import rows as fam
 from tipguard.control.mpc.config import TofMpcConfig
-from tipguard.control.mpc.cost import constant_gradient, hessian, tracking_gradient
+from tipguard.control.mpc.cost import (
+    constant_gradient,
+    hessian,
+    posture_gradient,
+    tracking_gradient,
+)
 from tipguard.control.mpc.horizon import Horizon
 from tipguard.control.mpc.layout import RowLayout, VariableLayout
 from tipguard.control.mpc.linear_model import (
@@ -31,6 +36,7 @@ from tipguard.control.mpc.linear_model import (
 from tipguard.control.mpc.plan import Plan, command_velocity, held_down
 from tipguard.control.mpc.qp import Qp, QpStructure
 from tipguard.control.mpc.solver import OsqpSolver, QpResult, QpSolver, QpsolversSolver
+from tipguard.control.route import route_angle
 from tipguard.observation import Command
 
 #: the stand-in plan's "no worse than now": a node may be this much below node 1 [N]
@@ -71,12 +77,14 @@ class Problem:
 @dataclass(frozen=True)
 class CycleQp:
     """A cycle's QP with what the command needs from its rows: the velocity hull the
-    command is clipped to (lo, hi) (nu,) and the stop priority's node-1 caps (3,)."""
+    command is clipped to (lo, hi) (nu,), the stop priority's node-1 caps (3,) and whether
+    the path rows (eq. P1) hold node 1 on the nominal's line."""
 
     qp: Qp
     box_lo: np.ndarray
     box_hi: np.ndarray
     cap1: np.ndarray
+    on_path: bool = False
 
 
 class TofMpc(Controller):
@@ -101,7 +109,7 @@ class TofMpc(Controller):
         n, nu = self.horizon.n, self.horizon.nu
         stop, deep = config.rows.stop_time > 0.0, config.rows.deep_floor_fraction > 0.0
         self.variables = VariableLayout.build(n, nu, nq, stop, deep)
-        self.row_layout = RowLayout.build(n, nu, nq, stop, deep)
+        self.row_layout = RowLayout.build(n, nu, nq, stop, deep, config.rows.path_preserving)
         arm = context.arm
         self.q_min = np.asarray(arm.q_min, dtype=float)
         self.q_max = np.asarray(arm.q_max, dtype=float)
@@ -117,10 +125,14 @@ class TofMpc(Controller):
         self.w_v = np.concatenate([cost.w_twist, per_joint("w_arm", cost.w_arm, nq)])
         self.w_u = np.concatenate([cost.w_accel, per_joint("w_arm_accel", cost.w_arm_accel, nq)])
         deep_scale = cost.rho_slack / cost.rho_deep
+        w_p = per_joint("w_arm_posture", cost.w_arm_posture, nq)
+        #: the posture-return weights (eq. A2) [1/(rad² s)], None unless the arm is free
+        self.w_p = w_p if config.rows.arm_free and bool(np.any(w_p > 0.0)) else None
         self.deep_width = fam.deep_tier_width(self.preset_tof_min,
                                               config.rows.deep_floor_fraction, n,
                                               self.load_unit)
-        p_u = hessian(self.horizon, self.variables, cost, self.w_v, self.w_u, deep_scale)
+        p_u = hessian(self.horizon, self.variables, cost, self.w_v, self.w_u, deep_scale,
+                      self.w_p)
         self.structure = QpStructure.build(self.horizon, self.variables, self.row_layout, p_u,
                                            constant_gradient(self.horizon, self.variables,
                                                              cost), deep_scale)
@@ -147,8 +159,32 @@ class TofMpc(Controller):
         self.last: Plan | None = None
         #: start inhibit (eq. M4): the wheels short of the start floor last cycle
         self.start_short = np.zeros(4, dtype=bool)
+        self._path_first = False  # the path rows (eq. P1) hold node 1 on the line
         self.converged = False  # a solve has converged since reset (start-up over)
         self.failures = 0  # consecutive cycles without a solved QP
+        #: eq. A2: d = q − q^nom, the arm's offset from the posture the nominal would
+        #: have reached [rad, m], and the nominal arm rate of the last cycle
+        self.posture_offset = np.zeros(self.nq)
+        #: eq. A1: P, the displacement the nominal has asked of each joint [rad, m]
+        self.nominal_progress = np.zeros(self.nq)
+        self._nominal_qd: np.ndarray | None = None
+
+    def track_posture(self, cycle: Cycle) -> None:
+        """Eq. A2: d ← clip(d + Δt (q̇_sent − q̇^nom), q − q_max, q − q_min), the offset
+        the commands sent last cycle added to the nominal's posture (kept within the
+        joint limits: the nominal's posture is never past them), and eq. A1's P ← P +
+        Δt q̇^nom."""
+        if not self.cfg.rows.arm_free:
+            return
+        if self._nominal_qd is not None:
+            sent = np.clip(cycle.previous.arm_qd, -self.qd_max, self.qd_max)
+            dt = self.context.control_dt
+            self.posture_offset = self.posture_offset + dt * (sent - self._nominal_qd)
+            self.nominal_progress = self.nominal_progress + dt * self._nominal_qd
+        q = np.asarray(cycle.obs.arm_q, dtype=float)
+        self.posture_offset = np.clip(self.posture_offset, np.minimum(q - self.q_max, 0.0),
+                                      np.maximum(q - self.q_min, 0.0))
+        self._nominal_qd = np.clip(cycle.nominal.arm_qd, -self.qd_max, self.qd_max)
 
     @property
     def n(self) -> int:
@@ -200,7 +236,7 @@ class TofMpc(Controller):
         families, q_plan, box_lo, box_hi, cap1 = self.row_families(problem, prediction,
                                                                    model, u_ref)
         return CycleQp(self.structure.assemble(families, q_plan, problem.v0), box_lo,
-                       box_hi, cap1)
+                       box_hi, cap1, self._path_first)
 
     def row_families(self, problem: Problem, prediction: Prediction, model: AffineLoads,
                      u_ref: np.ndarray) -> tuple[dict[str, fam.Rows], np.ndarray,
@@ -223,7 +259,9 @@ class TofMpc(Controller):
                                   else None, self.load_unit)
         xi_lo, xi_hi, qd_lo, qd_hi = fam.velocity_hull(
             problem.xi0, problem.qd0, problem.nominal, self.v_max, self.qd_max,
-            cfg.rows.selective, held)
+            cfg.rows.selective, held,
+            fam.free_arm_box(problem.qd0, self.qd_max, self.nominal_progress,
+                             self.posture_offset) if cfg.rows.arm_free else None)
         hold = self.hold_decel if cfg.rows.selective else np.zeros(3)
         lo_k, hi_k, cap1 = fam.stop_priority(horizon, problem.xi0, problem.nominal.twist,
                                              hold, xi_lo, xi_hi)
@@ -248,7 +286,16 @@ class TofMpc(Controller):
                 l_s, c_s, u_ref, fam.floor(margins, self.preset_tof_min,
                                            cfg.rows.stop_floor_fraction), self.load_unit)
             families["ss"] = fam.Rows(0.0, fam.INF)
+        self._path_first = False
+        if cfg.rows.path_preserving:
+            xi_nom = problem.xi0[None, :] + horizon.sv @ problem.u_nom[:, :3]
+            families["path"], self._path_first = fam.path_rows(
+                horizon, problem.xi0, xi_nom, problem.nominal.twist,
+                held is None or not held.any())
         q_plan = tracking_gradient(horizon, self.w_v, self.w_u, problem.v0, problem.u_nom)
+        if self.w_p is not None:
+            q_plan = q_plan + posture_gradient(horizon, self.w_p, self.posture_offset,
+                                               problem.u_nom)
         return (families, q_plan, np.concatenate([xi_lo, qd_lo]),
                 np.concatenate([xi_hi, qd_hi]), cap1)
 
@@ -266,6 +313,7 @@ class TofMpc(Controller):
 
     # ----------------------------------------------------------------- the cycle
     def compute(self, cycle: Cycle) -> ControlOutput:
+        self.track_posture(cycle)
         problem = self.problem(cycle)
         u_ref = problem.u_ref
         result: QpResult | None = None
@@ -312,8 +360,10 @@ class TofMpc(Controller):
         limited = bool(dev.max() > 1e-4) and (
             bool(np.any(plan.nominal_loads < tof_opt[None, :] - 1.0))
             or bool(np.any(slack > 1e-4)) or bool(np.any(plan.shortfall > 1e-4)))
+        info = plan.diagnostics()
+        info["route_angle_rad"] = route_angle(command.twist, problem.nominal.twist)
         return ControlOutput(command, limited=limited, plan_min_loads=plan.loads.min(axis=1),
-                             info=plan.diagnostics(), plan=plan)
+                             info=info, plan=plan)
 
     def nominal_first(self, problem: Problem) -> np.ndarray:
         """v^nom(Δt_c): the nominal rate-limited over one control period (nu,)."""
@@ -331,6 +381,8 @@ class TofMpc(Controller):
         v0 = problem.v0
         v_cmd = command_velocity(v0, first, plan.u[0], problem.u_nom[0], dt_cmd)
         v_cmd = held_down(v_cmd, v0, plan.u[0], v1, cqp.cap1, self.hold_decel, dt_cmd)
+        if cqp.on_path:
+            v_cmd[:3] = fam.along_path(v_cmd[:3], problem.nominal.twist)
         step = dt_cmd * self.a_limits
         v_cmd = np.clip(v_cmd, v0 - step, v0 + step)
         v_cmd = np.clip(v_cmd, cqp.box_lo, cqp.box_hi)

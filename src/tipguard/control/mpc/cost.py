@@ -3,6 +3,7 @@
     min  Σ_k Δt_{k-1} [ |ξ_k − ξ_k^nom|²_{W_ξ} + |q̇_k − q̇_k^nom|²_{W_q̇} ]
          + Σ_j Δt_j |u_j − u_j^nom|²_{W_u} + Σ_k ρ_k 1ᵀs_k + ½ μ |s|² + ½ w_σ Σ_k Δt_{k-1} |t_k|²
          + ρ_q Σ s_q  (+ ρ_k 1ᵀs_s,k + ½ μ |s_s|², + ρ_k 1ᵀz_k + ½ μ c² |z|²)
+         (+ Σ_k Δt_{k-1} |q_k − q_k^nom|²_{W_p}, the posture return of eq. A2)
 
 with (ξ^nom, q̇^nom, u^nom) the nominal rate-limited by a_max and q̈_max, so that without
 an active load row the plan is that nominal exactly. ρ_k = ρ (2 − (k−1)/(N−1)): with
@@ -36,9 +37,10 @@ def slack_decay(horizon: Horizon) -> np.ndarray:
 
 
 def hessian(horizon: Horizon, layout: VariableLayout, cost: CostWeights, w_v: np.ndarray,
-            w_u: np.ndarray, deep_scale: float) -> np.ndarray:
+            w_u: np.ndarray, deep_scale: float, w_p: np.ndarray | None = None) -> np.ndarray:
     """The Hessian P in the accelerations u (dense, size × size); ``w_v``, ``w_u`` the
-    tracking and regularisation weights per input (nu,)."""
+    tracking and regularisation weights per input (nu,), ``w_p`` the posture-return
+    weights per arm joint (nq,) (eq. A2; None: off)."""
     n, nu = horizon.n, horizon.nu
     w_node = node_weights(horizon)
     p = np.zeros((layout.size, layout.size))
@@ -46,6 +48,11 @@ def hessian(horizon: Horizon, layout: VariableLayout, cost: CostWeights, w_v: np
     for c in range(nu):
         idx = np.arange(n) * nu + c
         p[np.ix_(idx, idx)] += 2.0 * w_v[c] * m_track
+    if w_p is not None:
+        m_posture = horizon.sq.T @ np.diag(w_node) @ horizon.sq
+        for c in range(horizon.nq):
+            idx = np.arange(n) * nu + 3 + c
+            p[np.ix_(idx, idx)] += 2.0 * w_p[c] * m_posture
     for j in range(n):
         for c in range(nu):
             p[j * nu + c, j * nu + c] += 2.0 * w_u[c] * horizon.dts[j]
@@ -86,3 +93,17 @@ def tracking_gradient(horizon: Horizon, w_v: np.ndarray, w_u: np.ndarray, v0: np
     lin_track = 2.0 * w_v[None, :] * mm(horizon.sv.T, node_weights(horizon)[:, None] * err)
     lin_reg = -2.0 * w_u[None, :] * horizon.dts[:, None] * u_nom
     return (lin_track + lin_reg).reshape(-1)
+
+
+def posture_gradient(horizon: Horizon, w_p: np.ndarray, offset: np.ndarray,
+                     u_nom: np.ndarray) -> np.ndarray:
+    """The linear cost of the posture return (eq. A2) on the plan's block (N·nu,).
+
+    The posture error at node k is e_k = q_k − q_k^nom = S_q,k (u − u^nom)_arm + d, with
+    d = q − q^nom now (``offset``, (nq,) [rad, m]): ½ uᵀP u + gᵀu with g = 2 w_p S_qᵀ
+    W (d − S_q u^nom_arm), W = diag(Δt_{k-1})."""
+    n, nu = horizon.n, horizon.nu
+    err0 = offset[None, :] - mm(horizon.sq, u_nom[:, 3:])  # e_k at u = 0, (n, nq)
+    g = np.zeros((n, nu))
+    g[:, 3:] = 2.0 * w_p[None, :] * mm(horizon.sq.T, node_weights(horizon)[:, None] * err0)
+    return g.reshape(-1)

@@ -15,7 +15,8 @@ Rows (in this order):
     load (4N)   TOF_k + s_k (+ s'_k) + t_k ≥ τ_k;
     xi (3N), qd (nq N)   velocity boxes;  qlo, qhi (nq N)   joint-position limits;
     u (nu N)    acceleration boxes;  st (8N)   bounds of s and t;  sq (nq)   s_q ≥ 0;
-    stop (4N)   stopping reserve;  ss (4N)   s_s ≥ 0;  sd (4N)   z ≥ 0.
+    stop (4N)   stopping reserve;  ss (4N)   s_s ≥ 0;  sd (4N)   z ≥ 0;
+    path (2N)   path preservation (eq. P1): e_k,1ᵀ ξ_k = e_k,2ᵀ ξ_k = 0 (empty when off).
 """
 
 from __future__ import annotations
@@ -65,14 +66,17 @@ class RowLayout:
     stop: slice
     ss: slice
     sd: slice
+    path: slice
     size: int
 
     @classmethod
-    def build(cls, n: int, nu: int, nq: int, stop: bool, deep: bool) -> RowLayout:
+    def build(cls, n: int, nu: int, nq: int, stop: bool, deep: bool,
+              path: bool = False) -> RowLayout:
         ns = N_WHEELS * n if stop else 0
         sizes = {"load": N_WHEELS * n, "xi": 3 * n, "qd": nq * n, "qlo": nq * n,
                  "qhi": nq * n, "u": nu * n, "st": 2 * N_WHEELS * n, "sq": nq,
-                 "stop": ns, "ss": ns, "sd": N_WHEELS * n if deep else 0}
+                 "stop": ns, "ss": ns, "sd": N_WHEELS * n if deep else 0,
+                 "path": 2 * n if path else 0}
         blocks, start = {}, 0
         for key, size in sizes.items():
             blocks[key] = slice(start, start + size)

@@ -77,7 +77,8 @@ class QpStructure:
         a_pattern: the sparsity pattern of A in v (CSC, values 1); a_rows, a_cols: the
             row and column of each of its entries; ax_const: the constant values on it
             (zeros where the per-cycle blocks go).
-        scatter: per load-dependent family (``load``, ``stop``), its ``BlockScatter``.
+        scatter: per family with per-cycle coefficients (``load``, ``stop``, ``path``),
+            its ``BlockScatter``.
         first_const: the constant coefficients of the first interval's columns in u
             (rows × nu): the bounds' shift by u_off.
         q_const: the constant linear cost (slack penalties).
@@ -114,7 +115,7 @@ class QpStructure:
         a_v = a.copy()
         a_v[:, : n * nu] = _to_velocity(horizon, a[:, : n * nu])
         scatter = {}
-        for key in ("load", "stop"):
+        for key in ("load", "stop", "path"):
             block = getattr(rows, key)
             sel = np.flatnonzero((row_of >= block.start) & (row_of < block.stop)
                                  & (col_of < n * nu))
@@ -190,7 +191,11 @@ def _constant_rows(horizon: Horizon, var: VariableLayout, rows: RowLayout,
     a = np.zeros((rows.size, var.size))
     mask = np.zeros_like(a, dtype=bool)
     stop, deep = rows.stop.stop > rows.stop.start, var.sd.stop > var.sd.start
+    path = rows.path.stop > rows.path.start
     for k in range(n):
+        if path:  # node k+1's twist: the chassis columns of the intervals j <= k
+            chassis = (np.arange(k + 1)[:, None] * nu + np.arange(3)[None, :]).ravel()
+            mask[rows.path.start + 2 * k: rows.path.start + 2 * k + 2, chassis] = True
         cols = np.arange((k + 1) * nu)  # node k+1 depends on intervals j <= k
         for i in range(N_WHEELS):
             r, w = rows.load.start + 4 * k + i, 4 * k + i

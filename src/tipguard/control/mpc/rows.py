@@ -18,6 +18,7 @@ from tipguard.control.base import CycleMargins
 from tipguard.control.load_model import N_WHEELS
 from tipguard.control.mpc.horizon import Horizon, mv
 from tipguard.control.mpc.linear_model import AffineLoads
+from tipguard.control.route import ROUTE_LENGTH_M, route_angle, route_metric
 from tipguard.observation import Command
 
 #: TOF_min in QP load units: u = TOF_min / 1.5 (module docstring)
@@ -33,6 +34,27 @@ def load_unit(tof_min: np.ndarray) -> float:
     return float(np.mean(np.asarray(tof_min, dtype=float))) / MARGIN_IN_UNITS
 #: a chassis component slower than this is at rest [m/s, rad/s]
 AT_REST = 1e-3
+#: a joint the nominal moves slower than this is free with ``arm_free`` [rad/s, m/s]
+ARM_AT_REST = 1e-3
+#: eq. A1: a joint the nominal has moved this far keeps that progress [rad, m]
+ARM_PROGRESS = 1e-3
+
+
+def free_arm_box(qd0: np.ndarray, qd_max: np.ndarray, progress: np.ndarray,
+                 offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. A1: the box (lo, hi) of a joint the nominal does not move: ±q̇_max, except
+    against the progress P_j the nominal has made with it (|P_j| > ``ARM_PROGRESS``),
+    which is closed down to the hull {0, q̇_0} while the joint is not past the nominal's
+    posture on P_j's side (offset d_j): the free arm does not undo the task."""
+    keeps_up = (progress > ARM_PROGRESS) & (offset <= ARM_PROGRESS)
+    keeps_down = (progress < -ARM_PROGRESS) & (offset >= -ARM_PROGRESS)
+    lo = np.where(keeps_up, np.minimum(0.0, qd0), -qd_max)
+    hi = np.where(keeps_down, np.maximum(0.0, qd0), qd_max)
+    return lo, hi
+#: path preservation (eq. P1): a node's rate-limited nominal this close to the nominal's
+#: direction is on its line [rad]; a nominal twist below this has no path [m/s]
+PATH_TOLERANCE = 1e-3
+NO_PATH = 1e-3
 
 
 @dataclass(frozen=True)
@@ -93,16 +115,23 @@ def stopping_reserve(l_stop: np.ndarray, c_stop: np.ndarray, u_ref: np.ndarray,
 
 
 def velocity_hull(xi0: np.ndarray, qd0: np.ndarray, nominal: Command, v_max: np.ndarray,
-                  qd_max: np.ndarray, selective: bool, held: np.ndarray | None
+                  qd_max: np.ndarray, selective: bool, held: np.ndarray | None,
+                  free_arm: tuple[np.ndarray, np.ndarray] | None = None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(ξ_lo, ξ_hi, q̇_lo, q̇_hi): the drive limits, with ``selective`` the hull of
     {0, reference, nominal} per component (a motion is slowed or held, never sped up or
-    reversed), and the chassis components ``held`` by the start inhibit at rest."""
+    reversed), and the chassis components ``held`` by the start inhibit at rest. With
+    ``free_arm`` (lo, hi) (nq,) (eq. A1), each joint the nominal does not move has that
+    box instead."""
     if selective:
         xi_lo = np.minimum(0.0, np.minimum(xi0, nominal.twist))
         xi_hi = np.maximum(0.0, np.maximum(xi0, nominal.twist))
         qd_lo = np.minimum(0.0, np.minimum(qd0, nominal.arm_qd))
         qd_hi = np.maximum(0.0, np.maximum(qd0, nominal.arm_qd))
+        if free_arm is not None:
+            still = np.abs(nominal.arm_qd) <= ARM_AT_REST
+            qd_lo = np.where(still, free_arm[0], qd_lo)
+            qd_hi = np.where(still, free_arm[1], qd_hi)
     else:
         xi_lo, xi_hi = -v_max, v_max
         qd_lo, qd_hi = -qd_max, qd_max
@@ -193,3 +222,56 @@ def start_inhibit(model: AffineLoads, loads_1: np.ndarray, u_ref_0: np.ndarray,
     now_short = loads < start_floor + START_HYSTERESIS_UNITS * unit * short
     resting = np.abs(xi0) < AT_REST
     return np.full(3, bool(now_short.any())) & (sign != 0.0) & resting, now_short
+
+
+def on_path(twist: np.ndarray, nominal_twist: np.ndarray) -> bool:
+    """The twist lies on the nominal's line (within ``PATH_TOLERANCE``), or is at rest."""
+    return bool(np.linalg.norm(route_metric(twist)) < NO_PATH
+                or route_angle(twist, nominal_twist) <= PATH_TOLERANCE)
+
+
+def path_rows(horizon: Horizon, xi0: np.ndarray, xi_nom: np.ndarray, nominal_twist: np.ndarray,
+              active: bool) -> tuple[Rows, bool]:
+    """Eq. P1: the twist of node k on the line of the nominal twist d (``nominal_twist``),
+    ξ_k = λ_k d: two rows e_k,1ᵀ ξ_k = e_k,2ᵀ ξ_k = 0, e_k,1, e_k,2 an orthonormal basis of
+    d's orthogonal complement in the metric of ``route.route_angle``, ξ_k = ξ_0 + S_v,k u
+    (coefficients on the chassis columns). At every node when ξ_0 is on the line (or at
+    rest: λ_k = λ_0 then satisfies them with the velocity, acceleration and stop-priority
+    boxes), else at the nodes where the rate-limited nominal ξ_k^nom (``xi_nom``, (N, 3))
+    has reached it (the nominal plan satisfies them). ``active`` False (the start
+    inhibit holds a component) or d ≈ 0: free rows. Returns the rows and whether node 1
+    is on the line."""
+    n, nu = horizon.n, horizon.nu
+    coefficients = np.zeros((2 * n, n * nu))
+    lower, upper = np.full(2 * n, -INF), np.full(2 * n, INF)
+    d = route_metric(nominal_twist)
+    if not active or np.linalg.norm(d) < NO_PATH:
+        return Rows(lower, upper, coefficients), False
+    anchored = on_path(xi0, nominal_twist)
+    d = d / np.linalg.norm(d)
+    basis = np.linalg.svd(d[None, :])[2][1:]  # (2, 3): orthonormal, ⊥ d
+    scale = np.array([1.0, 1.0, ROUTE_LENGTH_M])
+    e = basis * scale[None, :]  # rows on ξ itself: e·ξ = basis·(metric of ξ)
+    first = False
+    for k in range(n):
+        if not anchored and (np.linalg.norm(route_metric(xi_nom[k])) < NO_PATH
+                             or route_angle(xi_nom[k], nominal_twist) > PATH_TOLERANCE):
+            continue
+        first = first or k == 0
+        rows = slice(2 * k, 2 * k + 2)
+        for j in range(k + 1):
+            coefficients[rows, j * nu: j * nu + 3] = e * horizon.sv[k, j]
+        lower[rows] = upper[rows] = -(e @ xi0)
+    return Rows(lower, upper, coefficients), first
+
+
+def along_path(twist: np.ndarray, nominal_twist: np.ndarray) -> np.ndarray:
+    """Eq. P2: λ d with λ ≥ 0 the smallest share ξ_c / d_c of the components d moves
+    (|d_c| > ``NO_PATH``): the twist scaled along the nominal's line, no component faster
+    than in ``twist`` (on its side of 0)."""
+    d = np.asarray(nominal_twist, dtype=float)
+    moving = np.abs(d) > NO_PATH
+    if not moving.any():
+        return np.asarray(twist, dtype=float)
+    lam = max(0.0, float(np.min(np.asarray(twist, dtype=float)[moving] / d[moving])))
+    return lam * d

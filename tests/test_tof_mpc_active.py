@@ -1,0 +1,201 @@
+"""The active arm of ``tof_mpc_active`` (eqs. A1, A2): the plan moves the arm where the
+nominal does not when that raises the lightest wheel load (checked with the numpy load
+formula and the arm's RNEA, not the QP's model), returns it to the nominal's posture once
+the margin is met again, never past a joint limit; the keys are inert in ``tof_mpc``; in
+the plant the preset completes more of a turn at speed and of a slope crossing than
+``tof_mpc`` with nothing lifted."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from test_tof_mpc import CRITICAL_Q, MARGINS, cycle_at, kinematic_loop, make_mpc
+from tipguard.control.base import CycleMargins
+from tipguard.control.mpc import TofMpcConfig
+from tipguard.control.presets import load_preset, repeatable_text
+from tipguard.errors import ValidationError
+from tipguard.experiments.runner import run_scenario
+from tipguard.models import load_arm
+from tipguard.models.mjcf import machine_from_model
+from tipguard.observation import Command
+from tipguard.physics.loads import wheel_loads
+from tipguard.physics.state import ChassisState
+
+ACTIVE = {"arm_free": True, "w_arm_posture": (100.0,) * 4}
+#: a slow straight drive, the arm still: the chassis task the free arm keeps going
+DRIVE = Command([0.2, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0])
+
+
+@pytest.fixture(scope="module")
+def models():
+    return machine_from_model(), load_arm()
+
+
+def static_loads(mpc, q) -> np.ndarray:
+    """Wheel loads of the machine at rest, level, arm at q (numpy formula + RNEA) [N]."""
+    z = np.zeros(3)
+    w = mpc.context.arm.wrench_on_chassis(np.asarray(q, dtype=float), np.zeros(4), np.zeros(4),
+                                          np.eye(3), z, z, z, z)
+    return wheel_loads(mpc.context.machine, ChassisState.from_vectors(), w).total
+
+
+def margins_of(tof_min: float) -> CycleMargins:
+    return CycleMargins(np.full(4, tof_min), np.full(4, 2.0 * tof_min), np.zeros(4))
+
+
+def margin_loop(mpc, q0, tof_mins: list[float], steps: int) -> np.ndarray:
+    """The arm's posture after each phase of ``steps`` cycles of ``DRIVE``, TOF_min moved
+    per phase (an ideal plant: q integrates the command), (phases, nq)."""
+    q, prev = np.array(q0, dtype=float), Command.stop(4)
+    postures = []
+    for tof_min in tof_mins:
+        for _ in range(steps):
+            cyc = dataclasses.replace(cycle_at(q, DRIVE, prev, twist=tuple(prev.twist)),
+                                      margins=margins_of(tof_min))
+            out = mpc.compute(cyc)
+            assert out.fault is None, out.fault
+            q = q + 0.01 * out.command.arm_qd
+            prev = out.command
+        postures.append(q.copy())
+    return np.array(postures)
+
+
+def test_the_free_arm_raises_the_lightest_load_that_tof_mpc_can_only_hold(models):
+    """A slow drive with the loaded arm over the front-left (RR ≈ 860 N at rest) and
+    TOF_min = 1200 N, the arm still in the nominal: tof_mpc sends no arm motion (its hull
+    is {0}); the free arm moves, within the joint limits, to a posture whose RR load
+    (recomputed at rest) is higher."""
+    models[1].set_payload(350.0)
+    held = make_mpc(models, tof_min=(1200.0,) * 4, tof_opt=(2400.0,) * 4)
+    cmds, _, q_held = kinematic_loop(held, CRITICAL_Q, DRIVE, 60)
+    assert np.all(cmds == 0.0) and np.array_equal(q_held, CRITICAL_Q)
+    free = make_mpc(models, tof_min=(1200.0,) * 4, tof_opt=(2400.0,) * 4, **ACTIVE)
+    cmds, _, q_end = kinematic_loop(free, CRITICAL_Q, DRIVE, 200)
+    assert np.abs(cmds).max() > 0.05
+    before, after = static_loads(free, CRITICAL_Q), static_loads(free, q_end)
+    assert before.min() < 1000.0
+    assert after.min() > before.min() + 200.0, (before, after)
+    arm = models[1]
+    assert np.all(q_end >= np.asarray(arm.q_min) - 1e-6)
+    assert np.all(q_end <= np.asarray(arm.q_max) + 1e-6)
+
+
+def test_the_free_arm_returns_to_the_nominal_posture_once_the_margin_is_met(models):
+    """On a slow drive, the margin raised (TOF_min 1200 N) moves the arm away from its
+    posture; back at a margin the posture meets (300 N) the posture return (eq. A2) takes
+    it back to where the nominal (the arm still) left it."""
+    models[1].set_payload(350.0)
+    mpc = make_mpc(models, **ACTIVE)
+    away, back = margin_loop(mpc, CRITICAL_Q, [1200.0, 300.0], 250)
+    moved = np.abs(away - CRITICAL_Q).max()
+    assert moved > 0.05
+    assert np.abs(back - CRITICAL_Q).max() < 0.1 * moved
+
+
+def test_without_a_posture_weight_the_free_arm_stays_where_it_went(models):
+    """Eq. A2 is what brings the arm back: with w_arm_posture = 0 it stays away."""
+    models[1].set_payload(350.0)
+    mpc = make_mpc(models, arm_free=True)
+    away, back = margin_loop(mpc, CRITICAL_Q, [1200.0, 300.0], 250)
+    assert np.abs(away - CRITICAL_Q).max() > 0.05
+    assert np.abs(back - CRITICAL_Q).max() > 0.5 * np.abs(away - CRITICAL_Q).max()
+
+
+def test_the_free_arm_does_not_undo_what_the_nominal_asked_of_a_joint(models):
+    """The telescope extended by the nominal (P > 0) and then left still: with the margin
+    raised the free arm may retract it (which raises RR) only back to the nominal's own
+    posture, which it is at, so it stays; the joints the nominal never moved may move."""
+    models[1].set_payload(350.0)
+    mpc = make_mpc(models, tof_min=(1200.0,) * 4, tof_opt=(2400.0,) * 4, **ACTIVE)
+    mpc.nominal_progress = np.array([0.0, 0.0, 0.0, 0.3])
+    mpc._nominal_qd = np.zeros(4)
+    q, prev = CRITICAL_Q.copy(), Command.stop(4)
+    for _ in range(150):
+        out = mpc.compute(cycle_at(q, DRIVE, prev, twist=tuple(prev.twist)))
+        assert out.fault is None, out.fault
+        q, prev = q + 0.01 * out.command.arm_qd, out.command
+    assert q[3] >= CRITICAL_Q[3] - 1e-9  # never retracted below the nominal's extension
+    assert np.abs(q[:3] - CRITICAL_Q[:3]).max() > 0.05  # the others moved
+
+
+def test_the_new_keys_at_their_defaults_leave_tof_mpc_bit_identical(models):
+    """The shipped tof_mpc with the active and path keys set explicitly to their defaults,
+    and with a posture weight that is inert without arm_free, sends the same commands bit
+    for bit over a stream that extends the telescope into the margin."""
+    _, shipped = load_preset("tof_mpc")
+    assert shipped.rows.arm_free is False and shipped.rows.path_preserving is False
+    assert not any(shipped.cost.w_arm_posture)
+    models[1].set_payload(350.0)
+    nominal = Command([0.3, 0.0, 0.1], [0.1, 0.0, 0.0, 0.2])
+    runs = []
+    for extra in ({}, {"arm_free": False, "path_preserving": False, "w_arm_posture": (0.0,)},
+                  {"w_arm_posture": (30.0,) * 4}):
+        mpc = make_mpc(models, **extra)
+        runs.append(kinematic_loop(mpc, CRITICAL_Q, nominal, 80)[0])
+    assert runs[0].any()
+    assert np.array_equal(runs[0], runs[1]) and np.array_equal(runs[0], runs[2])
+
+
+def test_the_active_preset_is_tof_mpc_with_the_arm_free():
+    _, base = load_preset("tof_mpc")
+    _, active = load_preset("tof_mpc_active")
+    assert active.rows.arm_free and np.all(np.asarray(active.cost.w_arm_posture) > 0.0)
+    assert active.rows.selective  # the chassis stays selective
+    assert active.horizon == base.horizon and active.faults == base.faults
+
+
+@pytest.mark.parametrize(("key", "value"), [("w_arm_posture", -1.0), ("arm_free", "yes"),
+                                            ("path_preserving", 1)])
+def test_bad_active_keys_are_rejected_by_name(key, value):
+    with pytest.raises(ValidationError, match=key):
+        TofMpcConfig(**MARGINS, **{key: value})
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("name", "gain"), [("turn_at_speed", 0.05),
+                                            ("slope_crossing_slew", 0.05)])
+def test_the_active_preset_completes_more_than_tof_mpc_with_nothing_lifted(name, gain,
+                                                                          tmp_path):
+    """In the plant (lift-off from the contact forces), both on the solver's iteration
+    budget (repeatable): the free arm keeps more of the task going than tof_mpc, and
+    lifts nothing."""
+    summaries = []
+    for preset in ("tof_mpc", "tof_mpc_active"):
+        path = tmp_path / f"{preset}.toml"
+        path.write_text(repeatable_text(preset))
+        summaries.append(run_scenario(name, path, progress=False).summary)
+    held, active = summaries
+    for s in (held, active):
+        assert not s["lifted"] and not s["tipped"] and not s["plant_error"], s
+    assert active["completion"] > held["completion"] + gain, (held["completion"],
+                                                              active["completion"])
+
+
+def test_path_preservation_slows_a_turn_along_its_own_line(models):
+    """A turn at 1.2 m/s and −0.5 rad/s with the loaded arm over the front-left and a
+    margin above its loads: per-component limiting slows the yaw rate and keeps the
+    speed (a wider arc); with ``path_preserving`` every command is λ × the nominal twist
+    (the arc radius v_x / |ψ̇| recomputed from the components) with 0 ≤ λ ≤ 1."""
+    models[1].set_payload(350.0)
+    nominal = Command([1.2, 0.0, -0.5], [0.0, 0.0, 0.0, 0.0])
+    twists = {}
+    for path in (False, True):
+        mpc = make_mpc(models, tof_min=(1000.0,) * 4, tof_opt=(2000.0,) * 4,
+                       path_preserving=path)
+        prev, seen = nominal, []
+        for _ in range(40):
+            out = mpc.compute(cycle_at(CRITICAL_Q, nominal, prev, twist=tuple(prev.twist)))
+            assert out.fault is None, out.fault
+            prev = out.command
+            seen.append(prev.twist.copy())
+        twists[path] = np.array(seen)
+    ratio = {p: -t[:, 0] / t[:, 2] for p, t in twists.items()}  # v_x / |ψ̇|: the arc radius
+    assert np.abs(twists[False][-1] - nominal.twist).max() > 0.1  # it was limited
+    assert ratio[False][-1] > 1.2 * 2.4  # a wider arc than the nominal's 2.4 m
+    assert np.allclose(ratio[True], 2.4, rtol=1e-3)  # the a_max clip of a step: ≤ 0.01 %
+    lam = twists[True][:, 0] / 1.2
+    assert np.all((lam >= 0.0) & (lam <= 1.0)) and lam[-1] < 0.95
+    assert np.all(twists[True][:, 1] == 0.0)
