@@ -220,9 +220,11 @@ def test_static_loads_weight_cop_and_prediction(tmp_path: Path, passthrough_pres
 def test_a_level_read_ok_against_a_lifted_wheel_is_counted(tmp_path: Path,
                                                           passthrough_preset) -> None:
     """``ok_while_lifted_steps`` counts the steps whose level reads "ok" while a true load
-    is below the lift threshold: none at rest; on the same log with the level forced to
-    "ok" and the true load of steps 5-9 set to 0 N (one wheel) and 0.5 N (below the 1 N
-    threshold, steps 12-13), exactly those 7 steps."""
+    is below the lift threshold at the step's own observation (row k's loads are those
+    after its step, at t_{k+1}: they pair with the level of row k + 1): none at rest; on
+    the same log with the level forced to "ok" and the loads of rows 5-9 set to 0 N (one
+    wheel) and of rows 12-13 to 0.5 N (below the 1 N threshold), 7 steps; with rows 5-7
+    at "limit", the 5 of those whose level is still "ok" (rows 8-10, 13, 14)."""
     sc = load_scenario(write_scenario(tmp_path, "static", STATIC))
     r = run_scenario(sc, passthrough_preset, progress=False)
     assert r.summary["ok_while_lifted_steps"] == 0
@@ -234,7 +236,7 @@ def test_a_level_read_ok_against_a_lifted_wheel_is_counted(tmp_path: Path,
     forged = dataclasses.replace(r, log=log)
     assert summarise(forged, sc)["ok_while_lifted_steps"] == 7
     log["level"][5:8] = "limit"
-    assert summarise(forged, sc)["ok_while_lifted_steps"] == 4
+    assert summarise(forged, sc)["ok_while_lifted_steps"] == 5
 
 
 def test_payload_and_tool_force_events(tmp_path: Path, passthrough_preset) -> None:

@@ -274,8 +274,12 @@ def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, 
                                     scenario)
     step = log["step_ms"]
     ok_while_lifted = 0
-    if n and "level" in log and len(log["level"]) == n:
-        ok_while_lifted = int(np.sum((log["level"] == "ok") & (loads.min(axis=1) < thr)))
+    if n > 1 and "level" in log and len(log["level"]) == n:
+        # row k holds the level decided from the observation at t_k and the true loads
+        # after the step, at t_{k+1}: the level of step k + 1 is the one decided while
+        # those loads were what the sensors measured
+        ok_while_lifted = int(np.sum((log["level"][1:] == "ok")
+                                     & (loads[:-1].min(axis=1) < thr)))
     finite_pred = log["predicted_loads"][np.isfinite(log["predicted_loads"]).all(axis=1)] \
         if n else np.zeros((0, 4))
     route_mean, route_max = route_deviation(log["command_twist"], log["nominal_twist"])
