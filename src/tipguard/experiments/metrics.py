@@ -240,6 +240,19 @@ def route_deviation(command_twist: np.ndarray, nominal_twist: np.ndarray
             float(theta.max()))
 
 
+def ok_while_lifted(log: Mapping[str, np.ndarray], threshold: float) -> int:
+    """The steps whose level read "ok" while a wheel's true load was below ``threshold``
+    [N] at the observation the level was decided from. Row k of the log holds the level
+    decided at t_k and the true loads after the step, at t_{k+1}: the level of row k + 1
+    is the one decided while those loads were what the sensors measured."""
+    loads = np.asarray(log["loads"], dtype=float)
+    n = loads.shape[0]
+    if n < 2 or "level" not in log or len(log["level"]) != n:
+        return 0
+    return int(np.sum((np.asarray(log["level"])[1:] == "ok")
+                      & (loads[:-1].min(axis=1) < threshold)))
+
+
 def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, Any]:
     """Summary dict of a run: min load per wheel [N], the limiting wheel and its dominant
     term (:func:`limiting_moment`), lift-off (first time [s], wheels), tipped (time,
@@ -273,13 +286,6 @@ def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, 
     comp_lift, _ = completion_until(result, int(np.argmax(any_lift)) if any_lift.any() else n,
                                     scenario)
     step = log["step_ms"]
-    ok_while_lifted = 0
-    if n > 1 and "level" in log and len(log["level"]) == n:
-        # row k holds the level decided from the observation at t_k and the true loads
-        # after the step, at t_{k+1}: the level of step k + 1 is the one decided while
-        # those loads were what the sensors measured
-        ok_while_lifted = int(np.sum((log["level"][1:] == "ok")
-                                     & (loads[:-1].min(axis=1) < thr)))
     finite_pred = log["predicted_loads"][np.isfinite(log["predicted_loads"]).all(axis=1)] \
         if n else np.zeros((0, 4))
     route_mean, route_max = route_deviation(log["command_twist"], log["nominal_twist"])
@@ -316,7 +322,7 @@ def summarise(result: RunResult, scenario: Scenario | None = None) -> dict[str, 
         "p99_step_ms": float(np.percentile(step, 99)) if n else float("nan"),
         "step_ms_max": float(np.max(step)) if n else float("nan"),
         "max_prediction_error_n": err,
-        "ok_while_lifted_steps": ok_while_lifted,
+        "ok_while_lifted_steps": ok_while_lifted(log, thr),
         "plant_error": meta.get("plant_error", ""),
         "first_fault": meta.get("first_fault", ""),
         "supervisor_error": meta.get("supervisor_error", ""),

@@ -40,25 +40,13 @@ from tipguard.control.base import (
 )
 from tipguard.control.load_model import LoadEvaluation, LoadModel
 from tipguard.control.presets import build_controller
-from tipguard.control.safety import (
-    FaultLatch,
-    follow_the_slide,
-    honour_slowdown,
-    stop_step,
-)
+from tipguard.control.safety import FaultLatch, follow_the_slide, honour_slowdown, stop_step
 from tipguard.errors import ValidationError, check_range
 from tipguard.observation import Command, Observation
 from tipguard.physics.loads import TERM_NAMES, WHEEL_NAMES
 from tipguard.supervision.decision import Decision, Level
-from tipguard.supervision.estimation import (
-    corrected_observation,
-    preset_estimator,
-)
-from tipguard.supervision.external_force import (
-    force_response,
-    release_shift,
-    tool_force_estimate,
-)
+from tipguard.supervision.estimation import corrected_observation, preset_estimator
+from tipguard.supervision.external_force import force_response, release_shift, tool_force_estimate
 from tipguard.supervision.load_feedback import LoadFeedback, LoadFeedbackConfig
 from tipguard.supervision.measured_truth import (
     MeasuredTruth,
