@@ -384,8 +384,10 @@ def test_lift_off_and_report(tmp_path: Path, passthrough_preset) -> None:
                                   "tool_snag", "tool_into_ground", "downhill_unfold",
                                   "support_released", "ice_then_grip", "slope_crossing_slew",
                                   "heavy_boom_reach"])
-def test_every_scenario_lifts_a_wheel_with_passthrough(name: str, passthrough_preset) -> None:
-    r = run_scenario(name, passthrough_preset, progress=False)
+def test_every_scenario_lifts_a_wheel_with_passthrough(name: str) -> None:
+    """The operator alone (the shipped ``passthrough`` preset: no tracking monitor, so no
+    stop latched on a slide) lifts a wheel in every hazard scenario."""
+    r = run_scenario(name, "passthrough", progress=False)
     assert r.summary["lifted"], r.summary
     assert not r.summary["plant_error"]
 
