@@ -199,9 +199,9 @@ def idle_drift(result: Any, scenario: Any) -> float:
     stands moves millimetres (its springs settle); one whose tyres cannot hold it on the
     slope slides (extra slope beyond the friction's angle, μ < tan α)."""
     position = np.asarray(result.log["chassis_position"], dtype=float)
-    time = np.asarray(result.log["time"], dtype=float)
+    t = np.asarray(result.log["time"], dtype=float)
     changes = [ev.t for ev in scenario.events if ev.kind == "friction"]
-    keep = time < min(changes) if changes else np.ones(time.size, dtype=bool)
+    keep = t < min(changes) if changes else np.ones(t.size, dtype=bool)
     if position.shape[0] == 0 or not keep.any():
         return 0.0
     moved = position[keep, :2] - position[0, :2]
@@ -246,17 +246,18 @@ def standing_variant(scenario: Any, perturbation: Perturbation, key: Sequence[in
     most ``MAX_REDRAWS``; after that the last draw is kept and fails as it will).
     Returns (perturbation, redraws a, its plant, the reason of each redraw).
     """
-    plant = build_variant_plant(scripted_variant(scenario, perturbation), perturbation)
+    variant = scripted_variant(scenario, perturbation)
+    plant = build_variant_plant(variant, perturbation)
     reasons: list[str] = []
     while len(reasons) < MAX_REDRAWS:
-        reason = unfit_reason(scripted_variant(scenario, perturbation), perturbation, plant,
-                              idle)
+        reason = unfit_reason(variant, perturbation, plant, idle)
         if reason is None:
             break
         reasons.append(reason)
         perturbation = draw_perturbation([*key, len(reasons)], ranges)
+        variant = scripted_variant(scenario, perturbation)
         plant.close()
-        plant = build_variant_plant(scripted_variant(scenario, perturbation), perturbation)
+        plant = build_variant_plant(variant, perturbation)
     return perturbation, len(reasons), plant, tuple(reasons)
 
 
