@@ -372,7 +372,7 @@ def test_command_rejects_bad_arguments(argv, capsys) -> None:
 @pytest.mark.campaign
 def test_ci_sized_campaign(tmp_path) -> None:
     """CI-sized: 30 full-length variants, passthrough + tof_mpc, 2 local workers (about
-    4 min on 2 idle cores). The campaign counts (>= 90 % hazardous: 29/30 measured; the
+    2.5 min on 2 idle cores). The campaign counts (>= 90 % hazardous: 29/30 measured; the
     --quick slices cut 3 of those lifts off) and the JSON has the specified shape; the
     figures are printed (the goal, zero lift-off, is reported, not asserted)."""
 
