@@ -39,7 +39,7 @@ directions that hull allows.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
@@ -67,6 +67,55 @@ def smoothstep(x: Any) -> Any:
 def _clip(x: np.ndarray, lo: Any, hi: Any) -> np.ndarray:
     """np.clip's definition (minimum(maximum(x, lo), hi)) without its dispatch cost."""
     return np.minimum(np.maximum(x, lo), hi)
+
+
+class CommandInputs(NamedTuple):
+    """The predicted state of a command u = (ξ, q̇) (module docstring).
+
+    Attributes:
+        xi, qd: the command's twist (3,) and arm velocities (nq,).
+        xi_dot, qdd: the accelerations the change from the previous command causes over
+            one control period, within a_max and q̈_max.
+        free: 1 per component (3 + nq,) whose rate limit does not bind (its
+            acceleration follows the command), else 0 [-].
+        q: the arm posture previewed T_p ahead, within the joint limits [rad, m].
+        orientation: (φ, θ, ψ_p), the heading previewed T_p ahead [rad].
+    """
+
+    xi: np.ndarray
+    qd: np.ndarray
+    xi_dot: np.ndarray
+    qdd: np.ndarray
+    free: np.ndarray
+    q: np.ndarray
+    orientation: np.ndarray
+
+
+@dataclass(frozen=True)
+class CommandLimits:
+    """The limits of a command as float arrays (3 + nq,) or (nq,), built once.
+
+    Attributes:
+        accel, neg_accel: (a_max, q̈_max) and its negative [m/s², rad/s², …].
+        accel_tol: ``accel`` × (1 + 1e-9): a rate within it does not bind.
+        q_min, q_max: joint limits [rad, m].
+    """
+
+    accel: np.ndarray
+    neg_accel: np.ndarray
+    accel_tol: np.ndarray
+    q_min: np.ndarray
+    q_max: np.ndarray
+
+    @classmethod
+    def of(cls, a_max: np.ndarray, arm: Any) -> CommandLimits:
+        """The limits of a chassis with accelerations ``a_max`` and the arm model's."""
+        qdd_max = np.asarray(arm.qdd_max, dtype=float)
+        accel = np.concatenate([a_max, qdd_max])
+        return cls(accel, -accel, np.concatenate([a_max * (1.0 + 1e-9),
+                                                  qdd_max * (1.0 + 1e-9)]),
+                   np.asarray(arm.q_min, dtype=float).copy(),
+                   np.asarray(arm.q_max, dtype=float).copy())
 
 
 @dataclass(frozen=True)
@@ -136,25 +185,20 @@ class GradientScheme(Controller):
         """The measure and its Jacobians at one point."""
         raise NotImplementedError
 
-    def _inputs(self, cycle: Cycle, u: np.ndarray) -> dict[str, Any]:
+    def _inputs(self, cycle: Cycle, u: np.ndarray) -> CommandInputs:
         """The predicted state of a command u = (ξ, q̇) (module docstring)."""
         cfg: GradientConfig = self.config  # type: ignore[assignment]
         tau, tp = self.context.control_dt, cfg.preview_time
-        qdd_max, qdd_tol, a_tol, q_min, q_max = self._limits()
-        xi, qd = u[:3], u[3:]
-        raw_xid = (xi - cycle.previous.twist) / tau
-        raw_qdd = (qd - cycle.previous.arm_qd) / tau
+        lim = self._limits()
+        previous = cycle.previous
+        raw = (u - np.concatenate([previous.twist, previous.arm_qd])) / tau
+        accel = _clip(raw, lim.neg_accel, lim.accel)
         orient = cycle.orientation.copy()
-        orient[2] += tp * xi[2]
-        return {
-            "xi": xi, "qd": qd,
-            "xi_dot": _clip(raw_xid, -self.a_max, self.a_max),
-            "qdd": _clip(raw_qdd, -qdd_max, qdd_max),
-            "free_xid": (np.abs(raw_xid) <= a_tol).astype(float),
-            "free_qdd": (np.abs(raw_qdd) <= qdd_tol).astype(float),
-            "q": _clip(np.asarray(cycle.obs.arm_q, dtype=float) + tp * qd, q_min, q_max),
-            "orientation": orient,
-        }
+        orient[2] += tp * u[2]
+        return CommandInputs(
+            u[:3], u[3:], accel[:3], accel[3:], (np.abs(raw) <= lim.accel_tol).astype(float),
+            _clip(np.asarray(cycle.obs.arm_q, dtype=float) + tp * u[3:], lim.q_min, lim.q_max),
+            orient)
 
     def _gains(self) -> np.ndarray:
         """K = diag(gain_twist, gain_arm) as a (3 + nq,) array (the config is frozen)."""
@@ -167,27 +211,23 @@ class GradientScheme(Controller):
             self._gains_cache = gains
         return gains
 
-    def _limits(self) -> tuple[np.ndarray, ...]:
-        """(q̈_max, q̈_max (1 + 1e-9), a_max (1 + 1e-9), q_min, q_max) as float arrays,
-        built once per arm model (its limits are constants of the model)."""
+    def _limits(self) -> CommandLimits:
+        """The arm's and the chassis' limits as float arrays (``CommandLimits``), built
+        once per arm model (its limits are constants of the model)."""
         arm = self.context.arm
         cached = getattr(self, "_limits_cache", None)
         if cached is None or cached[0] is not arm:
-            qdd_max = np.asarray(arm.qdd_max, dtype=float).copy()
-            cached = (arm, (qdd_max, qdd_max * (1.0 + 1e-9), self.a_max * (1.0 + 1e-9),
-                            np.asarray(arm.q_min, dtype=float).copy(),
-                            np.asarray(arm.q_max, dtype=float).copy()))
+            cached = (arm, CommandLimits.of(self.a_max, arm))
             self._limits_cache = cached
         return cached[1]
 
     def predict(self, cycle: Cycle, u: Any) -> np.ndarray:
         """P(u): the measure predicted for command u (nonlinear, module docstring)."""
         x = self._inputs(cycle, np.asarray(u, dtype=float))
-        w = self.context.arm.linearise(x["q"], x["qd"], x["qdd"],
-                                       rotation_ground_from_chassis(*x["orientation"]), x["xi"],
-                                       x["xi_dot"]).wrench
-        return self.measure(x["orientation"], x["xi"], x["xi_dot"],
-                            np.asarray(w, dtype=float)).value
+        w = self.context.arm.linearise(x.q, x.qd, x.qdd,
+                                       rotation_ground_from_chassis(*x.orientation.tolist()),
+                                       x.xi, x.xi_dot).wrench
+        return self.measure(x.orientation, x.xi, x.xi_dot, np.asarray(w, dtype=float)).value
 
     def linearise(self, cycle: Cycle, u: Any) -> tuple[np.ndarray, np.ndarray]:
         """(P(u), ∂P/∂u) at command u; ∂P/∂u is (m, 3 + nq) (module docstring)."""
@@ -198,21 +238,20 @@ class GradientScheme(Controller):
         cfg: GradientConfig = self.config  # type: ignore[assignment]
         tau, tp = self.context.control_dt, cfg.preview_time
         x = self._inputs(cycle, np.asarray(u, dtype=float))
-        lin = self.context.arm.linearise(x["q"], x["qd"], x["qdd"],
-                                         rotation_ground_from_chassis(*x["orientation"]), x["xi"],
-                                         x["xi_dot"])
-        ev = self.measure(x["orientation"], x["xi"], x["xi_dot"],
-                          np.asarray(lin.wrench, dtype=float))
+        lin = self.context.arm.linearise(x.q, x.qd, x.qdd,
+                                         rotation_ground_from_chassis(*x.orientation.tolist()),
+                                         x.xi, x.xi_dot)
+        ev = self.measure(x.orientation, x.xi, x.xi_dot, np.asarray(lin.wrench, dtype=float))
         d_w = ev.d_wrench
-        nq = self.context.nq
-        grad = np.zeros((ev.value.size, 3 + nq))
+        rate = x.free / tau  # 1/τ where the rate limit does not bind, else 0
+        grad = np.empty((ev.value.size, 3 + self.context.nq))
         grad[:, :3] = (ev.d_xi + d_w @ lin.d_xi
-                       + (ev.d_xi_dot + d_w @ lin.d_xi_dot) * (x["free_xid"] / tau)[None, :])
+                       + (ev.d_xi_dot + d_w @ lin.d_xi_dot) * rate[:3])
         grad[:, 2] += tp * (ev.d_orientation[:, 2] + d_w @ lin.d_orientation[:, 2])
-        _, _, _, q_min, q_max = self._limits()
-        free_q = ((x["q"] > q_min) & (x["q"] < q_max)).astype(float)
-        arm_accel = d_w @ (lin.d_qdd * (x["free_qdd"] / tau)[None, :])
-        grad[:, 3:] = d_w @ (lin.d_qd + tp * lin.d_q * free_q[None, :]) + arm_accel
+        lim = self._limits()
+        free_q = ((x.q > lim.q_min) & (x.q < lim.q_max)).astype(float)
+        arm_accel = d_w @ (lin.d_qdd * rate[3:])
+        grad[:, 3:] = d_w @ (lin.d_qd + tp * lin.d_q * free_q) + arm_accel
         return ev.value, grad, arm_accel
 
     def compute(self, cycle: Cycle) -> ControlOutput:
@@ -222,7 +261,7 @@ class GradientScheme(Controller):
         qd_max = np.asarray(arm.qd_max, dtype=float)
         xi_prev, qd_prev = cycle.previous.twist, cycle.previous.arm_qd
         dt = self.context.control_dt
-        qdd_max = self._limits()[0]
+        qdd_max = self._limits().accel[3:]
         # the nominal as the drives can follow it: rate-limited over one control period
         # (elementwise in Python floats: the same IEEE operations as the array form
         # clip(clip(nominal, ±v_max) − prev, ±a_max Δt) + prev, at a tenth of the cost)
@@ -232,7 +271,7 @@ class GradientScheme(Controller):
                                            self.v_max.tolist() + qd_max.tolist(),
                                            self.a_max.tolist() + qdd_max.tolist(), strict=True)]
         u_nom = np.array(u_nom_l)
-        xi_nom, qd_nom = np.array(u_nom_l[:3]), np.array(u_nom_l[3:])
+        xi_nom, qd_nom = u_nom[:3], u_nom[3:]  # views: u_nom is not written to
         value, grad, arm_accel = self._linearise(cycle, u_nom)
         p_min, p_opt = self.targets(cycle)
         info: dict[str, Any] = {"measure": value}
@@ -281,8 +320,9 @@ class GradientScheme(Controller):
         if cfg.selective:
             u = _clip(u, lo, hi)
         command = self.clip_command(u[:3], u[3:])
-        changed = bool(np.abs(np.concatenate([command.twist, command.arm_qd]) - u_nom).max()
-                       > 1e-9)
+        changed = max(abs(c - n) for c, n in zip(command.twist.tolist()
+                                                  + command.arm_qd.tolist(), u_nom_l,
+                                                  strict=True)) > 1e-9
         info.update(alpha=alpha, gamma=gamma)
         return ControlOutput(command, limited=changed, info=info)
 
