@@ -26,8 +26,11 @@ FloatArray = NDArray[np.float64]
 def tool_force_wrench(force: ArrayLike, tool_point: ArrayLike, mount: ArrayLike) -> FloatArray:
     """W(f, p) of (X1): (f_x, f_y, f_z, m_x, m_y, m_z) at the mount [N, N·m] (6,)."""
     f = np.asarray(force, dtype=float).reshape(3)
-    lever = np.asarray(tool_point, dtype=float).reshape(3) - np.asarray(mount, dtype=float)
-    return np.concatenate([f, np.cross(lever, f)])
+    lx, ly, lz = (np.asarray(tool_point, dtype=float).reshape(3)
+                  - np.asarray(mount, dtype=float)).tolist()
+    fx, fy, fz = f.tolist()
+    # (p − r_M) × f in floats: the products and differences of ``np.cross``, in its order
+    return np.array([fx, fy, fz, ly * fz - lz * fy, lz * fx - lx * fz, lx * fy - ly * fx])
 
 
 def tool_force_wrench_jacobian(force: ArrayLike, tool_jacobian: ArrayLike) -> FloatArray:
@@ -35,5 +38,9 @@ def tool_force_wrench_jacobian(force: ArrayLike, tool_jacobian: ArrayLike) -> Fl
     f = np.asarray(force, dtype=float).reshape(3)
     jac = np.asarray(tool_jacobian, dtype=float).reshape(3, -1)
     out = np.zeros((6, jac.shape[1]))
-    out[3:] = np.cross(jac.T, f).T
+    fx, fy, fz = f.tolist()
+    # ∂p/∂q_j × f per column: the products and differences of ``np.cross``, in its order
+    out[3] = jac[1] * fz - jac[2] * fy
+    out[4] = jac[2] * fx - jac[0] * fz
+    out[5] = jac[0] * fy - jac[1] * fx
     return out

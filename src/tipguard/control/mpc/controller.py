@@ -33,7 +33,7 @@ from tipguard.control.mpc.linear_model import (
     predict,
     stop_loads,
 )
-from tipguard.control.mpc.plan import Plan, command_velocity, held_down
+from tipguard.control.mpc.plan import Plan, clip_float, command_velocity, held_down
 from tipguard.control.mpc.qp import Qp, QpStructure
 from tipguard.control.mpc.solver import OsqpSolver, QpResult, QpSolver, QpsolversSolver
 from tipguard.control.route import route_angle
@@ -116,6 +116,11 @@ class TofMpc(Controller):
         self.qd_max = np.asarray(arm.qd_max, dtype=float)
         self.qdd_max = np.asarray(arm.qdd_max, dtype=float)
         self.hold_decel = np.asarray(config.rows.hold_decel, dtype=float)
+        self._a_limits_list = self.a_limits.tolist()
+        #: Δt_c (a_max, q̈_max): the command's largest step from v_0 [m/s, rad/s]
+        self._command_step = (self.horizon.dt_cmd * self.a_limits).tolist()
+        self._acceleration_rows = fam.acceleration_boxes(self.a_max, self.qdd_max,
+                                                         self.horizon.n)
         #: the QP's load unit u = TOF_min / 1.5 [N] (``rows.load_unit``) and the σ
         #: deadband δ = ``sigma_deadband_ratio`` × TOF_min [N]: relative to the machine
         self.load_unit = fam.load_unit(self.preset_tof_min)
@@ -270,7 +275,7 @@ class TofMpc(Controller):
                                                             problem.xi0, problem.qd0, n)
         families["qlo"], families["qhi"] = fam.joint_limits(horizon, problem.q0, problem.qd0,
                                                             self.q_min, self.q_max)
-        families["u"] = fam.acceleration_boxes(self.a_max, self.qdd_max, n)
+        families["u"] = self._acceleration_rows  # constant
         deep = self.variables.sd.stop > self.variables.sd.start
         families["s_bounds"] = fam.Rows(0.0, self.deep_width if deep else fam.INF)
         families["t_bounds"] = fam.Rows(0.0, target.shortfall)
@@ -368,10 +373,11 @@ class TofMpc(Controller):
     def nominal_first(self, problem: Problem) -> np.ndarray:
         """v^nom(Δt_c): the nominal rate-limited over one control period (nu,)."""
         dt = self.horizon.dt_cmd
-        xi0, qd0, nominal = problem.xi0, problem.qd0, problem.nominal
-        twist = xi0 + np.clip((nominal.twist - xi0) / dt, -self.a_max, self.a_max) * dt
-        arm = qd0 + np.clip((nominal.arm_qd - qd0) / dt, -self.qdd_max, self.qdd_max) * dt
-        return np.concatenate([twist, arm])
+        nominal = problem.nominal
+        # elementwise in Python floats: v_0 + clip((v^nom − v_0)/Δt_c, ±a) Δt_c
+        return np.array([v + clip_float((n - v) / dt, -a, a) * dt for n, v, a in zip(
+            nominal.twist.tolist() + nominal.arm_qd.tolist(), problem.v0.tolist(),
+            self._a_limits_list, strict=True)])
 
     def plan_command(self, problem: Problem, plan: Plan, cqp: CycleQp, first: np.ndarray,
                      v1: np.ndarray) -> Command:
@@ -383,10 +389,11 @@ class TofMpc(Controller):
         v_cmd = held_down(v_cmd, v0, plan.u[0], v1, cqp.cap1, self.hold_decel, dt_cmd)
         if cqp.on_path:
             v_cmd[:3] = fam.along_path(v_cmd[:3], problem.nominal.twist)
-        step = dt_cmd * self.a_limits
-        v_cmd = np.clip(v_cmd, v0 - step, v0 + step)
-        v_cmd = np.clip(v_cmd, cqp.box_lo, cqp.box_hi)
-        return self.clip_command(v_cmd[:3], v_cmd[3:])
+        # within ±Δt_c a of v_0, then the boxes (np.clip's operations, in floats)
+        sent = [clip_float(clip_float(c, v - s, v + s), lo, hi) for c, v, s, lo, hi in zip(
+            v_cmd.tolist(), v0.tolist(), self._command_step, cqp.box_lo.tolist(),
+            cqp.box_hi.tolist(), strict=True)]
+        return self.clip_command(sent[:3], sent[3:])
 
     def _fallback(self, reason: str, problem: Problem, prediction: Prediction,
                   u_ref: np.ndarray, cqp: CycleQp, result: QpResult) -> ControlOutput:

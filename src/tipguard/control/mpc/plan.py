@@ -22,6 +22,7 @@ followed at up to a_max.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -74,13 +75,41 @@ class Plan:
         return info
 
 
+def clip_float(x: float, lo: float, hi: float) -> float:
+    """``np.clip`` of one float against ARRAY bounds, to the bit: max then min, a tie
+    taking the bound (−0.0 clipped at 0.0 is 0.0), NaN passed through. (Against scalar
+    bounds ``np.clip`` keeps x on a tie: ``min(max(x, lo), hi)``.)"""
+    if x != x:  # NaN: not clipped to a bound (the caller's finiteness check sees it)
+        return x
+    m = x if x > lo else lo
+    return m if m < hi else hi
+
+
+def _maximum(a: float, b: float) -> float:
+    """``np.maximum`` of two floats: b on a tie, NaN propagated."""
+    return a if (a > b or a != a) else b
+
+
+def _minimum(a: float, b: float) -> float:
+    """``np.minimum`` of two floats: b on a tie, NaN propagated."""
+    return a if (a < b or a != a) else b
+
+
 def command_velocity(v0: np.ndarray, v_first: np.ndarray, u0: np.ndarray,
                      u0_nom: np.ndarray, dt_cmd: float) -> np.ndarray:
     """v_c of the module docstring: the plan's share w of the nominal's step."""
-    big = np.abs(u0_nom) > 1e-9
-    w = np.ones_like(u0)
-    w[big] = np.clip(u0[big] / u0_nom[big], 0.0, 1.0)
-    return v0 + w * (v_first - v0) + dt_cmd * (u0 - w * u0_nom)
+    # elementwise in Python floats: the IEEE operations of the array form
+    # w = clip(u_0/u_0^nom, 0, 1) (1 where |u_0^nom| <= 1e-9), v_0 + w (v^nom − v_0) +
+    # Δt_c (u_0 − w u_0^nom), without the calls of a dozen array operations
+    out = []
+    for v, f, a, n in zip(np.asarray(v0, dtype=float).tolist(),
+                          np.asarray(v_first, dtype=float).tolist(),
+                          np.asarray(u0, dtype=float).tolist(),
+                          np.asarray(u0_nom, dtype=float).tolist(), strict=True):
+        # np.clip against scalar bounds: a tie keeps the value
+        w = min(max(a / n, 0.0), 1.0) if abs(n) > 1e-9 else 1.0
+        out.append(v + w * (f - v) + dt_cmd * (a - w * n))
+    return np.array(out)
 
 
 def held_down(v_cmd: np.ndarray, v0: np.ndarray, u0: np.ndarray, v1: np.ndarray,
@@ -88,10 +117,15 @@ def held_down(v_cmd: np.ndarray, v0: np.ndarray, u0: np.ndarray, v1: np.ndarray,
     """``v_cmd`` with each chassis component at its stop-priority cap (``cap1``, NaN:
     none; ``v1`` the plan's node-1 velocities) slowed at the plan's own rate u_0, and at
     least at a_h (module docstring)."""
-    at_cap = np.isfinite(cap1) & (np.abs(v1[:3]) > cap1 - AT_CAP)
-    own = v0[:3] + dt_cmd * u0[:3]
-    slower = np.sign(v0[:3]) * np.maximum(np.abs(v0[:3]) - dt_cmd * hold_decel, 0.0)
-    own = np.where(v0[:3] > 0.0, np.minimum(own, slower), np.maximum(own, slower))
-    out = v_cmd.copy()
-    out[:3] = np.where(at_cap, own, v_cmd[:3])
+    out = np.array(v_cmd, dtype=float)
+    for c in range(3):
+        cap = float(cap1[c])
+        if not (math.isfinite(cap) and abs(float(v1[c])) > cap - AT_CAP):
+            continue
+        v = float(v0[c])
+        own = v + dt_cmd * float(u0[c])
+        # sign(v0) (|v0| − Δt_c a_h)⁺: at least the hold deceleration towards 0
+        slower = float((v > 0.0) - (v < 0.0)) * _maximum(
+            abs(v) - dt_cmd * float(hold_decel[c]), 0.0)
+        out[c] = _minimum(own, slower) if v > 0.0 else _maximum(own, slower)
     return out

@@ -101,6 +101,8 @@ class OsqpSolver:
                         max_iter=settings.max_iter, time_limit=1e3,
                         adaptive_rho=True, adaptive_rho_interval=25,
                         check_termination=10, check_dualgap=False, scaling=10)
+        #: OSQP's max_iter setting as last set (``_chunks`` sets it only when it changes)
+        self._max_iter = settings.max_iter
 
     def solve(self, qp: Qp, x0: np.ndarray | None, y0: np.ndarray | None,
               startup: bool = False) -> QpResult:
@@ -180,7 +182,9 @@ class OsqpSolver:
             if (clock.deadline_on and clock.iterations and res is not None
                     and clock.spent + clock.per_iteration() * size > clock.deadline):
                 return "run time limit reached", res
-            self.prob.update_settings(max_iter=size)
+            if size != self._max_iter:  # OSQP's settings call walks all its settings
+                self.prob.update_settings(max_iter=size)
+                self._max_iter = size
             res = self.prob.solve(raise_error=False)
             clock.iterations += int(res.info.iter)
             clock.spent = (time.thread_time() - clock.c0) * 1e3
