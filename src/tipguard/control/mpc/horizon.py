@@ -61,6 +61,7 @@ class Horizon:
         sv, sq: S_v and S_q of the module docstring, (N, N).
         lin_nodes: nodes (0-based, node k+1 ↔ row k) where the arm is linearised.
         lin_of_node: per node, the index into ``lin_nodes`` of the nearest earlier one.
+        extrapolated: per linearisation node, the other nodes taken from it (indices).
     """
 
     n: int
@@ -72,6 +73,7 @@ class Horizon:
     sq: np.ndarray
     lin_nodes: np.ndarray
     lin_of_node: np.ndarray
+    extrapolated: tuple[np.ndarray, ...] = ()
 
     @property
     def nu(self) -> int:
@@ -92,8 +94,10 @@ class Horizon:
         lin = min(settings.arm_linearisation_nodes, n)
         lin_nodes = np.unique(np.round(np.linspace(0, n - 1, lin)).astype(int))
         lin_of_node = np.searchsorted(lin_nodes, np.arange(n), side="right") - 1
+        extrapolated = tuple(np.flatnonzero((lin_of_node == i) & (np.arange(n) != m))
+                             for i, m in enumerate(lin_nodes))
         return cls(n, nq, dts, times, min(control_dt, float(dts[0])), sv, sq, lin_nodes,
-                   lin_of_node)
+                   lin_of_node, extrapolated)
 
     def rollout(self, xi0: np.ndarray, q0: np.ndarray, qd0: np.ndarray, psi0: float,
                 u: np.ndarray) -> NodeStates:

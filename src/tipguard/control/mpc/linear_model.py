@@ -84,22 +84,26 @@ def _arm_wrenches(context: ControllerContext, horizon: Horizon, orientation: np.
             lin = with_tool_force(lin, arm, states.q[m], force)
         lins.append(lin)
     wrench = np.zeros((horizon.n, 6))
-    per_node = []
-    for k in range(horizon.n):
-        li = horizon.lin_of_node[k]
-        m = horizon.lin_nodes[li]
+    for li, m in enumerate(horizon.lin_nodes.tolist()):
         lin = lins[li]
-        if k == m:
-            wrench[k] = lin.wrench
-        else:
-            wrench[k] = (lin.wrench + lin.d_q @ (states.q[k] - states.q[m])
-                         + lin.d_qd @ (states.qd[k] - states.qd[m])
-                         + lin.d_qdd @ (u[k, 3:] - u[m, 3:])
-                         + lin.d_xi @ (states.xi[k] - states.xi[m])
-                         + lin.d_xi_dot @ (u[k, :3] - u[m, :3])
-                         + lin.d_orientation[:, 2] * (states.psi[k] - states.psi[m]))
-        per_node.append(lin)
-    return wrench, per_node
+        wrench[m] = lin.wrench
+        ks = horizon.extrapolated[li]  # the later nodes taken from node m
+        if ks.size == 0:
+            continue
+        # all of them at once: per node the products and sums of A (x_k − x_m) in the
+        # same order (a stacked matmul is one matrix-vector product per node)
+        wrench[ks] = (lin.wrench + _per_node(lin.d_q, states.q[ks] - states.q[m])
+                      + _per_node(lin.d_qd, states.qd[ks] - states.qd[m])
+                      + _per_node(lin.d_qdd, u[ks, 3:] - u[m, 3:])
+                      + _per_node(lin.d_xi, states.xi[ks] - states.xi[m])
+                      + _per_node(lin.d_xi_dot, u[ks, :3] - u[m, :3])
+                      + lin.d_orientation[:, 2] * (states.psi[ks] - states.psi[m])[:, None])
+    return wrench, [lins[li] for li in horizon.lin_of_node.tolist()]
+
+
+def _per_node(a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """a x_k for every row x_k of x (K, c): (K, rows)."""
+    return np.matmul(a, x[:, :, None])[:, :, 0]
 
 
 def predict(context: ControllerContext, horizon: Horizon, cycle: Cycle, u: np.ndarray,
@@ -142,6 +146,20 @@ class AffineLoads:
         return (self.c + mv(self.l_mat, u.reshape(-1))).reshape(-1, N_WHEELS)
 
 
+def _per_node_jacobians(horizon: Horizon, lins: list[Any]) -> list[np.ndarray]:
+    """∂F/∂q, ∂F/∂q̇, ∂F/∂q̈, ∂F/∂ξ, ∂F/∂ξ̇, ∂F/∂ψ of every node (N, 6, ·): stacked once
+    per linearisation node and repeated for the nodes extrapolated from it."""
+    names = ("d_q", "d_qd", "d_qdd", "d_xi", "d_xi_dot")
+    firsts = [lins[m] for m in horizon.lin_nodes] if len(lins) == horizon.n else []
+    if firsts and all(lin is firsts[i] for lin, i in zip(lins, horizon.lin_of_node,
+                                                          strict=True)):
+        sel = horizon.lin_of_node
+        return ([np.stack([getattr(lin, f) for lin in firsts])[sel] for f in names]
+                + [np.stack([lin.d_orientation[:, 2] for lin in firsts])[sel]])
+    return ([np.stack([getattr(lin, f) for lin in lins]) for f in names]
+            + [np.stack([lin.d_orientation[:, 2] for lin in lins])])
+
+
 def affine_loads(horizon: Horizon, prediction: Prediction, u_ref: np.ndarray,
                  kappa: float, u_cur: np.ndarray) -> AffineLoads:
     """The affine loads about ``u_ref`` (module docstring), with the dynamic factor κ of
@@ -150,12 +168,7 @@ def affine_loads(horizon: Horizon, prediction: Prediction, u_ref: np.ndarray,
     n, nu = horizon.n, horizon.nu
     ev, lins = prediction.loads, prediction.lins
     d_w = ev.d_wrench  # (n, 4, 6)
-    w_q = np.stack([lin.d_q for lin in lins])
-    w_qd = np.stack([lin.d_qd for lin in lins])
-    w_qdd = np.stack([lin.d_qdd for lin in lins])
-    w_xi = np.stack([lin.d_xi for lin in lins])
-    w_xid = np.stack([lin.d_xi_dot for lin in lins])
-    w_psi = np.stack([lin.d_orientation[:, 2] for lin in lins])
+    w_q, w_qd, w_qdd, w_xi, w_xid, w_psi = _per_node_jacobians(horizon, lins)
     g_xi = ev.d_xi + np.einsum("kiw,kwc->kic", d_w, w_xi)
     g_q = np.einsum("kiw,kwc->kic", d_w, w_q)
     g_qd = np.einsum("kiw,kwc->kic", d_w, w_qd)
