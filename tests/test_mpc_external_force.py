@@ -22,7 +22,7 @@ from test_tof_mpc import (
     plan_rollout,
 )
 from tipguard.control.base import ExternalForce
-from tipguard.control.mpc.linear_model import affine_loads
+from tipguard.control.mpc.linear_model import _arm_wrenches, affine_loads
 from tipguard.observation import Command
 from tipguard.physics.loads import wheel_loads
 from tipguard.physics.orientation import rotation_ground_from_chassis
@@ -103,3 +103,30 @@ def test_the_wrench_derivative_is_the_tool_points(models):
     fd = central_jacobian(wrench, q, h=1e-6)
     np.testing.assert_allclose(tool_force_wrench_jacobian(FORCE, jac_p), fd,
                                atol=1e-4 * np.abs(fd).max())
+
+
+def test_the_extrapolated_wrenches_are_the_per_node_first_order_model(models):
+    """The nodes between arm linearisations: F_k = F_m + ∂F/∂q (q_k − q_m) + ∂F/∂q̇ (q̇_k −
+    q̇_m) + ∂F/∂q̈ (q̈_k − q̈_m) + ∂F/∂ξ (ξ_k − ξ_m) + ∂F/∂ξ̇ (ξ̇_k − ξ̇_m) + ∂F/∂ψ (ψ_k − ψ_m),
+    node by node, equals the prediction's (computed for all the nodes of a linearisation
+    at once) to the bit, with and without the tool force."""
+    mpc = make_mpc(models)
+    horizon = mpc.horizon
+    cyc = _cycle(models)
+    u = np.random.default_rng(5).normal(size=(mpc.n, mpc.nu)) * 0.3
+    roll = horizon.rollout(cyc.previous.twist, np.asarray(cyc.obs.arm_q, dtype=float),
+                           cyc.previous.arm_qd, float(cyc.orientation[2]), u)
+    nodes = horizon.lin_nodes.tolist()
+    for force in (FORCE, None):
+        wrench, lins = _arm_wrenches(mpc.context, horizon, cyc.orientation, roll, u, force)
+        assert len(set(map(id, lins))) == len(nodes) < mpc.n
+        for k in range(mpc.n):
+            m = nodes[horizon.lin_of_node[k]]
+            lin = lins[k]
+            assert lin is lins[m]
+            expected = lin.wrench if k == m else (
+                lin.wrench + lin.d_q @ (roll.q[k] - roll.q[m])
+                + lin.d_qd @ (roll.qd[k] - roll.qd[m]) + lin.d_qdd @ (u[k, 3:] - u[m, 3:])
+                + lin.d_xi @ (roll.xi[k] - roll.xi[m]) + lin.d_xi_dot @ (u[k, :3] - u[m, :3])
+                + lin.d_orientation[:, 2] * (roll.psi[k] - roll.psi[m]))
+            assert wrench[k].tobytes() == np.asarray(expected).tobytes()
