@@ -118,7 +118,8 @@ def test_the_extrapolated_wrenches_are_the_per_node_first_order_model(models):
                            cyc.previous.arm_qd, float(cyc.orientation[2]), u)
     nodes = horizon.lin_nodes.tolist()
     for force in (FORCE, None):
-        wrench, lins = _arm_wrenches(mpc.context, horizon, cyc.orientation, roll, u, force)
+        wrench, lins, _ = _arm_wrenches(mpc.context, horizon, cyc.orientation, roll, u,
+                                        force)
         assert len(set(map(id, lins))) == len(nodes) < mpc.n
         for k in range(mpc.n):
             m = nodes[horizon.lin_of_node[k]]
@@ -130,3 +131,59 @@ def test_the_extrapolated_wrenches_are_the_per_node_first_order_model(models):
                 + lin.d_xi @ (roll.xi[k] - roll.xi[m]) + lin.d_xi_dot @ (u[k, :3] - u[m, :3])
                 + lin.d_orientation[:, 2] * (roll.psi[k] - roll.psi[m]))
             assert wrench[k].tobytes() == np.asarray(expected).tobytes()
+
+
+#: the wheels that keep the release floor in the held-share tests (front-left, rear-left)
+HELD = np.array([True, False, False, True])
+
+
+def _held_cycle(models):
+    cyc = _cycle(models)
+    return dataclasses.replace(cyc, external=ExternalForce(FORCE.copy(), HELD))
+
+
+def test_held_wheels_keep_the_force_share_of_the_current_posture(models):
+    """A held wheel's loads at every node are those of the numpy formula with the force's
+    wrench taken at the CURRENT tool point p(q_0) (not node k's); the other wheels keep
+    it at node k's tool point, as without ``held``."""
+    mpc = make_mpc(models, arm_linearisation_nodes=10)
+    arm = mpc.context.arm
+    cyc = _held_cycle(models)
+    u = np.random.default_rng(5).normal(size=(mpc.n, mpc.nu)) * 0.3
+    pred = mpc.predict_loads(cyc, u).loads.tof
+    free = mpc.predict_loads(_cycle(models), u).loads.tof
+    roll = plan_rollout(mpc, cyc, u)
+    lever_now = arm.tool_position(np.asarray(cyc.obs.arm_q, dtype=float)) - arm.mount_in_chassis
+    w_now = np.concatenate([FORCE, np.cross(lever_now, FORCE)])
+    expected = np.empty_like(pred)
+    for k in range(mpc.n):
+        a = u[k]
+        xi = roll.xi[k]
+        orient = np.array([cyc.orientation[0], cyc.orientation[1], roll.psi[k]])
+        w = arm.wrench_on_chassis(roll.q[k], roll.qd[k], a[3:],
+                                  rotation_ground_from_chassis(*orient), [0.0, 0.0, xi[2]],
+                                  [xi[0], xi[1], 0.0], [a[0], a[1], 0.0], [0.0, 0.0, a[2]])
+        state = ChassisState.from_vectors(orient, xi, a[:3])
+        expected[k] = wheel_loads(mpc.context.machine, state, np.asarray(w) + w_now).total
+    scale = np.abs(expected).max()
+    np.testing.assert_allclose(pred[:, HELD], expected[:, HELD], atol=1e-6 * scale)
+    np.testing.assert_array_equal(pred[:, ~HELD], free[:, ~HELD])
+    # the plan moves the tool: holding the share changes the held rows (by > 1 N)
+    assert np.abs(pred[:, HELD] - free[:, HELD]).max() > 1.0
+
+
+def test_the_affine_loads_of_held_wheels_match_finite_differences(models):
+    """L of the affine model with held wheels (their rows without the force's posture
+    derivative) against central differences of the held prediction."""
+    mpc = make_mpc(models, arm_linearisation_nodes=10)
+    cyc = _held_cycle(models)
+    u = np.random.default_rng(2).normal(size=(mpc.n, mpc.nu)) * 0.3
+    pred = mpc.predict_loads(cyc, u)
+    model = affine_loads(mpc.horizon, pred, u, 0.0, u[0])
+    np.testing.assert_allclose(model.c + model.l_mat @ u.ravel(), pred.loads.tof.ravel(),
+                               atol=1e-6)
+    fd = central_jacobian(lambda x: mpc.predict_loads(cyc, x).loads.tof.ravel(), u)
+    assert np.max(np.abs(fd - model.l_mat)) < 1e-3 * max(1.0, np.max(np.abs(fd)))
+    free = affine_loads(mpc.horizon, mpc.predict_loads(_cycle(models), u), u, 0.0, u[0])
+    rows = np.tile(HELD, mpc.n)
+    assert np.abs(free.l_mat[rows] - model.l_mat[rows]).max() > 1.0

@@ -26,11 +26,14 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any, ClassVar, Protocol, get_type_hints, runtime_checkable
 
 import numpy as np
+from numpy.typing import NDArray
 
 from tipguard.control.load_model import N_WHEELS, FloatArray, LoadModel
 from tipguard.control.load_model import LoadEvaluation as LoadEvaluation  # re-exported
 from tipguard.errors import ValidationError, check_range, check_tuple
 from tipguard.observation import Command, Observation
+
+BoolArray = NDArray[np.bool_]
 
 
 # --------------------------------------------------------------------------- arm protocol
@@ -163,6 +166,15 @@ class ControllerConfig:
         release_swing: κ_r of eq. L6 [-], 0 to 2: the suspension's swing below the new
             static load when a force on the tool vanishes at once, as a share of the
             load it carried on that wheel (measured 0.6-1.0 on the shipped machine).
+        release_support: with the load feedback, an upward force on the tool (a
+            support) is also fitted as a vertical force alone, and taken as possibly
+            larger than the struts show by ``release_mass_error`` × the payload's weight
+            (eq. L7 of ``tipguard.supervision.external_force``); the release floor (L6)
+            keeps the larger share. Off: the fit of eq. X2 alone.
+        release_mass_error: e_s of eq. L7 [-], 0 to 1: a support under a payload heavier
+            than declared measures as a smaller support under the declared one; the
+            share the release floor keeps is that of a support larger by e_s × the
+            declared payload's weight (the payload's relative mass uncertainty).
         measured_stop: an at-risk wheel also stops the command components that lower it,
             the direction learned from the measured response (eq. W3). Off for
             ``passthrough`` (it reports, never acts).
@@ -208,6 +220,8 @@ class ControllerConfig:
     measured_effect_ratio: float = 2.0 / 3.0
     release_floor_ratio: float = 0.5
     release_swing: float = 1.0
+    release_support: bool = False
+    release_mass_error: float = 0.0
     measured_stop: bool = True
     tool_clearance: float = 0.15
     margin_share: float = 0.0
@@ -251,7 +265,7 @@ class ControllerConfig:
             raise ValidationError("stale_periods", self.stale_periods, "an integer 1..1000")
         check_range("stale_periods", self.stale_periods, 1, 1000)
         for key in ("payload_estimator", "load_feedback", "tracking_monitor", "planned_lift",
-                    "measured_stop"):
+                    "measured_stop", "release_support"):
             if not isinstance(getattr(self, key), bool):
                 raise ValidationError(key, getattr(self, key), "true or false")
         check_range("load_feedback_tau", self.load_feedback_tau, 0.01, 10.0, unit="s")
@@ -265,6 +279,7 @@ class ControllerConfig:
                     unit="1/s")
         check_range("release_floor_ratio", self.release_floor_ratio, 0.0, 1.0)
         check_range("release_swing", self.release_swing, 0.0, 2.0)
+        check_range("release_mass_error", self.release_mass_error, 0.0, 1.0)
         check_range("tool_clearance", self.tool_clearance, 0.0, 2.0, unit="m")
         check_range("margin_share", self.margin_share, 0.0, 0.9)
         check_range("margin_floor_n", self.margin_floor_n, 0.0, 1e6, unit="N")
@@ -382,9 +397,15 @@ class ExternalForce:
             ``tipguard.supervision.external_force``). A controller that predicts over a
             horizon holds it constant in {B_C} axes and adds its wrench at the mount,
             W(f̂, p(q_k)) (eq. X1), at every node k at that node's tool point.
+        held: the wheels whose margin this cycle is the release floor (the loads the
+            force would leave if it vanished at once, eq. L6) (4,) bool: over the horizon
+            the force's share on them is held at its value at the current posture, so a
+            motion that raises that share is not credited against the loads left
+            without it (``tipguard.control.mpc.linear_model``). Empty: none.
     """
 
     force: FloatArray
+    held: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
 
 @dataclass(frozen=True)

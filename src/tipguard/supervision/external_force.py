@@ -38,6 +38,32 @@ new static load), so the controller keeps TOF_i + c_i − (1 + κ_r) e⁺_i ≥ 
 (soft, as every load constraint: where no command can hold it, the shortfall is only
 minimised). The part of c no tool force explains (a chassis warped over a kerb) is
 credited as it is.
+
+**A support is ambiguous with the payload's mass** (L7). A support under the tool and a
+payload lighter than declared make the same residual; so do a payload heavier than
+declared and a smaller support. What the struts measure is their sum, the *net* force
+on the tool, and when the support vanishes the wheels lose the whole support, not the
+net. The three-component fit (X2) also takes the model's other errors into f̂ (an IMU
+bias, a chassis COM or mass off the model shift load between wheels exactly as a force
+at the tool does; G's columns span total load, pitch and roll), so on the wheel the
+support loads, ê_i falls short of the support's share by what those errors put on that
+wheel: measured on a side reach with a 7 kN support under a 630 kg log and the
+campaign's perturbations, ê_i = 1.9-4.1 kN on the far wheel against 3.6-5.6 kN that
+the support carried there.
+With ``release_support`` the release floor also takes the share of a vertical support
+s ĝ (ĝ the upward vertical in {B_C}, from the attitude; g = G ĝ, (4,) [N/N]),
+fitted alone, and enlarged by the payload's mass uncertainty::
+
+    s = max(gᵀd / gᵀg, 0),   e^s_i = max(g_i, 0) (s + e_s m_p g₀)   when max_i g_i s > δ_n
+                                                                    (else e^s = 0)  (L7)
+
+(d the filtered residual of L2 [N], m_p the declared payload [kg], g₀ = 9.81 m/s², e_s =
+``release_mass_error``, δ_n the deadband of L5), and e⁺_i of (L6) becomes
+max(e⁺_i, e^s_i). It is not capped at the wheel's own surplus c_i: the payload's extra
+weight lowers that surplus by as much as it hides of the support. A vertical fit spends
+no freedom on moments the model's errors make, and the mass term bounds the one error it
+cannot tell from a support. A force that is not a support (a pull, s = 0) adds
+nothing.
 """
 
 from __future__ import annotations
@@ -50,6 +76,7 @@ from numpy.typing import NDArray
 from tipguard.physics.tool_force import tool_force_wrench
 
 FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
 
 
 def force_response(d_wrench: FloatArray, tool_point: FloatArray,
@@ -95,12 +122,45 @@ def tool_force_estimate(residual: Any, response: FloatArray, carries: bool,
     return force, share, False
 
 
+#: standard gravity g₀ of eq. L7 [m/s²]
+GRAVITY = 9.81
+
+
+def support_share(residual: FloatArray, response: FloatArray, up: FloatArray,
+                  payload_mass: float, mass_error: float, deadband: float) -> FloatArray:
+    """e^s (4,) [N] of (L7): the share of a vertical support fitted to the residual d
+    (4,) [N] alone, enlarged by ``mass_error`` × the declared payload's weight
+    (``payload_mass`` [kg]); ``up`` the upward vertical in {B_C} (3,), ``response`` G
+    (4, 3) [N/N]; zero for a downward fit or one within ``deadband`` [N]."""
+    g = np.asarray(response, dtype=float) @ np.asarray(up, dtype=float)
+    gg = float(g @ g)
+    if gg <= 0.0:
+        return np.zeros(4)
+    s = max(float(g @ np.asarray(residual, dtype=float)) / gg, 0.0)
+    if float(np.max(g * s, initial=0.0)) <= deadband:
+        return np.zeros(4)
+    return np.maximum(g, 0.0) * (s + mass_error * payload_mass * GRAVITY)
+
+
+def release_floor(correction: FloatArray, share: FloatArray, tof_min: FloatArray,
+                  ratio: float, swing: float = 1.0, support: FloatArray | None = None
+                  ) -> tuple[FloatArray, BoolArray]:
+    """(shift, binds) of (L6): the shift of the controller's TOF_min,i [N] (4,),
+    TOF_min,i^ctrl − TOF_min,i, for the correction c, its tool-force share ê, the floor
+    ratio r_r, the swing κ_r and the support share e^s of (L7) (None: none); and the
+    wheels where the release floor, not TOF_min,i − c_i, sets it (4,) bool."""
+    c = np.asarray(correction, dtype=float)
+    carried = np.minimum(np.maximum(np.asarray(share, dtype=float), 0.0), np.maximum(c, 0.0))
+    if support is not None:
+        carried = np.maximum(carried, np.asarray(support, dtype=float))
+    tof_min = np.asarray(tof_min, dtype=float)
+    floor = ratio * tof_min + (1.0 + swing) * carried - c - tof_min
+    return np.maximum(-c, floor), (floor > -c) & (carried > 0.0)
+
+
 def release_shift(correction: FloatArray, share: FloatArray, tof_min: FloatArray,
                   ratio: float, swing: float = 1.0) -> FloatArray:
     """The shift of the controller's TOF_min,i [N] (4,): TOF_min,i^ctrl − TOF_min,i of
     (L6) for the correction c, its tool-force share ê, the floor ratio r_r and the
-    swing κ_r."""
-    c = np.asarray(correction, dtype=float)
-    carried = np.minimum(np.maximum(np.asarray(share, dtype=float), 0.0), np.maximum(c, 0.0))
-    tof_min = np.asarray(tof_min, dtype=float)
-    return np.maximum(-c, ratio * tof_min + (1.0 + swing) * carried - c - tof_min)
+    swing κ_r (``release_floor`` without a support share)."""
+    return release_floor(correction, share, tof_min, ratio, swing)[0]

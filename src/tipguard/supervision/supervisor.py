@@ -46,7 +46,12 @@ from tipguard.observation import Command, Observation
 from tipguard.physics.loads import TERM_NAMES, WHEEL_NAMES
 from tipguard.supervision.decision import Decision, Level
 from tipguard.supervision.estimation import corrected_observation, preset_estimator
-from tipguard.supervision.external_force import force_response, release_shift, tool_force_estimate
+from tipguard.supervision.external_force import (
+    force_response,
+    release_floor,
+    support_share,
+    tool_force_estimate,
+)
 from tipguard.supervision.load_feedback import LoadFeedback, LoadFeedbackConfig
 from tipguard.supervision.measured_truth import (
     MeasuredTruth,
@@ -508,7 +513,8 @@ class Supervisor:
         decision's reported loads) keeps c itself. A controller that carries the force
         on the tool (``Controller.carries_external_force``: tof_mpc) is handed f̂ as
         ``Cycle.external`` and predicts its share G(p_k) f̂ at every node itself; its
-        margins are shifted by ê less (by the part c − ê no tool force explains)."""
+        margins are shifted by ê less (by the part c − ê no tool force explains); it holds
+        the share at the current posture where the floor binds (``ExternalForce.held``)."""
         res = self.load_feedback.update(obs, orientation)
         self._residual = res
         if res is None:  # no strut forces in this observation: the model alone
@@ -516,7 +522,7 @@ class Supervisor:
             return
         self._fed += self.control_dt  # a force is carried once the filter (L2) has settled
         c = res.correction
-        share = np.zeros(4)
+        share, support = np.zeros(4), None
         carried = False
         if hasattr(self.arm, "tool_position"):  # an arm model with a tool point
             if self._d_wrench is None:
@@ -527,10 +533,14 @@ class Supervisor:
             self._tool_force, share, carried = tool_force_estimate(
                 res, response, self.controller.carries_external_force
                 and self._fed >= self.load_feedback.config.time_constant, *self._force_limits)
-        shift = release_shift(c, share, self.tof_min, self.config.release_floor_ratio,
-                              self.config.release_swing)
+            if self.config.release_support:  # eq. L7; the up vertical in {B_C}: row 3 of R
+                support = support_share(res.filtered, response, np.asarray(obs.rotation)[2],
+                                        float(obs.payload_mass),
+                                        self.config.release_mass_error, self._force_limits[0])
+        shift, binds = release_floor(c, share, self.tof_min, self.config.release_floor_ratio,
+                                     self.config.release_swing, support)
         if carried:  # the controller predicts ê itself (at every node, at its posture)
-            self._external = ExternalForce(self._tool_force.copy())
+            self._external = ExternalForce(self._tool_force.copy(), binds)
             self._carried_share = share
             shift = shift + share
         self._margins = self._cycle_margins(shift)

@@ -21,6 +21,18 @@ node m adds its wrench at that node's tool point and its posture derivative
 
 ∂p/∂q by forward differences of the arm's ``tool_position`` (step ``TOOL_FD_STEP``), so
 the predicted loads of every node include the force where the plan takes the tool.
+
+**Wheels that keep the release floor** (``ExternalForce.held``: the wheels whose margin
+is the loads the force would leave if it vanished, eq. L6 of
+``tipguard.supervision.external_force``) hold the force's share at its value at the
+current posture p_0 over the whole plan,
+
+    TOF_k,i ← TOF_k,i + ∂TOF_i/∂F · (W(f̂, p_0) − W_k),   G_q,i ← G_q,i − ∂TOF_i/∂F ∂W/∂q|_k,
+
+W_k the force's wrench in node k's F_k. Their rows then move with the plan as the loads
+without the force do: a motion that raises the force's share (a support under the tool
+propping the machine further as the tool reaches out) is not credited against the loads
+the machine keeps when the force is gone.
 """
 
 from __future__ import annotations
@@ -53,11 +65,16 @@ class Prediction:
     loads: LoadEvaluation
     states: NodeStates
     lins: list[Any]
+    #: the wheels whose share of the force is held at the current posture (4,) bool
+    held: np.ndarray | None = None
+    #: ∂W/∂q of the force per node, (N, 6, nq), with ``held``
+    force_d_q: np.ndarray | None = None
 
 
-def with_tool_force(lin: Any, arm: Any, q: np.ndarray, force: np.ndarray) -> Any:
-    """The arm linearisation ``lin`` at posture q with the wrench of the tool force f̂
-    added, and its posture derivative (module docstring, eqs. X1, X3)."""
+def tool_force_terms(arm: Any, q: np.ndarray, force: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """(W(f̂, p(q)) [N, N·m] (6,), ∂W/∂q [N/rad, N·m/rad] (6, nq)) of the tool force f̂
+    at posture q (eqs. X1, X3; ∂p/∂q by forward differences)."""
     q = np.asarray(q, dtype=float)
     p0 = np.asarray(arm.tool_position(q), dtype=float)
     jac = np.empty((3, q.size))
@@ -65,23 +82,27 @@ def with_tool_force(lin: Any, arm: Any, q: np.ndarray, force: np.ndarray) -> Any
         dq = q.copy()
         dq[j] += TOOL_FD_STEP
         jac[:, j] = (np.asarray(arm.tool_position(dq), dtype=float) - p0) / TOOL_FD_STEP
-    mount = arm.mount_in_chassis
-    return replace(lin, wrench=lin.wrench + tool_force_wrench(force, p0, mount),
-                   d_q=lin.d_q + tool_force_wrench_jacobian(force, jac))
+    return (tool_force_wrench(force, p0, arm.mount_in_chassis),
+            tool_force_wrench_jacobian(force, jac))
 
 
 def _arm_wrenches(context: ControllerContext, horizon: Horizon, orientation: np.ndarray,
                   states: NodeStates, u: np.ndarray, force: np.ndarray | None = None
-                  ) -> tuple[np.ndarray, list[Any]]:
-    """Wrench per node, first-order from the nearest earlier linearisation node; with
-    ``force`` (f̂ on the tool [N], {B_C} axes) its wrench included (``with_tool_force``)."""
+                  ) -> tuple[np.ndarray, list[Any], list[tuple[np.ndarray, np.ndarray]]]:
+    """(wrench per node, first-order from the nearest earlier linearisation node; the
+    linearisation of each node; the force's own (W, ∂W/∂q) per linearisation node).
+    With ``force`` (f̂ on the tool [N], {B_C} axes) its wrench and posture derivative
+    are added at every linearisation node (``tool_force_terms``); without, the last list
+    is empty."""
     arm = context.arm
-    lins = []
+    lins, force_terms = [], []
     for m in horizon.lin_nodes:
         rot = rotation_ground_from_chassis(orientation[0], orientation[1], states.psi[m])
         lin = arm.linearise(states.q[m], states.qd[m], u[m, 3:], rot, states.xi[m], u[m, :3])
         if force is not None:
-            lin = with_tool_force(lin, arm, states.q[m], force)
+            terms = tool_force_terms(arm, states.q[m], force)
+            lin = replace(lin, wrench=lin.wrench + terms[0], d_q=lin.d_q + terms[1])
+            force_terms.append(terms)
         lins.append(lin)
     wrench = np.zeros((horizon.n, 6))
     for li, m in enumerate(horizon.lin_nodes.tolist()):
@@ -98,7 +119,7 @@ def _arm_wrenches(context: ControllerContext, horizon: Horizon, orientation: np.
                       + _per_node(lin.d_xi, states.xi[ks] - states.xi[m])
                       + _per_node(lin.d_xi_dot, u[ks, :3] - u[m, :3])
                       + lin.d_orientation[:, 2] * (states.psi[ks] - states.psi[m])[:, None])
-    return wrench, [lins[li] for li in horizon.lin_of_node.tolist()]
+    return wrench, [lins[li] for li in horizon.lin_of_node.tolist()], force_terms
 
 
 def _per_node(a: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -106,21 +127,50 @@ def _per_node(a: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.matmul(a, x[:, :, None])[:, :, 0]
 
 
+def _held_share(context: ControllerContext, horizon: Horizon, q0: np.ndarray,
+                force: np.ndarray, states: NodeStates,
+                force_terms: list[tuple[np.ndarray, np.ndarray]]
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """(W(f̂, p_0) − W_k (N, 6), ∂W/∂q|_k (N, 6, nq)) of the module docstring: the
+    change that holds the force's wrench at the current posture, and the posture
+    derivative the held rows drop; W_k first-order from the node's linearisation node,
+    as in ``_arm_wrenches``."""
+    now = tool_force_terms(context.arm, q0, force)[0]
+    delta = np.empty((horizon.n, 6))
+    d_q = np.empty((horizon.n, 6, q0.size))
+    for k in range(horizon.n):
+        li = horizon.lin_of_node[k]
+        w_m, d_m = force_terms[li]
+        delta[k] = now - (w_m + d_m @ (states.q[k] - states.q[horizon.lin_nodes[li]]))
+        d_q[k] = d_m
+    return delta, d_q
+
+
 def predict(context: ControllerContext, horizon: Horizon, cycle: Cycle, u: np.ndarray,
             xi0: np.ndarray, qd0: np.ndarray) -> Prediction:
     """Nonlinear loads at nodes 1..N of the plan u (N, 3+nq) from (ξ_0, q̇_0) and the
     cycle's measured joint positions and heading; with ``cycle.external`` the force on
-    the tool is in every node's wrench (module docstring)."""
-    states = horizon.rollout(xi0, np.asarray(cycle.obs.arm_q, dtype=float), qd0,
-                             float(cycle.orientation[2]), u)
-    force = None
+    the tool is in every node's wrench, and the wheels it marks ``held`` keep its share
+    at the current posture (module docstring)."""
+    q0 = np.asarray(cycle.obs.arm_q, dtype=float)
+    states = horizon.rollout(xi0, q0, qd0, float(cycle.orientation[2]), u)
+    force, held = None, None
     if cycle.external is not None and hasattr(context.arm, "tool_position"):
         force = np.asarray(cycle.external.force, dtype=float)
-    wrench, lins = _arm_wrenches(context, horizon, cycle.orientation, states, u, force)
+        held = np.asarray(cycle.external.held, dtype=bool).reshape(-1)
+        if held.size != N_WHEELS or not held.any():
+            held = None
+    wrench, lins, force_terms = _arm_wrenches(context, horizon, cycle.orientation, states,
+                                              u, force)
     o = np.repeat(cycle.orientation[None, :], horizon.n, axis=0)
     o[:, 2] = states.psi
     ev = context.loads.evaluate_many(o, states.xi, u[:, :3], wrench)
-    return Prediction(ev, states, lins)
+    if held is None or force is None:
+        return Prediction(ev, states, lins)
+    delta, d_q = _held_share(context, horizon, q0, force, states, force_terms)
+    tof = np.array(ev.tof, dtype=float)
+    tof[:, held] += np.einsum("kiw,kw->ki", ev.d_wrench[:, held], delta)
+    return Prediction(replace(ev, tof=tof), states, lins, held, d_q)
 
 
 @dataclass(frozen=True)
@@ -171,6 +221,9 @@ def affine_loads(horizon: Horizon, prediction: Prediction, u_ref: np.ndarray,
     w_q, w_qd, w_qdd, w_xi, w_xid, w_psi = _per_node_jacobians(horizon, lins)
     g_xi = ev.d_xi + np.einsum("kiw,kwc->kic", d_w, w_xi)
     g_q = np.einsum("kiw,kwc->kic", d_w, w_q)
+    if prediction.held is not None and prediction.force_d_q is not None:
+        held = prediction.held
+        g_q[:, held] -= np.einsum("kiw,kwc->kic", d_w[:, held], prediction.force_d_q)
     g_qd = np.einsum("kiw,kwc->kic", d_w, w_qd)
     g_psi = ev.d_orientation[:, :, 2] + np.einsum("kiw,kw->ki", d_w, w_psi)
     h_xid = ev.d_xi_dot + np.einsum("kiw,kwc->kic", d_w, w_xid)
