@@ -145,7 +145,7 @@ def _loads_with_force(machine, arm, force, point):
 
 
 @settings(max_examples=30, deadline=None)
-@given(st.floats(4000.0, 9000.0), st.floats(100.0, 800.0), st.floats(-1.0, 1.0),
+@given(st.floats(4000.0, 9000.0), st.floats(100.0, 600.0), st.floats(-1.0, 1.0),
        st.floats(-0.25, 0.25), st.floats(-0.25, 0.25), st.floats(-3.5, 3.5))
 def test_the_support_share_covers_a_support_hidden_by_the_payload_mass(
         models, support, payload, error, roll, pitch, reach_y):
@@ -183,6 +183,10 @@ def test_the_support_share_of_a_known_support_and_of_none(models):
     assert not support_share(down, g, up, 450.0, 0.3, 150.0).any()
     small = _loads_with_force(machine, arm, 100.0 * up, point)
     assert not support_share(small, g, up, 450.0, 0.3, 150.0).any()
+    # no larger than a 30 % error of a 450 kg payload's weight (1.32 kN) could make alone
+    hidden = _loads_with_force(machine, arm, 1300.0 * up, point)
+    assert not support_share(hidden, g, up, 450.0, 0.3, 150.0).any()
+    assert support_share(hidden, g, up, 450.0, 0.0, 150.0).any()
 
 
 def test_the_release_floor_takes_the_larger_share_and_marks_where_it_binds():

@@ -54,16 +54,18 @@ With ``release_support`` the release floor also takes the share of a vertical su
 s ĝ (ĝ the upward vertical in {B_C}, from the attitude; g = G ĝ, (4,) [N/N]),
 fitted alone, and enlarged by the payload's mass uncertainty::
 
-    s = max(gᵀd / gᵀg, 0),   e^s_i = max(g_i, 0) (s + e_s m_p g₀)   when max_i g_i s > δ_n
-                                                                    (else e^s = 0)  (L7)
+    s = max(gᵀd / gᵀg, 0),   e^s_i = max(g_i, 0) (s + e_s m_p g₀)
+    when s > e_s m_p g₀ and max_i g_i s > δ_n, else e^s = 0                       (L7)
 
 (d the filtered residual of L2 [N], m_p the declared payload [kg], g₀ = 9.81 m/s², e_s =
 ``release_mass_error``, δ_n the deadband of L5), and e⁺_i of (L6) becomes
 max(e⁺_i, e^s_i). It is not capped at the wheel's own surplus c_i: the payload's extra
 weight lowers that surplus by as much as it hides of the support. A vertical fit spends
 no freedom on moments the model's errors make, and the mass term bounds the one error it
-cannot tell from a support. A force that is not a support (a pull, s = 0) adds
-nothing.
+cannot tell from a support. A vertical fit no larger than e_s m_p g₀ is what the
+payload's mass error (or the model's other errors, an IMU bias above all) can make by
+itself, with no support at all, and adds nothing; so does a force that is not a support
+(a pull, s = 0).
 """
 
 from __future__ import annotations
@@ -131,13 +133,15 @@ def support_share(residual: FloatArray, response: FloatArray, up: FloatArray,
     """e^s (4,) [N] of (L7): the share of a vertical support fitted to the residual d
     (4,) [N] alone, enlarged by ``mass_error`` × the declared payload's weight
     (``payload_mass`` [kg]); ``up`` the upward vertical in {B_C} (3,), ``response`` G
-    (4, 3) [N/N]; zero for a downward fit or one within ``deadband`` [N]."""
+    (4, 3) [N/N]; zero for a fit no larger than that weight, or whose share is within
+    ``deadband`` [N]."""
     g = np.asarray(response, dtype=float) @ np.asarray(up, dtype=float)
     gg = float(g @ g)
     if gg <= 0.0:
         return np.zeros(4)
     s = max(float(g @ np.asarray(residual, dtype=float)) / gg, 0.0)
-    if float(np.max(g * s, initial=0.0)) <= deadband:
+    hidden = mass_error * payload_mass * GRAVITY
+    if s <= hidden or float(np.max(g * s, initial=0.0)) <= deadband:
         return np.zeros(4)
     return np.maximum(g, 0.0) * (s + mass_error * payload_mass * GRAVITY)
 
