@@ -26,9 +26,10 @@ from tipguard.experiments.scenario_file import load_scenario
 
 #: the lowest true wheel load the supervised machine keeps in these scenarios [N]
 #: (measured with tof_mpc: 1442 N crossing the slope, 1521 N with the heavy boom; on ice
-#: the stop follows the slide, and the grip still takes the downhill wheels to 146 N)
+#: the slide check latches the stop 0.23 s into the slide, the stop follows it and every
+#: wheel keeps 1062 N through the grip)
 SUPERVISED_FLOOR_N = {"slope_crossing_slew": 1000.0, "heavy_boom_reach": 1000.0,
-                      "ice_then_grip": 50.0}
+                      "ice_then_grip": 500.0}
 
 
 @pytest.mark.slow

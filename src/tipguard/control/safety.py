@@ -16,21 +16,38 @@ supervisor stops the machine in a defined way and stays stopped until ``reset()`
 The stop never sends the nominal command and never re-sends a stale one: each cycle's
 stop command is computed from the previous *stop* command, ramping down.
 
-A stop that knows it is sliding (``follow_the_slide``). When the fault is that the
-machine does not follow its command (``tipguard.supervision.tracking``: a slide on ice,
-a locked wheel), the chassis is not where the stop command says: a stop that commanded
-v_y = 0 against a sideways slide would steer the wheels straight and, when the tyres
-grip again, arrest the slide at once — a lateral impulse at the contact patches that
-trips the machine over its downhill wheels. So each cycle the stop starts from the
-measured twist in every component that departs from the command by more than
-``SLIDE_TOLERANCE``::
+A stop that knows it is sliding (``follow_the_slide``, ``still_sliding``). When the
+fault is that the machine does not follow its command (``tipguard.supervision.tracking``:
+a slide on ice, a locked wheel), the chassis is not where the stop command says: a stop
+that commanded v_y = 0 against a sideways slide would steer the wheels straight and,
+when the tyres grip again, arrest the slide at once — a lateral impulse m Δv at the
+contact patches, at the new ground's friction μ g for Δv / (μ g), that trips the
+machine over its downhill wheels (measured on an 8° side slope with 400 kg on the boom:
+Δv = 0.2 m/s arrested at μ = 0.9 takes an uphill wheel to 0 N). The stop therefore matches
+the wheels to the ground, so that Δv ≈ 0 whenever the grip returns. Each cycle it starts
+from the measured twist in every component that departs from the command by more than
+``SLIDE_TOLERANCE`` tol::
 
-    ξ_start,j = ξ_meas,j   if |ξ_meas,j − ξ_prev,j| > tol_j,   else ξ_prev,j
+    ξ_start,j = ξ_meas,j   if |ξ_meas,j − ξ_prev,j| > tol_j,   else ξ_prev,j         (S3)
 
-and decelerates it like any stop, at the largest rate the loads allow (≥ a_min): the
-wheels are steered along the motion the machine actually has, and the slide is taken
-out at a rate the loads allow once they grip, not at the grip's rate. A sensor fault
-(stuck, implausible, stale) never does this: its measurement is not the motion.
+and decelerates it towards rest, arm held. While the machine still slides (some
+|ξ_meas,j − ξ_prev,j| > tol_j / 2, the tyres not yet following the command) it
+decelerates at the declared floor a_min (``stop_decel_min``) only::
+
+    a_j = a_min,j  while sliding,   else the load-allowed a_j ≥ a_min,j above      (S4)
+
+On low friction the tyres' whole grip μ N goes into the slide: braking the wheels harder
+does not slow the machine (the ground does not follow them) but opens a slip Δv that the
+grip arrests at once, and spends along the motion the friction that otherwise opposes
+the slide's growth (measured on the shipped ice then grip: braking at the loads' rate,
+the wheels lagged 0.2 m/s behind the slide at the grip and a wheel read 0 N; at a_min
+every wheel kept ≥ 1000 N). Once the tyres follow again (every departure ≤ tol/2) the
+stop brakes as fast as the loads allow. The measured twist is not clipped to the
+preset's ``v_max`` (that bounds what the operator may ask for, not the motion the
+machine already has); the drives' own limit bounds what the wheels can follow, and a
+slide faster than the drives can roll (the shipped machine: |v_y| > 1 m/s) is arrested
+by the difference when the tyres grip. A sensor fault (stuck, implausible, stale) never
+follows: its measurement is not the motion.
 
 Every stop of the operator honoured (``honour_slowdown``). Outside a fault the operator's
 own slow-down or stop is honoured by every controller at no less than the declared
@@ -159,17 +176,29 @@ def honour_slowdown(command: Command, nominal: Command, previous: Command,
 
 
 def stop_step(context: ControllerContext, config: ControllerConfig, obs: Observation | None,
-              previous: Command, control_dt: float) -> StopStep:
-    """The next controlled-stop command from the previously sent one."""
+              previous: Command, control_dt: float, sliding: bool = False) -> StopStep:
+    """The next controlled-stop command from the previously sent one; ``sliding``: the
+    machine still slides (``still_sliding``), decelerated at ``stop_decel_min`` only
+    (eq. S4)."""
     twist = np.where(np.isfinite(previous.twist), previous.twist, 0.0)
     decel, loads = stop_deceleration(context, config, obs, twist)
+    if sliding:
+        decel = np.minimum(decel, np.asarray(config.stop_decel_min, dtype=float))
     step = decel * control_dt
     new_twist = np.sign(twist) * np.maximum(np.abs(twist) - step, 0.0)
     return StopStep(Command(new_twist, np.zeros(context.nq)), decel, loads)
 
 
+def still_sliding(previous: Command, measured_twist: np.ndarray) -> bool:
+    """True while some measured twist component departs from the command sent last
+    cycle by more than half ``SLIDE_TOLERANCE`` (the tyres do not follow it yet, eq. S4)."""
+    departure = np.abs(np.asarray(measured_twist, dtype=float)
+                       - np.asarray(previous.twist, dtype=float))
+    return bool(np.any(departure > 0.5 * np.asarray(SLIDE_TOLERANCE)))
+
+
 def follow_the_slide(previous: Command, measured_twist: np.ndarray) -> Command:
-    """The stop's starting command when the machine slides (module docstring): each twist
+    """The stop's starting command when the machine slides (eq. S3): each twist
     component whose measured value departs from ``previous`` by more than
     ``SLIDE_TOLERANCE`` is the measured one [m/s, m/s, rad/s]; the arm command unchanged.
     ``previous`` itself when none departs.
@@ -192,4 +221,4 @@ def hold_command(n_arm: int) -> Command:
 
 
 __all__ = ["LAMBDA_FLOOR", "SLIDE_TOLERANCE", "FaultLatch", "StopStep", "follow_the_slide",
-           "hold_command", "honour_slowdown", "stop_deceleration", "stop_step"]
+           "hold_command", "honour_slowdown", "still_sliding", "stop_deceleration", "stop_step"]

@@ -40,7 +40,13 @@ from tipguard.control.base import (
 )
 from tipguard.control.load_model import LoadEvaluation, LoadModel
 from tipguard.control.presets import build_controller
-from tipguard.control.safety import FaultLatch, follow_the_slide, honour_slowdown, stop_step
+from tipguard.control.safety import (
+    FaultLatch,
+    follow_the_slide,
+    honour_slowdown,
+    still_sliding,
+    stop_step,
+)
 from tipguard.errors import ValidationError, check_range
 from tipguard.observation import Command, Observation
 from tipguard.physics.loads import TERM_NAMES, WHEEL_NAMES
@@ -616,9 +622,12 @@ class Supervisor:
             obs = None
         if self._previous is None and obs is not None:
             previous = self.controller.clip_command(obs.twist, np.zeros(nq))
-        elif obs is not None and self.tracking is not None and self.tracking.lost_tracking:
+        sliding = False
+        if (self._previous is not None and obs is not None and self.tracking is not None
+                and self.tracking.lost_tracking):
+            sliding = still_sliding(previous, obs.twist)
             previous = follow_the_slide(previous, obs.twist)
-        step = stop_step(self.context, self.config, obs, previous, self.control_dt)
+        step = stop_step(self.context, self.config, obs, previous, self.control_dt, sliding)
         self._previous = step.command
         loads = step.predicted_loads
         if loads is None:

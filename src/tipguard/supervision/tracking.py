@@ -22,6 +22,33 @@ evaluated only while the command has been steady (every component within
 ``steady_tolerance`` of its value ``steady_time`` ago; drives that are still
 accelerating towards a new command are not a fault) and reset when it changes. A fault
 when any component of ē exceeds its limit (``twist``, ``arm_qd``).
+
+**Slide.** The steadiness gate of (T1) waits for a command that holds still, and a
+supervised command rarely does while the loads change (the controller keeps adjusting
+it); on ice the machine can slide for a second before (T1) counts. A slide is told
+from a drive that lags behind its command by the direction the measurement moves: a
+lagging drive moves *towards* the command, a sliding machine moves *away* from it. Per
+twist component j, with the departure d_j,k = y_j,k − u_j,k−1 [m/s, rad/s]::
+
+    |d_j,i| > D_j, sign(d_j,i) = sign(d_j,k)  for every i = k − n + 1 .. k          (S1)
+    sign(d_j,k) (y_j,k − y_j,k−n) > m_j                                           (S2)
+
+(n = ``slide_time``/Δt samples, D = ``slide_departure``, m = ``slide_motion``): a
+departure larger than D, on one side of the command, that has lasted ``slide_time``
+and grown, through the measurement, by more than m over it, whatever the command did. No steadiness is asked
+for, so the stop latches within ``slide_time`` of the departure reaching D (T1 needs
+``steady_time`` of a still command first, and a supervised command is rarely still).
+D = 0.1 m/s (rad/s) is above what a drive lags behind a command that changes at the
+presets' a_max (a_max (delay + lag) ≈ 1 m/s² × 0.07 s = 0.07 m/s for the drives the
+campaign draws) and well below the slip at which a sudden grip trips a loaded machine
+(measured on an 8° side slope with 400 kg on the boom: a lateral slip of 0.2 m/s
+arrested at once takes a wheel to 0 N), so the stop has the slide's first 0.1 m/s plus
+``slide_time`` (0.15 s) of it to catch up with. (S2) keeps a drive that has not
+started yet (wheels still steering towards a crab command: the command runs away from a
+measurement that stands still) from being taken for a slide, and the one side of (S1)
+a drive that lags behind a reversed command (it moved away from the new command while
+it still approached the old one, on the command's other side). The fault is a tracking
+fault (``lost_tracking``): the stop follows the slide (``tipguard.control.safety``).
 """
 
 from __future__ import annotations
@@ -53,6 +80,11 @@ class TrackingLimits:
         arm_qd: limit of ē for every arm joint velocity [rad/s or m/s].
         steady_time: how long the command must have been steady before ē counts [s].
         steady_tolerance: the steadiness band of every command component [m/s, rad/s].
+        slide_departure: D of (S1) for (v_x, v_y, ψ̇) [m/s, m/s, rad/s].
+        slide_time: how long the departure must last, n Δt of (S1, S2) [s] (0 disables
+            the slide check).
+        slide_motion: m of (S2) for (v_x, v_y, ψ̇) [m/s, m/s, rad/s]: how far the
+            measurement must have moved away from the command over ``slide_time``.
         enabled: False disables both checks.
     """
 
@@ -63,6 +95,9 @@ class TrackingLimits:
     arm_qd: float = 0.1
     steady_time: float = 0.5
     steady_tolerance: float = 0.02
+    slide_departure: tuple[float, float, float] = (0.1, 0.1, 0.1)
+    slide_time: float = 0.15
+    slide_motion: tuple[float, float, float] = (0.02, 0.02, 0.02)
     enabled: bool = True
 
     def __post_init__(self) -> None:
@@ -73,15 +108,83 @@ class TrackingLimits:
                                    ("time_constant", 0.01, 10.0, "s"),
                                    ("arm_qd", 1e-3, 10.0, "rad/s, m/s"),
                                    ("steady_time", 0.0, 10.0, "s"),
-                                   ("steady_tolerance", 0.0, 10.0, "m/s, rad/s")):
+                                   ("steady_tolerance", 0.0, 10.0, "m/s, rad/s"),
+                                   ("slide_time", 0.0, 10.0, "s")):
             check_real(f"TrackingLimits.{name}", getattr(self, name), lo, hi,
                        f"{lo:g} to {hi:g} {unit}")
         # lo = the smallest positive float: "> 0" exactly
         object.__setattr__(self, "twist", check_vector(
             "TrackingLimits.twist", self.twist, 3, math.ulp(0.0), math.inf,
             "3 positive limits"))
+        for name in ("slide_departure", "slide_motion"):
+            object.__setattr__(self, name, check_vector(
+                f"TrackingLimits.{name}", getattr(self, name), 3, math.ulp(0.0), math.inf,
+                "3 positive values [m/s, m/s, rad/s]"))
         if not isinstance(self.enabled, bool):
             raise ValidationError("TrackingLimits.enabled", self.enabled, "true or false")
+
+
+@dataclass(frozen=True)
+class Slide:
+    """A slide found by :class:`SlideDetector` (eqs. S1, S2).
+
+    Attributes:
+        component: the twist component that slides (0 v_x, 1 v_y, 2 ψ̇).
+        commanded: u_j, the command sent last cycle [m/s or rad/s].
+        measured: y_j [m/s or rad/s].
+        moved: sign(d_j) (y_j,k − y_j,k−n), how far the measurement moved away from the
+            command over ``slide_time`` [m/s or rad/s].
+    """
+
+    component: int
+    commanded: float
+    measured: float
+    moved: float
+
+
+class SlideDetector:
+    """The slide check (S1, S2) of the module docstring, on the chassis twist only.
+
+    Args:
+        limits: :class:`TrackingLimits` (``slide_departure``, ``slide_time``,
+            ``slide_motion``).
+        control_dt: control period Δt [s].
+    """
+
+    def __init__(self, limits: TrackingLimits, control_dt: float) -> None:
+        self.departure = np.asarray(limits.slide_departure, dtype=float)
+        self.motion = np.asarray(limits.slide_motion, dtype=float)
+        self.n = round(limits.slide_time / float(control_dt))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the history."""
+        self._over = np.zeros(3, dtype=int)  # consecutive samples with |d_j| > D_j, one side
+        self._side = np.zeros(3)  # the sign of d_j over them
+        self._measured: list[np.ndarray] = []  # the last n + 1 measured twists
+
+    def update(self, measured: Any, commanded: Any) -> Slide | None:
+        """One sample: the measured twist y_k and the command sent last cycle u_k−1
+        [m/s, m/s, rad/s]. Returns the slide (the first component that slides) or None."""
+        if self.n <= 0:
+            return None
+        y = np.asarray(measured, dtype=float).reshape(3)
+        d = y - np.asarray(commanded, dtype=float).reshape(3)
+        side = np.sign(d)
+        away = np.abs(d) > self.departure
+        self._over = np.where(away, np.where(side == self._side, self._over + 1, 1), 0)
+        self._side = side
+        self._measured.append(y)
+        if len(self._measured) > self.n + 1:
+            del self._measured[0]
+        if len(self._measured) <= self.n:
+            return None
+        moved = np.sign(d) * (y - self._measured[0])
+        sliding = np.flatnonzero((self._over >= self.n) & (moved > self.motion))
+        if not sliding.size:
+            return None
+        j = int(sliding[0])
+        return Slide(j, float(y[j] - d[j]), float(y[j]), float(moved[j]))
 
 
 class TrackingMonitor:
@@ -104,6 +207,7 @@ class TrackingMonitor:
         self.dt = float(control_dt)
         self.beta = 1.0 - math.exp(-self.dt / self.limits.time_constant)
         self._steady_n = max(1, round(self.limits.steady_time / self.dt))
+        self.slide = SlideDetector(self.limits, self.dt)
         self.reset()
 
     def reset(self) -> None:
@@ -117,6 +221,7 @@ class TrackingMonitor:
         self._next = 0
         self._err: np.ndarray | None = None
         self._limit: np.ndarray | None = None
+        self.slide.reset()
         #: the last fault was a tracking error (the machine does not follow its command:
         #: a slide, a locked wheel), not a stuck sensor
         self.lost_tracking = False
@@ -161,6 +266,14 @@ class TrackingMonitor:
             return None
         u = np.concatenate([np.asarray(previous.twist, dtype=float),
                             np.asarray(previous.arm_qd, dtype=float)])
+        slide = self.slide.update(measured[:3], u[:3])
+        if slide is not None:
+            self.lost_tracking = True
+            name = ("v_x", "v_y", "psi_dot")[slide.component]
+            return (f"machine does not follow its command, it slides: {name} measured "
+                    f"{slide.measured:.3g} departs from the commanded {slide.commanded:.3g} "
+                    f"by more than {float(self.slide.departure[slide.component]):g} for "
+                    f"{lim.slide_time:g} s and moved {slide.moved:.3g} away from it")
         steady = self._remember(u) and float(np.max(np.abs(
             self._commands - u[None, :]))) <= lim.steady_tolerance
         if not steady:
