@@ -35,9 +35,10 @@ twist component j, with the departure d_j,k = y_j,k − u_j,k−1 [m/s, rad/s]::
 
 (n = ``slide_time``/Δt samples, D = ``slide_departure``, m = ``slide_motion``): a
 departure larger than D, on one side of the command, that has lasted ``slide_time``
-and grown, through the measurement, by more than m over it, whatever the command did. No steadiness is asked
-for, so the stop latches within ``slide_time`` of the departure reaching D (T1 needs
-``steady_time`` of a still command first, and a supervised command is rarely still).
+and grown, through the measurement, by more than m over it, whatever the command did.
+No steadiness is asked for, so the stop latches within ``slide_time`` of the departure
+reaching D (T1 needs ``steady_time`` of a still command first, and a supervised command
+is rarely still).
 D = 0.1 m/s (rad/s) is above what a drive lags behind a command that changes at the
 presets' a_max (a_max (delay + lag) ≈ 1 m/s² × 0.07 s = 0.07 m/s for the drives the
 campaign draws) and well below the slip at which a sudden grip trips a loaded machine
