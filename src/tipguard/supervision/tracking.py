@@ -1,6 +1,6 @@
-"""Does the machine do what it was told? Stuck sensors and actuators that ignore commands.
+"""Does the machine do what it was told? Stuck sensors, actuators that ignore commands, slides.
 
-Two checks on consecutive observations, run by the supervisor every cycle (a failed
+Three checks on consecutive observations, run by the supervisor every cycle (a failed
 check is a fault: the controlled stop latches, as for any other sensor failure):
 
 **Stuck observation.** A sensor whose values freeze while the machine moves: every value
