@@ -87,10 +87,11 @@ def test_the_free_arm_raises_the_lightest_load_that_tof_mpc_can_only_hold(models
 def test_the_free_arm_returns_to_the_nominal_posture_once_the_margin_is_met(models):
     """On a slow drive, the margin raised (TOF_min 1200 N) moves the arm away from its
     posture; back at a margin the posture meets (300 N) the posture return (eq. A2) takes
-    it back to where the nominal (the arm still) left it."""
+    it back to where the nominal (the arm still) left it, once every wheel has been clear
+    of TOF_opt for the risk hold (eq. A3)."""
     models[1].set_payload(350.0)
     mpc = make_mpc(models, **ACTIVE)
-    away, back = margin_loop(mpc, CRITICAL_Q, [1200.0, 300.0], 250)
+    away, back = margin_loop(mpc, CRITICAL_Q, [1200.0, 300.0], 400)
     moved = np.abs(away - CRITICAL_Q).max()
     assert moved > 0.05
     assert np.abs(back - CRITICAL_Q).max() < 0.1 * moved
@@ -162,7 +163,7 @@ def test_the_active_preset_completes_more_than_tof_mpc_with_nothing_lifted(name,
                                                                           tmp_path):
     """In the plant (lift-off from the contact forces), both on the solver's iteration
     budget (repeatable): the free arm keeps more of the task going than tof_mpc (a turn
-    at speed with the loaded boom out sideways: 98 % against 85 %; unfolding on a
+    at speed with the loaded boom out sideways: 99 % against 85 %; unfolding on a
     downhill slope: 60 % against 51 %), and lifts nothing."""
     summaries = []
     for preset in ("tof_mpc", "tof_mpc_active"):

@@ -217,6 +217,16 @@ class ArmModel:
         origin = self.tool_position(q)
         return origin + self.data.oMf[self._tool_frame].rotation @ self.tool_tip
 
+    def payload_pose(self, q: Any) -> tuple[FloatArray, FloatArray]:
+        """Origin of body ``payload`` in {B_C} [m] (3,) and its axes ^{B_C}R_payload (3, 3)
+        (the payload's COM offset of ``set_payload`` is in these axes)."""
+        pin = self._pin
+        qf = self._set_q(q)
+        pin.forwardKinematics(self.model, self.data, qf)
+        placement = self.data.oMi[self._payload_joint] * self._payload_placement
+        return (np.asarray(placement.translation, dtype=float) + self.mount_in_chassis,
+                np.asarray(placement.rotation, dtype=float))
+
     def com_in_chassis(self, q: Any) -> FloatArray:
         """Arm COM (payload included) in {B_C} [m] (3,)."""
         return self._pin.centerOfMass(self.model, self.data, self._set_q(q)) + \

@@ -130,6 +130,11 @@ so far have added to the nominal's own rates,
 the cost gains Σ_k Δt_{k−1} |q_k − q_k^nom|²_{W_p}, q_k − q_k^nom = S_q,k (u − u^nom)_arm +
 d (``cost.posture_gradient``): once the load rows are inactive the plan brings d back to
 0 (at w_p = 100 /(rad² s) within about a second, at 20 in about five).
+A3 (``free_arm``): each free direction is open only where the posture effect of the
+joint, G = ∂TOF/∂F ∂F/∂q, raises the limiting wheel by more than its error over the
+declared payload box (``free_arm_mass_error``, ``free_arm_com_error``); the rest,
+A2's return included while a wheel is at risk, is closed to the hull {0, q̇_0}; a
+free joint stops 5 % of its range short of its limits.
 
 **Path preservation** (``path_preserving``, eqs. P1, P2). Limiting the twist per
 component changes the route (a turn whose yaw rate is slowed while the speed is kept

@@ -183,6 +183,11 @@ class RowSettings:
             ``selective`` (the chassis stays selective): the plan may move the arm where
             the nominal does not, to keep the wheels loaded. For machines with no
             operator on the arm.
+        free_arm_mass_error: e_m [-], 0..1 (eq. A3): the relative half-width of the
+            payload mass for which a free joint's posture effect must raise every wheel
+            at risk before the joint moves away from the nominal's posture.
+        free_arm_com_error: e_c [m], 0..2 (eq. A3): the same for the payload COM, per
+            axis of the payload frame.
         path_preserving: the plan's twists lie on the line of the nominal twist d,
             ξ_k = λ_k d (eqs. P1, P2): the chassis is slowed along its path, not per
             component.
@@ -197,6 +202,8 @@ class RowSettings:
     start_floor_fraction: float = 0.0
     deep_floor_fraction: float = 0.0
     arm_free: bool = False
+    free_arm_mass_error: float = 0.3
+    free_arm_com_error: float = 0.1
     path_preserving: bool = False
 
     def __post_init__(self) -> None:
@@ -213,6 +220,8 @@ class RowSettings:
             raise ValidationError("start_floor_fraction", self.start_floor_fraction,
                                   "0 unless hold_decel > 0 (the stop it assumes)")
         check_range("deep_floor_fraction", self.deep_floor_fraction, 0.0, 1.0)
+        check_range("free_arm_mass_error", self.free_arm_mass_error, 0.0, 1.0)
+        check_range("free_arm_com_error", self.free_arm_com_error, 0.0, 2.0, unit="m")
 
 
 @dataclass(frozen=True)

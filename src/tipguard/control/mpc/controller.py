@@ -24,6 +24,16 @@ from tipguard.control.mpc.cost import (
     posture_gradient,
     tracking_gradient,
 )
+from tipguard.control.mpc.free_arm import (
+    PayloadBox,
+    clear_of_limits,
+    gated_box,
+    gradient_bound,
+    open_directions,
+    posture_effect,
+    risk_timers,
+    wheels_to_raise,
+)
 from tipguard.control.mpc.horizon import Horizon
 from tipguard.control.mpc.layout import RowLayout, VariableLayout
 from tipguard.control.mpc.linear_model import (
@@ -59,6 +69,7 @@ class Problem:
         margins: the cycle's TOF_min, TOF_opt and start-load offset.
         direction: the sign of each component the operator asks for (else of the
             motion), (nu,); braking: the nominal slows a chassis component.
+        orientation: (φ, θ, ψ) of eq. 8, measured [rad] (3,).
     """
 
     xi0: np.ndarray
@@ -72,6 +83,7 @@ class Problem:
     margins: CycleMargins
     direction: np.ndarray
     braking: bool
+    orientation: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -173,6 +185,8 @@ class TofMpc(Controller):
         #: eq. A1: P, the displacement the nominal has asked of each joint [rad, m]
         self.nominal_progress = np.zeros(self.nq)
         self._nominal_qd: np.ndarray | None = None
+        #: eq. A3: the time since each wheel was last at risk [s]
+        self.risk_age = np.full(4, np.inf)
 
     def track_posture(self, cycle: Cycle) -> None:
         """Eq. A2: d ← clip(d + Δt (q̇_sent − q̇^nom), q − q_max, q − q_min), the offset
@@ -232,7 +246,8 @@ class TofMpc(Controller):
             xi0, qd0, v0, np.asarray(cycle.obs.arm_q, dtype=float), nominal, u_nom, u_ref,
             u_nom[0] if last is None else last.u[0], self.margins(cycle),
             np.sign(np.where(np.abs(target) > NO_DIRECTION, target, v0)),
-            bool(np.any(np.abs(nominal.twist) < np.abs(xi0) - fam.AT_REST)))
+            bool(np.any(np.abs(nominal.twist) < np.abs(xi0) - fam.AT_REST)),
+            np.asarray(cycle.orientation, dtype=float))
 
     # ----------------------------------------------------------------- QP
     def cycle_qp(self, problem: Problem, prediction: Prediction, model: AffineLoads,
@@ -265,8 +280,7 @@ class TofMpc(Controller):
         xi_lo, xi_hi, qd_lo, qd_hi = fam.velocity_hull(
             problem.xi0, problem.qd0, problem.nominal, self.v_max, self.qd_max,
             cfg.rows.selective, held,
-            fam.free_arm_box(problem.qd0, self.qd_max, self.nominal_progress,
-                             self.posture_offset) if cfg.rows.arm_free else None)
+            self.free_arm(problem, prediction) if cfg.rows.arm_free else None)
         hold = self.hold_decel if cfg.rows.selective else np.zeros(3)
         lo_k, hi_k, cap1 = fam.stop_priority(horizon, problem.xi0, problem.nominal.twist,
                                              hold, xi_lo, xi_hi)
@@ -303,6 +317,31 @@ class TofMpc(Controller):
                                                problem.u_nom)
         return (families, q_plan, np.concatenate([xi_lo, qd_lo]),
                 np.concatenate([xi_hi, qd_hi]), cap1)
+
+    def free_arm(self, problem: Problem, prediction: Prediction
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """The box (lo, hi) (nq,) of the joints the nominal leaves still: eq. A1's, each
+        direction open only where the posture raises the wheel that needs it for every
+        declared payload (eq. A3, ``tipguard.control.mpc.free_arm``)."""
+        lo, hi = fam.free_arm_box(problem.qd0, self.qd_max, self.nominal_progress,
+                                  self.posture_offset)
+        rows = self.cfg.rows
+        arm = self.context.arm
+        d_wrench = prediction.loads.d_wrench[0]
+        gradient = posture_effect(d_wrench, prediction.lins[0].d_q)
+        box = PayloadBox(float(arm.payload_mass), rows.free_arm_mass_error,
+                         rows.free_arm_com_error)
+        bound = gradient_bound(d_wrench, arm, problem.q0, problem.orientation, box)
+        tof_opt = np.asarray(problem.margins.tof_opt, dtype=float)
+        self.risk_age = risk_timers(self.risk_age,
+                                    np.any(prediction.loads.tof < tof_opt[None, :], axis=0),
+                                    self.context.control_dt)
+        wheels = wheels_to_raise(self.risk_age, prediction.loads.tof,
+                                 np.asarray(problem.margins.tof_min, dtype=float))
+        up, down = open_directions(gradient, bound, wheels, self.posture_offset)
+        up_clear, down_clear = clear_of_limits(problem.q0, problem.qd0, self.q_min,
+                                               self.q_max, self.qdd_max)
+        return gated_box(lo, hi, problem.qd0, up & up_clear, down & down_clear)
 
     def violation(self, qp: Qp, x: np.ndarray) -> float:
         """The largest violation of the hard rows (velocity and acceleration boxes) by
