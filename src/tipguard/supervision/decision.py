@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -12,6 +14,10 @@ from tipguard.observation import Command
 
 FloatArray = NDArray[np.float64]
 Level = Literal["ok", "warn", "limit", "fault"]
+
+TWIST_NAMES: tuple[str, ...] = ("v_x", "v_y", "psi_dot")
+#: a command component differing from the nominal by more than this is "changed"
+CHANGE_TOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -45,3 +51,25 @@ class Decision:
     fault: str | None = None
     plan: FloatArray | None = None
     info: dict[str, Any] = field(default_factory=dict)
+
+
+def dominant_terms(row: FloatArray, names: Sequence[str], n: int = 3
+                   ) -> tuple[tuple[str, float], ...]:
+    """The ``n`` ζ terms of one wheel's row (eqs. 68-111) that lower its load most, in
+    ascending value [N], as (term name, value); empty when the row is not finite."""
+    if not bool(np.all(np.isfinite(row))):
+        return ()
+    values = row.tolist()
+    return tuple((names[j], values[j]) for j in row.argsort()[:n].tolist())
+
+
+def command_changes(command: Command, nominal: Command | None, names: Sequence[str]
+                    ) -> dict[str, float]:
+    """command − nominal per component that differs by more than ``CHANGE_TOL`` (twist
+    components [m/s, rad/s], then arm joints [rad/s, m/s]), keyed by ``names``."""
+    if nominal is None:
+        return {}
+    delta = ((command.twist - nominal.twist).tolist()
+             + (command.arm_qd - nominal.arm_qd).tolist())
+    return {name: d for name, d in zip(names, delta, strict=True)
+            if abs(d) > CHANGE_TOL and math.isfinite(d)}

@@ -19,7 +19,6 @@ the arm joint order [rad/s, m/s]; loads [N]. This module never imports MuJoCo.
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 from typing import Any
@@ -50,7 +49,13 @@ from tipguard.control.safety import (
 from tipguard.errors import ValidationError, check_range
 from tipguard.observation import Command, Observation
 from tipguard.physics.loads import TERM_NAMES, WHEEL_NAMES
-from tipguard.supervision.decision import Decision, Level
+from tipguard.supervision.decision import (
+    TWIST_NAMES,
+    Decision,
+    Level,
+    command_changes,
+    dominant_terms,
+)
 from tipguard.supervision.estimation import corrected_observation, preset_estimator
 from tipguard.supervision.external_force import (
     force_response,
@@ -79,9 +84,6 @@ from tipguard.supervision.uncertainty import sized_margins
 
 FloatArray = NDArray[np.float64]
 
-TWIST_NAMES: tuple[str, ...] = ("v_x", "v_y", "psi_dot")
-#: a command component differing from the nominal by more than this is "changed"
-CHANGE_TOL = 1e-6
 
 
 class Supervisor:
@@ -674,20 +676,9 @@ class Supervisor:
             k = m_list.index(min(m_list))  # first minimum, as np.argmin
         else:
             k = int(np.nanargmin(margins)) if np.any(np.isfinite(margins)) else 0
-        row = terms[k]
-        if all_finite(row):
-            order = row.argsort()[:3].tolist()
-            r_list = row.tolist()
-            dominant = tuple((self._term_names[j], r_list[j]) for j in order)
-        else:
-            dominant = ()
-        changed: dict[str, float] = {}
-        if nominal is not None:
-            delta = (cmd.twist - nominal.twist).tolist() + (cmd.arm_qd - nominal.arm_qd).tolist()
-            for name, d in zip(self._change_names, delta, strict=True):
-                if abs(d) > CHANGE_TOL and math.isfinite(d):
-                    changed[name] = d
-        return Decision(cmd, tof, margins, WHEEL_NAMES[k], dominant, level, changed, solve_ms,
+        return Decision(cmd, tof, margins, WHEEL_NAMES[k],
+                        dominant_terms(terms[k], self._term_names), level,
+                        command_changes(cmd, nominal, self._change_names), solve_ms,
                         fault, plan, info)
 
 
