@@ -79,15 +79,7 @@ def test_the_predicted_loads_of_every_node_carry_the_tool_force(models):
 def test_the_affine_loads_with_the_tool_force_match_finite_differences(models):
     """L of the affine model (with ∂W/∂q of the force, eq. X3) against central
     differences of the nonlinear prediction, every node linearised."""
-    mpc = make_mpc(models, arm_linearisation_nodes=10)
-    cyc = _cycle(models)
-    u = np.random.default_rng(1).normal(size=(mpc.n, mpc.nu)) * 0.3
-    pred = mpc.predict_loads(cyc, u)
-    model = affine_loads(mpc.horizon, pred, u, 0.0, u[0])
-    np.testing.assert_allclose(model.c + model.l_mat @ u.ravel(), pred.loads.tof.ravel(),
-                               atol=1e-6)
-    fd = central_jacobian(lambda x: mpc.predict_loads(cyc, x).loads.tof.ravel(), u)
-    assert np.max(np.abs(fd - model.l_mat)) < 1e-3 * max(1.0, np.max(np.abs(fd)))
+    _assert_affine_matches_finite_differences(models, _cycle(models), seed=1)
 
 
 def test_the_wrench_derivative_is_the_tool_points(models):
@@ -175,15 +167,23 @@ def test_held_wheels_keep_the_force_share_of_the_current_posture(models):
 def test_the_affine_loads_of_held_wheels_match_finite_differences(models):
     """L of the affine model with held wheels (their rows without the force's posture
     derivative) against central differences of the held prediction."""
+    mpc, u, model = _assert_affine_matches_finite_differences(models, _held_cycle(models),
+                                                               seed=2)
+    free = affine_loads(mpc.horizon, mpc.predict_loads(_cycle(models), u), u, 0.0, u[0])
+    rows = np.tile(HELD, mpc.n)
+    assert np.abs(free.l_mat[rows] - model.l_mat[rows]).max() > 1.0
+
+
+def _assert_affine_matches_finite_differences(models, cyc, seed):
+    """Every node linearised: the affine load model reproduces the prediction at its own
+    point, and its L equals central differences of the prediction. Returns (mpc, u,
+    model) for further checks."""
     mpc = make_mpc(models, arm_linearisation_nodes=10)
-    cyc = _held_cycle(models)
-    u = np.random.default_rng(2).normal(size=(mpc.n, mpc.nu)) * 0.3
+    u = np.random.default_rng(seed).normal(size=(mpc.n, mpc.nu)) * 0.3
     pred = mpc.predict_loads(cyc, u)
     model = affine_loads(mpc.horizon, pred, u, 0.0, u[0])
     np.testing.assert_allclose(model.c + model.l_mat @ u.ravel(), pred.loads.tof.ravel(),
                                atol=1e-6)
     fd = central_jacobian(lambda x: mpc.predict_loads(cyc, x).loads.tof.ravel(), u)
     assert np.max(np.abs(fd - model.l_mat)) < 1e-3 * max(1.0, np.max(np.abs(fd)))
-    free = affine_loads(mpc.horizon, mpc.predict_loads(_cycle(models), u), u, 0.0, u[0])
-    rows = np.tile(HELD, mpc.n)
-    assert np.abs(free.l_mat[rows] - model.l_mat[rows]).max() > 1.0
+    return mpc, u, model
