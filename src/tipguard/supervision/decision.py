@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tipguard.observation import Command
+from tipguard.supervision.plausibility import all_finite
 
 FloatArray = NDArray[np.float64]
 Level = Literal["ok", "warn", "limit", "fault"]
@@ -57,7 +58,7 @@ def dominant_terms(row: FloatArray, names: Sequence[str], n: int = 3
                    ) -> tuple[tuple[str, float], ...]:
     """The ``n`` ζ terms of one wheel's row (eqs. 68-111) that lower its load most, in
     ascending value [N], as (term name, value); empty when the row is not finite."""
-    if not bool(np.all(np.isfinite(row))):
+    if not all_finite(row):
         return ()
     values = row.tolist()
     return tuple((names[j], values[j]) for j in row.argsort()[:n].tolist())
