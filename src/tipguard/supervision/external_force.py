@@ -143,7 +143,7 @@ def support_share(residual: FloatArray, response: FloatArray, up: FloatArray,
     hidden = mass_error * payload_mass * GRAVITY
     if s <= hidden or float(np.max(g * s, initial=0.0)) <= deadband:
         return np.zeros(4)
-    return np.maximum(g, 0.0) * (s + mass_error * payload_mass * GRAVITY)
+    return np.maximum(g, 0.0) * (s + hidden)
 
 
 def release_floor(correction: FloatArray, share: FloatArray, tof_min: FloatArray,
