@@ -55,6 +55,7 @@ fault (``lost_tracking``): the stop follows the slide (``tipguard.control.safety
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -162,7 +163,7 @@ class SlideDetector:
         """Forget the history."""
         self._over = np.zeros(3, dtype=int)  # consecutive samples with |d_j| > D_j, one side
         self._side = np.zeros(3)  # the sign of d_j over them
-        self._measured: list[np.ndarray] = []  # the last n + 1 measured twists
+        self._measured: deque[np.ndarray] = deque(maxlen=self.n + 1)  # the last n + 1 twists
 
     def update(self, measured: Any, commanded: Any) -> Slide | None:
         """One sample: the measured twist y_k and the command sent last cycle u_k−1
@@ -176,11 +177,9 @@ class SlideDetector:
         self._over = np.where(away, np.where(side == self._side, self._over + 1, 1), 0)
         self._side = side
         self._measured.append(y)
-        if len(self._measured) > self.n + 1:
-            del self._measured[0]
         if len(self._measured) <= self.n:
             return None
-        moved = np.sign(d) * (y - self._measured[0])
+        moved = side * (y - self._measured[0])
         sliding = np.flatnonzero((self._over >= self.n) & (moved > self.motion))
         if not sliding.size:
             return None
