@@ -24,7 +24,6 @@ from tipguard.models import load_machine
 from tipguard.physics.loads import wheel_loads
 from tipguard.physics.state import ChassisState
 from tipguard.supervision.external_force import (
-    GRAVITY,
     force_response,
     release_floor,
     release_shift,
@@ -158,11 +157,11 @@ def test_the_support_share_covers_a_support_hidden_by_the_payload_mass(
     up = np.array([np.sin(pitch), -np.sin(roll) * np.cos(pitch),
                    np.cos(roll) * np.cos(pitch)])  # upward vertical in {B_C}, tilted
     point = np.array([0.4, reach_y, 0.5])
-    net = support - error * e_s * payload * GRAVITY
+    net = support - error * e_s * payload * machine.g
     residual = _loads_with_force(machine, arm, net * up, point)
     released = _loads_with_force(machine, arm, support * up, point)
     g = force_response(_d_wrench(machine), point, arm.mount_in_chassis)
-    share = support_share(residual, g, up, payload, e_s, 150.0)
+    share = support_share(residual, g, up, payload, e_s, 150.0, machine.g)
     loaded = released > 0.0
     assert np.all(share[loaded] >= released[loaded] - 1e-6 * support)
     assert np.all(share[~loaded] == 0.0)
@@ -177,16 +176,16 @@ def test_the_support_share_of_a_known_support_and_of_none(models):
     point = np.array([0.4, -3.2, 0.6])
     g = force_response(_d_wrench(machine), point, arm.mount_in_chassis)
     loads = _loads_with_force(machine, arm, 5000.0 * up, point)
-    np.testing.assert_allclose(support_share(loads, g, up, 450.0, 0.0, 150.0),
+    np.testing.assert_allclose(support_share(loads, g, up, 450.0, 0.0, 150.0, machine.g),
                                np.maximum(loads, 0.0), atol=1e-6 * 5000.0)
     down = _loads_with_force(machine, arm, -5000.0 * up, point)
-    assert not support_share(down, g, up, 450.0, 0.3, 150.0).any()
+    assert not support_share(down, g, up, 450.0, 0.3, 150.0, machine.g).any()
     small = _loads_with_force(machine, arm, 100.0 * up, point)
-    assert not support_share(small, g, up, 450.0, 0.3, 150.0).any()
+    assert not support_share(small, g, up, 450.0, 0.3, 150.0, machine.g).any()
     # no larger than a 30 % error of a 450 kg payload's weight (1.32 kN) could make alone
     hidden = _loads_with_force(machine, arm, 1300.0 * up, point)
-    assert not support_share(hidden, g, up, 450.0, 0.3, 150.0).any()
-    assert support_share(hidden, g, up, 450.0, 0.0, 150.0).any()
+    assert not support_share(hidden, g, up, 450.0, 0.3, 150.0, machine.g).any()
+    assert support_share(hidden, g, up, 450.0, 0.0, 150.0, machine.g).any()
 
 
 def test_the_release_floor_takes_the_larger_share_and_marks_where_it_binds():

@@ -57,8 +57,8 @@ fitted alone, and enlarged by the payload's mass uncertainty::
     s = max(gᵀd / gᵀg, 0),   e^s_i = max(g_i, 0) (s + e_s m_p g₀)
     when s > e_s m_p g₀ and max_i g_i s > δ_n, else e^s = 0                       (L7)
 
-(d the filtered residual of L2 [N], m_p the declared payload [kg], g₀ = 9.81 m/s², e_s =
-``release_mass_error``, δ_n the deadband of L5), and e⁺_i of (L6) becomes
+(d the filtered residual of L2 [N], m_p the declared payload [kg], g₀ the machine's
+gravity [m/s²], e_s = ``release_mass_error``, δ_n the deadband of L5), and e⁺_i of (L6) becomes
 max(e⁺_i, e^s_i). It is not capped at the wheel's own surplus c_i: the payload's extra
 weight lowers that surplus by as much as it hides of the support. A vertical fit spends
 no freedom on moments the model's errors make, and the mass term bounds the one error it
@@ -124,23 +124,20 @@ def tool_force_estimate(residual: Any, response: FloatArray, carries: bool,
     return force, share, False
 
 
-#: standard gravity g₀ of eq. L7 [m/s²]
-GRAVITY = 9.81
-
-
 def support_share(residual: FloatArray, response: FloatArray, up: FloatArray,
-                  payload_mass: float, mass_error: float, deadband: float) -> FloatArray:
+                  payload_mass: float, mass_error: float, deadband: float,
+                  gravity: float) -> FloatArray:
     """e^s (4,) [N] of (L7): the share of a vertical support fitted to the residual d
     (4,) [N] alone, enlarged by ``mass_error`` × the declared payload's weight
-    (``payload_mass`` [kg]); ``up`` the upward vertical in {B_C} (3,), ``response`` G
-    (4, 3) [N/N]; zero for a fit no larger than that weight, or whose share is within
-    ``deadband`` [N]."""
+    (``payload_mass`` [kg], ``gravity`` g₀ the machine's [m/s²]); ``up`` the upward
+    vertical in {B_C} (3,), ``response`` G (4, 3) [N/N]; zero for a fit no larger than
+    that weight, or whose share is within ``deadband`` [N]."""
     g = np.asarray(response, dtype=float) @ np.asarray(up, dtype=float)
     gg = float(g @ g)
     if gg <= 0.0:
         return np.zeros(4)
     s = max(float(g @ np.asarray(residual, dtype=float)) / gg, 0.0)
-    hidden = mass_error * payload_mass * GRAVITY
+    hidden = mass_error * payload_mass * gravity
     if s <= hidden or float(np.max(g * s, initial=0.0)) <= deadband:
         return np.zeros(4)
     return np.maximum(g, 0.0) * (s + hidden)
