@@ -150,8 +150,9 @@ def test_the_support_share_covers_a_support_hidden_by_the_payload_mass(
         models, support, payload, error, roll, pitch, reach_y):
     """(L7): a vertical support s under a payload whose mass is off the declared one by
     up to e_s (relative) measures as the net s − Δm g₀; with e_s the share e^s covers the
-    load the whole support carries on every wheel it loads. The residual is built from
-    the numpy load formula with the force's wrench added by hand (independent of G)."""
+    load the whole support carries on every wheel it loads by more than the deadband δ_n
+    (the test of δ_n is on e^s, not on the net fit). The residual is built from the numpy
+    load formula with the force's wrench added by hand (independent of G)."""
     machine, arm = models
     e_s = 0.3
     up = np.array([np.sin(pitch), -np.sin(roll) * np.cos(pitch),
@@ -161,10 +162,11 @@ def test_the_support_share_covers_a_support_hidden_by_the_payload_mass(
     residual = _loads_with_force(machine, arm, net * up, point)
     released = _loads_with_force(machine, arm, support * up, point)
     g = force_response(_d_wrench(machine), point, arm.mount_in_chassis)
-    share = support_share(residual, g, up, payload, e_s, 150.0, machine.g)
-    loaded = released > 0.0
+    deadband = 150.0
+    share = support_share(residual, g, up, payload, e_s, deadband, machine.g)
+    loaded = released > deadband  # a load within the noise deadband is not counted
     assert np.all(share[loaded] >= released[loaded] - 1e-6 * support)
-    assert np.all(share[~loaded] == 0.0)
+    assert np.all(share[released <= 0.0] == 0.0)
 
 
 def test_the_support_share_of_a_known_support_and_of_none(models):

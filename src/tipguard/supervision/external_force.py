@@ -55,7 +55,7 @@ s ĝ (ĝ the upward vertical in {B_C}, from the attitude; g = G ĝ, (4,) [N/N]),
 fitted alone, and enlarged by the payload's mass uncertainty::
 
     s = max(gᵀd / gᵀg, 0),   e^s_i = max(g_i, 0) (s + e_s m_p g₀)
-    when s > e_s m_p g₀ and max_i g_i s > δ_n, else e^s = 0                       (L7)
+    when s > e_s m_p g₀ and max_i e^s_i > δ_n, else e^s = 0                       (L7)
 
 (d the filtered residual of L2 [N], m_p the declared payload [kg], g₀ the machine's
 gravity [m/s²], e_s = ``release_mass_error``, δ_n the deadband of L5), and e⁺_i of (L6) becomes
@@ -138,9 +138,10 @@ def support_share(residual: FloatArray, response: FloatArray, up: FloatArray,
         return np.zeros(4)
     s = max(float(g @ np.asarray(residual, dtype=float)) / gg, 0.0)
     hidden = mass_error * payload_mass * gravity
-    if s <= hidden or float(np.max(g * s, initial=0.0)) <= deadband:
+    share = np.maximum(g, 0.0) * (s + hidden)
+    if s <= hidden or float(share.max()) <= deadband:
         return np.zeros(4)
-    return np.maximum(g, 0.0) * (s + hidden)
+    return share
 
 
 def release_floor(correction: FloatArray, share: FloatArray, tof_min: FloatArray,
