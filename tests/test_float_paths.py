@@ -1,19 +1,25 @@
 """The per-cycle float paths equal the array formulas they replace, bit for bit.
 
-tof_mpc's command chain (``tipguard.control.mpc.plan``) and the tool-force wrench
-(``tipguard.physics.tool_force``, eqs. X1, X3) are computed on Python floats, where a
-dozen small array operations cost more than the arithmetic. Each is compared here with
-its array form (``np.clip``, ``np.where``, ``np.cross``) on the bytes of the result,
-signed zeros and ties at the bounds included.
+tof_mpc's command chain (``tipguard.control.mpc.plan``), the tool-force wrench
+(``tipguard.physics.tool_force``, eqs. X1, X3), the route angle of single twists
+(``tipguard.control.route``) and the mount's quaternion (``tipguard.physics.arm``) are
+computed on Python floats, where a dozen small array operations cost more than the
+arithmetic. Each is compared here with its array form (``np.clip``, ``np.where``,
+``np.cross``, ``np.linalg.norm``, pinocchio's ``Quaternion``) on the bytes of the
+result, signed zeros and ties at the bounds included.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tipguard.control.mpc.plan import AT_CAP, clip_float, command_velocity, held_down
+from tipguard.control.route import AT_REST, route_angle, route_metric
+from tipguard.physics.arm import quaternion_coeffs
+from tipguard.physics.orientation import rotation_ground_from_chassis
 from tipguard.physics.tool_force import tool_force_wrench, tool_force_wrench_jacobian
 
 SETTINGS = settings(max_examples=300, deadline=None)
@@ -91,3 +97,38 @@ def test_tool_force_jacobian_is_the_cross_product(force, columns) -> None:
     expected = np.zeros((6, jac.shape[1]))
     expected[3:] = np.cross(jac.T, force).T
     assert tool_force_wrench_jacobian(force, jac).tobytes() == expected.tobytes()
+
+
+def _route_angle_arrays(twist: np.ndarray, nominal: np.ndarray) -> float:
+    """θ = arccos(m(ξ)·m(ξ^nom) / (|m(ξ)| |m(ξ^nom)|)), 0 at rest, as arrays."""
+    a, b = route_metric(twist), route_metric(nominal)
+    na, nb = np.linalg.norm(a, axis=-1), np.linalg.norm(b, axis=-1)
+    moving = (na >= AT_REST) & (nb >= AT_REST)
+    cos = np.sum(a * b, axis=-1) / np.where(moving, na * nb, 1.0)
+    return float(np.where(moving, np.arccos(np.clip(cos, -1.0, 1.0)), 0.0))
+
+
+@SETTINGS
+@given(vectors(3), vectors(3), st.floats(-3.0, 3.0, allow_nan=False))
+def test_route_angle_of_single_twists_is_its_array_formula(twist, nominal, scale) -> None:
+    for other in (nominal, scale * twist):  # any pair, and pairs on one line
+        got = np.float64(route_angle(twist, other))
+        assert got.tobytes() == np.float64(_route_angle_arrays(twist, other)).tobytes()
+    rows = route_angle(np.stack([twist, twist]), np.stack([nominal, nominal]))
+    assert rows.tobytes() == np.array([_route_angle_arrays(twist, nominal)] * 2).tobytes()
+
+
+ANGLES = st.floats(-np.pi, np.pi, allow_nan=False)
+
+
+@SETTINGS
+@given(ANGLES, ANGLES, ANGLES, vectors(9))
+def test_quaternion_coeffs_is_pinocchio_quaternion(phi, theta, psi, entries) -> None:
+    """Every branch of Shepperd's method: rotations of eq. 8 (any trace) and arbitrary
+    matrices (the bindings apply the same formula to any 3×3)."""
+    diagonal = [np.diag(d) for d in ([1.0, -1.0, -1.0], [-1.0, 1.0, -1.0],
+                                     [-1.0, -1.0, 1.0], [0.0, 0.0, 0.0])]
+    for r in [rotation_ground_from_chassis(phi, theta, psi), entries.reshape(3, 3),
+              *diagonal]:
+        got = np.array(quaternion_coeffs(r))
+        assert got.tobytes() == np.asarray(pin.Quaternion(r).coeffs()).tobytes()

@@ -15,6 +15,8 @@ stop follows every route).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 #: ℓ of the metric: ψ̇ counts as the speed of a point this far from the reference [m]
@@ -31,9 +33,26 @@ def route_metric(twist: np.ndarray) -> np.ndarray:
 def route_angle(twist: np.ndarray, nominal: np.ndarray) -> np.ndarray | float:
     """θ between ``twist`` and ``nominal`` (module docstring) [rad], per row of (..., 3)
     arrays (a float for single twists)."""
+    if np.ndim(twist) == 1 and np.ndim(nominal) == 1:
+        return _route_angle_single(twist, nominal)
     a, b = route_metric(twist), route_metric(nominal)
     na, nb = np.linalg.norm(a, axis=-1), np.linalg.norm(b, axis=-1)
     moving = (na >= AT_REST) & (nb >= AT_REST)
     cos = np.sum(a * b, axis=-1) / np.where(moving, na * nb, 1.0)
     theta = np.where(moving, np.arccos(np.clip(cos, -1.0, 1.0)), 0.0)
     return float(theta) if theta.ndim == 0 else theta
+
+
+def _route_angle_single(twist: np.ndarray, nominal: np.ndarray) -> float:
+    """``route_angle`` of two single twists (3,) on Python floats: the IEEE operations
+    of the array form (the norms' and the dot product's sums in index order, np.clip's
+    bounds, np.arccos) without its array calls."""
+    a0, a1, a2 = np.asarray(twist, dtype=float).tolist()
+    b0, b1, b2 = np.asarray(nominal, dtype=float).tolist()
+    a2, b2 = a2 * ROUTE_LENGTH_M, b2 * ROUTE_LENGTH_M
+    na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    nb = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+    if not (na >= AT_REST and nb >= AT_REST):
+        return 0.0
+    cos = (a0 * b0 + a1 * b1 + a2 * b2) / (na * nb)
+    return float(np.arccos(min(max(cos, -1.0), 1.0)))

@@ -91,6 +91,42 @@ class WrenchLinearisation:
     d_orientation: FloatArray
 
 
+def _sqrt(x: float) -> float:
+    """√x, NaN below 0 (as C's sqrt; ``math.sqrt`` raises there)."""
+    return math.sqrt(x) if x >= 0.0 else math.nan
+
+
+def quaternion_coeffs(r: FloatArray) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of the unit quaternion of the rotation matrix r (3, 3): Shepperd's
+    method with Eigen's branches and operations (``Quaternion(r).coeffs()`` of pinocchio,
+    the same floats), on Python floats without the bindings' conversions.
+
+    tr r > 0: w = ½ t, t = √(1 + tr r), (x, y, z) = (r21 − r12, r02 − r20, r10 − r01) / (2t);
+    else with i the largest diagonal entry, j, k the next (cyclic): t = √(r_ii − r_jj −
+    r_kk + 1), q_i = ½ t, w = (r_kj − r_jk) / (2t), q_j = (r_ji + r_ij) / (2t), q_k =
+    (r_ki + r_ik) / (2t)."""
+    m = r.tolist()
+    t = m[0][0] + (m[1][1] + m[2][2])  # Eigen's trace: its reduction's order
+    if t > 0.0:
+        t = _sqrt(t + 1.0)
+        w = 0.5 * t
+        t = 0.5 / t
+        return ((m[2][1] - m[1][2]) * t, (m[0][2] - m[2][0]) * t,
+                (m[1][0] - m[0][1]) * t, w)
+    i = 1 if m[1][1] > m[0][0] else 0
+    if m[2][2] > m[i][i]:
+        i = 2
+    j = (i + 1) % 3
+    k = (j + 1) % 3
+    t = _sqrt(m[i][i] - m[j][j] - m[k][k] + 1.0)
+    q = [0.0, 0.0, 0.0]
+    q[i] = 0.5 * t
+    t = 0.5 / t if t != 0.0 else math.copysign(math.inf, t)
+    q[j] = (m[j][i] + m[i][j]) * t
+    q[k] = (m[k][i] + m[i][k]) * t
+    return (q[0], q[1], q[2], (m[k][j] - m[j][k]) * t)
+
+
 class ArmModel:
     """Pinocchio model of the arm on a floating mount (see module docstring).
 
@@ -201,7 +237,7 @@ class ArmModel:
             r = np.asarray(rotation, dtype=float)
             if r.shape != (3, 3):
                 raise ValidationError("rotation", r.shape, "a 3×3 rotation matrix")
-            self._q[3:7] = self._pin.Quaternion(r).coeffs()
+            self._q[3:7] = quaternion_coeffs(r)
         return self._q
 
     def tool_position(self, q: Any) -> FloatArray:
@@ -310,31 +346,34 @@ class ArmModel:
         """
         pin = self._pin
         r = np.asarray(rotation, dtype=float)
-        xi = self._check("xi", xi, 3)
-        xi_dot = self._check("xi_dot", xi_dot, 3)
+        x0, x1, x2 = self._check("xi", xi, 3).tolist()
+        a0, a1, a2 = self._check("xi_dot", xi_dot, 3).tolist()
         qf = self._set_q(q, r)
         v, a = self._v, self._a
         v[6:] = self._check("arm qd", qd, self.nq)
         a[6:] = self._check("arm qdd", qdd, self.nq)
-        rx, ry = self.mount_in_chassis[0], self.mount_in_chassis[1]
-        v[0:6] = (xi[0] - ry * xi[2], xi[1] + rx * xi[2], 0.0, 0.0, 0.0, xi[2])
-        a[0:6] = (xi_dot[0] - ry * xi_dot[2], xi_dot[1] + rx * xi_dot[2], 0.0, 0.0, 0.0,
-                  xi_dot[2])
+        rx, ry = self._r_list[0], self._r_list[1]
+        v[0:6] = (x0 - ry * x2, x1 + rx * x2, 0.0, 0.0, 0.0, x2)
+        a[0:6] = (a0 - ry * a2, a1 + rx * a2, 0.0, 0.0, 0.0, a2)
         # computeRNEADerivatives also leaves τ(q, v, a) in data.tau
         dq, dv, da = pin.computeRNEADerivatives(self.model, self.data, qf, v, a)
-        psi = math.atan2(r[1, 0], r[1, 1])
+        r10, r11, r12 = r[1].tolist()
+        psi = math.atan2(r10, r11)
         axes = np.array([
-            [math.cos(psi), r[1, 0], 0.0],
-            [-math.sin(psi), r[1, 1], 0.0],
-            [0.0, r[1, 2], 1.0],
+            [math.cos(psi), r10, 0.0],
+            [-math.sin(psi), r11, 0.0],
+            [0.0, r12, 1.0],
         ])
         jac = self._xi_jac
+        # one negation per derivative matrix (the top six rows: the mount's wrench),
+        # its column blocks taken from it: −∂τ[:6]/∂(·) exactly
+        n_dq, n_dv, n_da = -dq[:6], -dv[:6], -da[:6]
         return WrenchLinearisation(
             wrench=-self.data.tau[:6],
-            d_q=-dq[:6, 6:],
-            d_qd=-dv[:6, 6:],
-            d_qdd=-da[:6, 6:],
-            d_xi=-(dv[:6, :6] @ jac),
-            d_xi_dot=-(da[:6, :6] @ jac),
-            d_orientation=-(dq[:6, 3:6] @ axes),
+            d_q=n_dq[:, 6:],
+            d_qd=n_dv[:, 6:],
+            d_qdd=n_da[:, 6:],
+            d_xi=n_dv[:, :6] @ jac,
+            d_xi_dot=n_da[:, :6] @ jac,
+            d_orientation=n_dq[:, 3:6] @ axes,
         )

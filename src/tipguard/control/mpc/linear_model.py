@@ -196,18 +196,28 @@ class AffineLoads:
         return (self.c + mv(self.l_mat, u.reshape(-1))).reshape(-1, N_WHEELS)
 
 
-def _per_node_jacobians(horizon: Horizon, lins: list[Any]) -> list[np.ndarray]:
-    """∂F/∂q, ∂F/∂q̇, ∂F/∂q̈, ∂F/∂ξ, ∂F/∂ξ̇, ∂F/∂ψ of every node (N, 6, ·): stacked once
-    per linearisation node and repeated for the nodes extrapolated from it."""
-    names = ("d_q", "d_qd", "d_qdd", "d_xi", "d_xi_dot")
+#: the column blocks of ``_per_node_jacobians``' stacked wrench Jacobian, in order
+_STACKED = ("d_xi", "d_q", "d_qd", "d_xi_dot")
+
+
+def _per_node_jacobians(horizon: Horizon, lins: list[Any]
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """[∂F/∂ξ, ∂F/∂q, ∂F/∂q̇, ∂F/∂ξ̇] of every node side by side (N, 6, 6 + 2 nq), ∂F/∂q̈
+    (N, 6, nq) in the memory layout the arm model gives it (the contraction's summation
+    order follows the layout) and ∂F/∂ψ (N, 6): stacked once per linearisation node and
+    repeated for the nodes extrapolated from it."""
     firsts = [lins[m] for m in horizon.lin_nodes] if len(lins) == horizon.n else []
     if firsts and all(lin is firsts[i] for lin, i in zip(lins, horizon.lin_of_node,
                                                           strict=True)):
         sel = horizon.lin_of_node
-        return ([np.stack([getattr(lin, f) for lin in firsts])[sel] for f in names]
-                + [np.stack([lin.d_orientation[:, 2] for lin in firsts])[sel]])
-    return ([np.stack([getattr(lin, f) for lin in lins]) for f in names]
-            + [np.stack([lin.d_orientation[:, 2] for lin in lins])])
+        return (np.stack([np.concatenate([getattr(lin, f) for f in _STACKED], axis=1)
+                          for lin in firsts])[sel],
+                np.stack([lin.d_qdd for lin in firsts])[sel],
+                np.stack([lin.d_orientation[:, 2] for lin in firsts])[sel])
+    return (np.stack([np.concatenate([getattr(lin, f) for f in _STACKED], axis=1)
+                      for lin in lins]),
+            np.stack([lin.d_qdd for lin in lins]),
+            np.stack([lin.d_orientation[:, 2] for lin in lins]))
 
 
 def affine_loads(horizon: Horizon, prediction: Prediction, u_ref: np.ndarray,
@@ -216,17 +226,21 @@ def affine_loads(horizon: Horizon, prediction: Prediction, u_ref: np.ndarray,
     eq. M1 on the direct acceleration terms about ``u_cur`` (the acceleration being
     executed, (nu,)): TOF_k(u) = c_k + L_k u + κ A_k (u_{k−1} − u_cur)."""
     n, nu = horizon.n, horizon.nu
+    nq = nu - 3
     ev, lins = prediction.loads, prediction.lins
     d_w = ev.d_wrench  # (n, 4, 6)
-    w_q, w_qd, w_qdd, w_xi, w_xid, w_psi = _per_node_jacobians(horizon, lins)
-    g_xi = ev.d_xi + np.einsum("kiw,kwc->kic", d_w, w_xi)
-    g_q = np.einsum("kiw,kwc->kic", d_w, w_q)
+    w_cols, w_qdd, w_psi = _per_node_jacobians(horizon, lins)
+    # ∂TOF/∂F ∂F/∂(ξ, q, q̇, ξ̇) in one contraction (per column the sums of the separate
+    # products), split into its column blocks
+    g_all = np.einsum("kiw,kwc->kic", d_w, w_cols)
+    g_xi = ev.d_xi + g_all[:, :, :3]
+    g_q = g_all[:, :, 3: 3 + nq]
     if prediction.held is not None and prediction.force_d_q is not None:
         held = prediction.held
         g_q[:, held] -= np.einsum("kiw,kwc->kic", d_w[:, held], prediction.force_d_q)
-    g_qd = np.einsum("kiw,kwc->kic", d_w, w_qd)
+    g_qd = g_all[:, :, 3 + nq: 3 + 2 * nq]
     g_psi = ev.d_orientation[:, :, 2] + np.einsum("kiw,kw->ki", d_w, w_psi)
-    h_xid = ev.d_xi_dot + np.einsum("kiw,kwc->kic", d_w, w_xid)
+    h_xid = ev.d_xi_dot + g_all[:, :, 3 + 2 * nq:]
     h_qdd = np.einsum("kiw,kwc->kic", d_w, w_qdd)
     sv, sq = horizon.sv, horizon.sq
     lmat = np.zeros((n, N_WHEELS, n, nu))
