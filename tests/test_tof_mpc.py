@@ -617,20 +617,27 @@ def test_stop_priority_slows_a_motion_the_operator_stops(models):
 
 
 def test_start_inhibit_keeps_a_machine_at_rest_that_could_not_stop_gently(models):
-    """eq. M4. The downhill machine's rear wheels carry ≈ 965 N at rest, and a stop at
-    a_h = 0.25 m/s² unloads them by ≈ 119 N (≈ 476 N per m/s²): ≈ 846 N. With the floor
-    at f_c = 0.6 (900 N) the plan does not set off downhill (forward: its stop unloads
-    the rear); with f_c = 0.5 (750 N) it does, exactly as without the inhibit. Reversing
-    (its stop loads the rear) is not inhibited, and a machine already moving is neither
-    braked nor capped by it."""
+    """eq. M4. The downhill machine's rear wheels carry ≈ 965 N at rest and a stop
+    unloads them by ≈ 476 N per m/s². The stop the inhibit assumes is the slowest the
+    machine will make, a_s = max(a_h, a_min): the stop priority's a_h = 0.25 m/s² and the
+    honoured floor a_min = ``stop_decel_min``. With a_min = 0.5 m/s² the stop leaves
+    ≈ 727 N: the plan does not set off downhill with the floor at f_c = 0.5 (750 N)
+    (forward: its stop unloads the rear), and does with f_c = 0.4 (600 N), exactly as
+    without the inhibit. Were the stop only a_h (a_min = 0.25 m/s², ≈ 846 N left) it
+    would set off at f_c = 0.5 too. Reversing (its stop loads the rear) is not
+    inhibited, and a machine already moving is neither braked nor capped by it."""
     base = {"hold_decel": (0.25, 0.15, 0.2), "stop_time": 2.0}
-    held = _drive_trace(models, lambda k: 0.8, 100, 0.0, start_floor_fraction=0.6, **base)
+    held = _drive_trace(models, lambda k: 0.8, 100, 0.0, start_floor_fraction=0.5, **base)
     np.testing.assert_allclose(held, 0.0, atol=1e-9)
     free = _drive_trace(models, lambda k: 0.8, 100, 0.0, **base)
     assert free[-1] > 0.3
     np.testing.assert_allclose(
-        _drive_trace(models, lambda k: 0.8, 100, 0.0, start_floor_fraction=0.5, **base),
+        _drive_trace(models, lambda k: 0.8, 100, 0.0, start_floor_fraction=0.4, **base),
         free, atol=1e-9)
+    gentle = {**base, "stop_decel_min": (0.25, 0.15, 0.2)}
+    np.testing.assert_allclose(
+        _drive_trace(models, lambda k: 0.8, 100, 0.0, start_floor_fraction=0.5, **gentle),
+        _drive_trace(models, lambda k: 0.8, 100, 0.0, **gentle), atol=1e-9)
     back = _drive_trace(models, lambda k: -0.8, 100, 0.0, start_floor_fraction=0.6, **base)
     np.testing.assert_allclose(back, _drive_trace(models, lambda k: -0.8, 100, 0.0, **base),
                                atol=1e-9)

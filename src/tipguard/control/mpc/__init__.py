@@ -78,12 +78,16 @@ a hard row: the first interval slows at least at a_h (the part the command execu
 later nodes need not drop below the nominal. The operator's stop is always executed, at
 least at a_h (the load rows take the slack), and faster where the loads allow it.
 
-**Start inhibit** (``start_floor_fraction`` f_c > 0, eq. M4). With eq. M3 a stop can
-always be made at a_h, so a motion is worth starting only if that stop will keep the
-wheels loaded. For a chassis component at rest (|ξ_0,c| < 1 mm/s or mrad/s) the loads of
-starting it and stopping it at a_h, one-sided like eq. M2,
+**Start inhibit** (``start_floor_fraction`` f_c > 0, eq. M4). A motion is worth
+starting only if its stop will keep the wheels loaded, and no stop the machine makes is
+gentler than a_s = max(a_h, a_min): eq. M3's a_h, and a_min = ``stop_decel_min``, at which
+the supervisor honours every stop of the operator (``tipguard.control.safety.
+honour_slowdown``). The load a stop takes off a wheel does not depend on the speed, so
+a wheel that cannot afford the stop at a_s is lifted by every honoured stop once the
+machine moves. For a chassis component at rest (|ξ_0,c| < 1 mm/s or mrad/s) the loads of
+starting it and stopping it at a_s, one-sided like eq. M2,
 
-    TOF_1^start = TOF_1(u_ref) − H_1 u_ref,0 + Σ_c min(0, −H_1,ic s_c a_h,c)
+    TOF_1^start = TOF_1(u_ref) − H_1 u_ref,0 + Σ_c min(0, −H_1,ic s_c a_s,c)
 
 are compared with the floor max(TOF_min,i − (1 − f_c) TOF_min,i^preset, f_c
 TOF_min,i^preset) (it rises with the load feedback's margin, a measured load above the

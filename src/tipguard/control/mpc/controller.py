@@ -128,6 +128,11 @@ class TofMpc(Controller):
         self.qd_max = np.asarray(arm.qd_max, dtype=float)
         self.qdd_max = np.asarray(arm.qdd_max, dtype=float)
         self.hold_decel = np.asarray(config.rows.hold_decel, dtype=float)
+        #: eq. M4's stop: the slowest stop the machine makes, a_s = max(a_h, a_min), the
+        #: stop priority's a_h and the honoured floor a_min = ``stop_decel_min``
+        #: [m/s², m/s², rad/s²]; with a_h = 0 (M3 off) no stop is assumed
+        self.start_decel = np.where(self.hold_decel > 0.0, np.maximum(
+            self.hold_decel, np.asarray(config.stop_decel_min, dtype=float)), 0.0)
         self._a_limits_list = self.a_limits.tolist()
         #: Δt_c (a_max, q̈_max): the command's largest step from v_0 [m/s, rad/s]
         self._command_step = (self.horizon.dt_cmd * self.a_limits).tolist()
@@ -273,7 +278,7 @@ class TofMpc(Controller):
                                      f_c * self.preset_tof_min)
             held, self.start_short = fam.start_inhibit(
                 model, prediction.loads.tof[0], u_ref[0], problem.xi0, problem.direction[:3],
-                self.hold_decel, start_floor, margins, self.start_short, self.load_unit)
+                self.start_decel, start_floor, margins, self.start_short, self.load_unit)
         target = fam.sigma_target(model, problem.u_nom, margins, self.sigma_deadband,
                                   prediction.loads.tof[0] if cfg.rows.relax_to_reference
                                   else None, self.load_unit)
