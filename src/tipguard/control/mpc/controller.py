@@ -236,10 +236,12 @@ class TofMpc(Controller):
     # ----------------------------------------------------------------- problem
     def problem(self, cycle: Cycle) -> Problem:
         """The cycle's problem data (``Problem``)."""
-        xi0 = np.clip(cycle.previous.twist, -self.v_max, self.v_max)
-        qd0 = np.clip(cycle.previous.arm_qd, -self.qd_max, self.qd_max)
-        nominal = Command(np.clip(cycle.nominal.twist, -self.v_max, self.v_max),
-                          np.clip(cycle.nominal.arm_qd, -self.qd_max, self.qd_max))
+        # np.minimum(np.maximum(·)) is np.clip's definition, without its dispatch cost
+        v_max, qd_max = self.v_max, self.qd_max
+        xi0 = np.minimum(np.maximum(cycle.previous.twist, -v_max), v_max)
+        qd0 = np.minimum(np.maximum(cycle.previous.arm_qd, -qd_max), qd_max)
+        nominal = Command(np.minimum(np.maximum(cycle.nominal.twist, -v_max), v_max),
+                          np.minimum(np.maximum(cycle.nominal.arm_qd, -qd_max), qd_max))
         v0 = np.concatenate([xi0, qd0])
         target = np.concatenate([nominal.twist, nominal.arm_qd])
         u_nom = self.horizon.rate_limited(np.concatenate([xi0.copy(), qd0.copy()]), target,

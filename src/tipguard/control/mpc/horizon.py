@@ -33,6 +33,12 @@ def mm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("ij,jk->ik", a, b)
 
 
+def tiled(v: np.ndarray | tuple[float, ...], n: int) -> np.ndarray:
+    """The rows (n, len(v)) of n copies of the 1-D ``v``: ``np.tile(v, (n, 1))`` (its
+    ``reshape(-1)`` is ``np.tile(v, n)``) in one call instead of its Python steps."""
+    return np.repeat(np.asarray(v)[None, :], n, axis=0)
+
+
 @dataclass(frozen=True)
 class NodeStates:
     """The states at nodes 1..N (rows) of a plan.

@@ -207,17 +207,23 @@ def _per_node_jacobians(horizon: Horizon, lins: list[Any]
     order follows the layout) and ∂F/∂ψ (N, 6): stacked once per linearisation node and
     repeated for the nodes extrapolated from it."""
     firsts = [lins[m] for m in horizon.lin_nodes] if len(lins) == horizon.n else []
-    if firsts and all(lin is firsts[i] for lin, i in zip(lins, horizon.lin_of_node,
-                                                          strict=True)):
+    shared = bool(firsts) and all(lin is firsts[i] for lin, i in zip(
+        lins, horizon.lin_of_node, strict=True))
+    stacked = firsts if shared else lins
+    nq = horizon.nq
+    cols = np.empty((len(stacked), 6, 6 + 2 * nq))
+    psi = np.empty((len(stacked), 6))
+    edges = (0, 3, 3 + nq, 3 + 2 * nq, 6 + 2 * nq)
+    for row, lin in zip(cols, stacked, strict=True):
+        for name, a, b in zip(_STACKED, edges[:-1], edges[1:], strict=True):
+            row[:, a:b] = getattr(lin, name)
+    for li, lin in enumerate(stacked):
+        psi[li] = lin.d_orientation[:, 2]
+    qdd = np.stack([lin.d_qdd for lin in stacked])
+    if shared:
         sel = horizon.lin_of_node
-        return (np.stack([np.concatenate([getattr(lin, f) for f in _STACKED], axis=1)
-                          for lin in firsts])[sel],
-                np.stack([lin.d_qdd for lin in firsts])[sel],
-                np.stack([lin.d_orientation[:, 2] for lin in firsts])[sel])
-    return (np.stack([np.concatenate([getattr(lin, f) for f in _STACKED], axis=1)
-                      for lin in lins]),
-            np.stack([lin.d_qdd for lin in lins]),
-            np.stack([lin.d_orientation[:, 2] for lin in lins]))
+        return cols[sel], qdd[sel], psi[sel]
+    return cols, qdd, psi
 
 
 def affine_loads(horizon: Horizon, prediction: Prediction, u_ref: np.ndarray,

@@ -138,8 +138,10 @@ class QpStructure:
         nu = self.horizon.nu
         ax = self.ax_const.copy()
         first = self.first_const.copy()
-        lower_u = np.full(self.rows.size, -INF)
-        upper_u = np.full(self.rows.size, INF)
+        lower_u = np.empty(self.rows.size)
+        lower_u.fill(-INF)
+        upper_u = np.empty(self.rows.size)
+        upper_u.fill(INF)
         for key, family in families.items():
             rows = getattr(self.rows, key)
             if family.coefficients is not None:

@@ -16,7 +16,7 @@ import numpy as np
 
 from tipguard.control.base import CycleMargins
 from tipguard.control.load_model import N_WHEELS
-from tipguard.control.mpc.horizon import Horizon, mv
+from tipguard.control.mpc.horizon import Horizon, mv, tiled
 from tipguard.control.mpc.linear_model import AffineLoads
 from tipguard.control.route import ROUTE_LENGTH_M, route_angle, route_metric
 from tipguard.observation import Command
@@ -97,10 +97,11 @@ def sigma_target(model: AffineLoads, u_nom: np.ndarray, margins: CycleMargins,
     scale = 1.0 / unit
     lk = model.l_mat * scale
     ck = model.c * scale
-    tof_min = np.tile(margins.tof_min, n) * scale
-    bound = tof_min if relax_to is None else np.minimum(tof_min, np.tile(relax_to * scale, n))
+    tof_min = tiled(margins.tof_min, n).reshape(-1) * scale
+    bound = (tof_min if relax_to is None
+             else np.minimum(tof_min, tiled(relax_to * scale, n).reshape(-1)))
     nominal_loads = ck + mv(lk, u_nom.reshape(-1))
-    tof_opt = np.minimum(np.tile(margins.tof_opt, n) * scale,
+    tof_opt = np.minimum(tiled(margins.tof_opt, n).reshape(-1) * scale,
                          np.maximum(nominal_loads - deadband * scale, tof_min))
     return SigmaTarget(Rows(tof_opt - ck, INF, lk), tof_opt - bound)
 
@@ -110,7 +111,8 @@ def stopping_reserve(l_stop: np.ndarray, c_stop: np.ndarray, u_ref: np.ndarray,
     """Eq. M2: TOF^stop + s_s ≥ min(floor, TOF^stop(u_ref)) — no worse than the
     reference plan where it is already below the floor (rows in the load unit u [N])."""
     n = c_stop.size // N_WHEELS
-    bound = np.minimum(np.tile(reserve_floor, n), c_stop + mv(l_stop, u_ref.reshape(-1)))
+    bound = np.minimum(tiled(reserve_floor, n).reshape(-1),
+                       c_stop + mv(l_stop, u_ref.reshape(-1)))
     return Rows((bound - c_stop) / unit, INF, l_stop / unit)
 
 
@@ -151,7 +153,7 @@ def stop_priority(horizon: Horizon, xi0: np.ndarray, nominal_twist: np.ndarray,
     Returns the per-node boxes (ξ_lo,k, ξ_hi,k) (N, 3) and the node-1 cap |ξ_1,c| where
     it applies (NaN elsewhere), (3,)."""
     n = horizon.n
-    lo_k, hi_k = np.tile(xi_lo, (n, 1)), np.tile(xi_hi, (n, 1))
+    lo_k, hi_k = tiled(xi_lo, n), tiled(xi_hi, n)
     cap1 = np.full(3, np.nan)
     if not hold_decel.any():
         return lo_k, hi_k, cap1
@@ -175,7 +177,7 @@ def velocity_boxes(xi_lo_k: np.ndarray, xi_hi_k: np.ndarray, qd_lo: np.ndarray,
                    ) -> tuple[Rows, Rows]:
     """The ξ_k and q̇_k boxes (rows S_v u ∈ box − v_0), (chassis, arm)."""
     return (Rows((xi_lo_k - xi0[None, :]).reshape(-1), (xi_hi_k - xi0[None, :]).reshape(-1)),
-            Rows(np.tile(qd_lo - qd0, n), np.tile(qd_hi - qd0, n)))
+            Rows(tiled(qd_lo - qd0, n).reshape(-1), tiled(qd_hi - qd0, n).reshape(-1)))
 
 
 def joint_limits(horizon: Horizon, q0: np.ndarray, qd0: np.ndarray, q_min: np.ndarray,
@@ -221,7 +223,8 @@ def start_inhibit(model: AffineLoads, loads_1: np.ndarray, u_ref_0: np.ndarray,
              + np.asarray(margins.start_load_offset, dtype=float))
     now_short = loads < start_floor + START_HYSTERESIS_UNITS * unit * short
     resting = np.abs(xi0) < AT_REST
-    return np.full(3, bool(now_short.any())) & (sign != 0.0) & resting, now_short
+    held = (sign != 0.0) & resting if now_short.any() else np.zeros(3, dtype=bool)
+    return held, now_short
 
 
 def on_path(twist: np.ndarray, nominal_twist: np.ndarray) -> bool:
