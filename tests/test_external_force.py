@@ -237,3 +237,22 @@ def test_a_support_under_a_heavier_log_than_declared_lifts_nothing_under_tof_mpc
     assert not s["lifted"] and not s["tipped"] and s["min_load_n"] > 100.0, s
     off = run_scenario(scenario, str(fit_only), progress=False).summary
     assert off["lifted"], off
+
+
+LOADS = st.floats(-5e3, 5e3, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-2.0, 2.0, allow_nan=False), min_size=12, max_size=12),
+       st.lists(LOADS, min_size=8, max_size=8), st.sampled_from([0.0, 1e9]))
+def test_the_joint_fit_of_a_carried_force_is_each_fit_alone(entries, loads, deadband):
+    """With ``carries``, f̂ is fitted to d and to c in one least-squares call: each
+    result's bytes are those of its own fit (``tool_force_share``), carried (d's) or not
+    (c's, when d's share is within the deadband)."""
+    g = np.array(entries).reshape(4, 3)
+    res = LoadResidual(np.zeros(4), np.zeros(4), np.array(loads[:4]), np.array(loads[4:]),
+                       np.zeros(4))
+    force, share, carried = tool_force_estimate(res, g, True, deadband, 1e12)
+    alone = tool_force_share(res.filtered if carried else res.correction, g)
+    assert carried == (deadband == 0.0 and float(np.abs(alone[1]).max()) > 0.0)
+    assert force.tobytes() == alone[0].tobytes() and share.tobytes() == alone[1].tobytes()

@@ -6,8 +6,8 @@ path is compared here, bit for bit, with the general path it shortcuts:
 
 - ``Supervisor._fast_plausible`` + full checks vs the full checks alone (same reason,
   including near every plausibility border and for malformed / non-finite / stale input);
-- ``LoadModel.loads_and_terms`` / ``evaluate_tof`` vs ``LoadModel.evaluate`` (eqs. 64-112)
-  and vs ``tipguard.physics.loads.wheel_loads``;
+- ``LoadModel.loads_and_terms`` / ``tof`` / ``evaluate_tof`` vs ``LoadModel.evaluate``
+  (eqs. 64-112) and vs ``tipguard.physics.loads.wheel_loads``;
 - the Decision's loads and dominant ζ terms vs the public ``Supervisor.predict_loads``.
 """
 
@@ -176,6 +176,8 @@ def test_loads_without_jacobians_equal_evaluate(point) -> None:
     tof_l, terms_l = model.loads_and_terms(*(list(p) for p in point))
     np.testing.assert_array_equal(tof_l, ev.tof)
     np.testing.assert_array_equal(terms_l, ev.terms)
+    for args in ((o, xi, xid, w), tuple(list(p) for p in point)):  # arrays, floats
+        assert model.tof(*args).tobytes() == np.asarray(ev.tof, dtype=float).tobytes()
     for got, want in zip(model.evaluate_tof(o, xi, xid, w),
                          (ev.tof, ev.d_orientation, ev.d_xi, ev.d_xi_dot, ev.d_wrench),
                          strict=True):

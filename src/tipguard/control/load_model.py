@@ -219,6 +219,16 @@ class LoadModel:
         c = self.machine.load_constants
         return np.array(total), c.load_map_t @ np.array(triples, dtype=float).T
 
+    def tof(self, orientation: Any, xi: Any, xi_dot: Any, wrench: Any) -> FloatArray:
+        """TOF (4,) [N] at one point: ``loads_and_terms`` without ζ (the same values; on
+        lists of Python floats the scalar formula's totals alone)."""
+        if (self.fast_single and type(orientation) is list and type(xi) is list
+                and type(xi_dot) is list and type(wrench) is list):
+            fast = self._fast_triples(orientation, xi, xi_dot, wrench)
+            if fast is not None:
+                return np.array(fast[0])
+        return self.loads_and_terms(orientation, xi, xi_dot, wrench)[0]
+
     def _jacobians_fast(self, phi: float, theta: float, psi: float,
                         xi: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(∂TOF/∂(φ, θ, ψ), ∂TOF/∂ξ) (4, 3) each, from the tabulated constants."""

@@ -306,7 +306,7 @@ class ArmModel:
                      self._check("accel_body", accel_body, 3),
                      self._check("angular_acceleration", angular_acceleration, 3))
         tau = self._pin.rnea(self.model, self.data, qf, self._v, self._a)
-        return -np.array(tau[:6])
+        return -tau[:6]  # a new array
 
     def joint_torques(self, q: Any, qd: Any, qdd: Any, rotation: Any,
                       angular_velocity: Any, linear_velocity: Any, accel_body: Any,

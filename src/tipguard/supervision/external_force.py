@@ -116,10 +116,17 @@ def tool_force_estimate(residual: Any, response: FloatArray, carries: bool,
     machine could stand against, so the residual is a model error, not a force);
     otherwise the fit is to the correction c and nothing is carried."""
     if carries:
-        force, share = tool_force_share(residual.filtered, response)
+        # both fits of the one G in one least-squares call (each column's solution is
+        # the one its own call gives)
+        forces = np.linalg.lstsq(response, np.stack([np.asarray(residual.filtered, dtype=float),
+                                                     np.asarray(residual.correction,
+                                                                dtype=float)], axis=1),
+                                 rcond=None)[0].T.copy()
+        share = response @ forces[0]
         if (float(np.abs(share).max()) > deadband
-                and float(np.linalg.norm(force)) <= max_force):
-            return force, share, True
+                and float(np.linalg.norm(forces[0])) <= max_force):
+            return forces[0], share, True
+        return forces[1], response @ forces[1], False
     force, share = tool_force_share(residual.correction, response)
     return force, share, False
 

@@ -201,10 +201,9 @@ class LoadFeedback:
         wrench = self.arm.wrench_on_chassis(obs.arm_q, obs.arm_qd, obs.arm_qdd, obs.rotation,
                                             obs.angular_velocity, obs.linear_velocity,
                                             obs.accel_body, obs.angular_acceleration)
-        tof, _ = self.loads.loads_and_terms(
-            orientation, obs.twist.tolist(), obs.twist_dot.tolist(),
-            np.asarray(wrench, dtype=float).tolist())
-        return np.asarray(tof, dtype=float)
+        return np.asarray(self.loads.tof(orientation, obs.twist.tolist(),
+                                         obs.twist_dot.tolist(),
+                                         np.asarray(wrench, dtype=float).tolist()), dtype=float)
 
     def posture_loads(self, obs: Any, orientation: list[float]) -> FloatArray:
         """The trend of (L5): TOF at the measured attitude with the chassis at rest and the
@@ -213,9 +212,8 @@ class LoadFeedback:
         qd = np.asarray(obs.arm_qd, dtype=float)
         wrench = self.arm.wrench_on_chassis(obs.arm_q, qd, np.zeros_like(qd), obs.rotation,
                                             zero, zero, zero, zero)
-        tof, _ = self.loads.loads_and_terms(orientation, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0],
-                                            np.asarray(wrench, dtype=float).tolist())
-        return np.asarray(tof, dtype=float)
+        return np.asarray(self.loads.tof(orientation, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0],
+                                         np.asarray(wrench, dtype=float).tolist()), dtype=float)
 
     def update(self, obs: Any, orientation: list[float]) -> LoadResidual | None:
         """One sample: (L1)-(L5). None (and no change) without strut sensors."""

@@ -357,7 +357,7 @@ class TofMpc(Controller):
         hard = self.hard_rows
         ax_all = qp.times(x)
         ax = ax_all[hard]
-        scale = self.cfg.solving.eps_rel * float(np.max(np.abs(ax_all)))
+        scale = self.cfg.solving.eps_rel * float(np.abs(ax_all).max())
         resid = np.concatenate([np.maximum(qp.lower[hard] - ax - scale, 0.0),
                                 np.maximum(ax - qp.upper[hard] - scale, 0.0)])
         return float(resid.max())
