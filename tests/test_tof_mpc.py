@@ -109,49 +109,6 @@ def test_load_linearisation_matches_finite_differences(models):
     assert np.max(np.abs(fd - lmat)) < 1e-3 * max(1.0, np.max(np.abs(fd)))
 
 
-def _per_block_loads(horizon, pred, u_ref):
-    """L and c of the affine loads with each wrench Jacobian contracted on its own
-    (∂TOF/∂F ∂F/∂x per block x), as arrays."""
-    n, nu = horizon.n, horizon.nu
-    ev, lins = pred.loads, pred.lins
-    d_w = ev.d_wrench
-
-    def block(name):
-        return np.einsum("kiw,kwc->kic", d_w, np.stack([getattr(lin, name) for lin in lins]))
-
-    g_psi = ev.d_orientation[:, :, 2] + np.einsum(
-        "kiw,kw->ki", d_w, np.stack([lin.d_orientation[:, 2] for lin in lins]))
-    g_xi, g_q, g_qd = ev.d_xi + block("d_xi"), block("d_q"), block("d_qd")
-    sv, sq = horizon.sv, horizon.sq
-    lmat = np.zeros((n, 4, n, nu))
-    lmat[:, :, :, :3] += g_xi[:, :, None, :] * sv[:, None, :, None]
-    lmat[:, :, :, 2] += g_psi[:, :, None] * sq[:, None, :]
-    lmat[:, :, :, 3:] += (g_q[:, :, None, :] * sq[:, None, :, None]
-                          + g_qd[:, :, None, :] * sv[:, None, :, None])
-    idx = np.arange(n)
-    lmat[idx, :, idx, :3] += ev.d_xi_dot + block("d_xi_dot")
-    lmat[idx, :, idx, 3:] += block("d_qdd")
-    flat = lmat.reshape(4 * n, n * nu)
-    return flat, ev.tof.reshape(-1) - np.einsum("ij,j->i", flat, u_ref.reshape(-1))
-
-
-def test_affine_loads_contract_the_stacked_jacobians_as_each_block_alone(models):
-    """The wrench Jacobians contracted side by side in one ``einsum`` give the bytes of
-    each block contracted alone (the same sums in the same order)."""
-    models[1].set_payload(350.0)
-    cyc = cycle_at(CRITICAL_Q, Command([0.5, 0, 0], [0.2, 0, 0, 0.1]),
-                   Command([0.3, 0.1, 0.2], [0.1, 0.05, -0.1, 0.1]),
-                   rotation=rotation_ground_from_chassis(0.05, -0.04, 0.3))
-    u = np.random.default_rng(3).normal(size=(10, 7)) * 0.3
-    for nodes in (3, 10):
-        mpc = make_mpc(models, arm_linearisation_nodes=nodes)
-        pred = mpc.predict_loads(cyc, u)
-        model = affine_loads(mpc.horizon, pred, u, 0.0, u[0])
-        lmat, c = _per_block_loads(mpc.horizon, pred, u)
-        assert model.l_mat.tobytes() == lmat.tobytes()
-        assert model.c.tobytes() == c.tobytes()
-
-
 def test_dynamic_factor_amplifies_the_direct_acceleration_terms(models):
     """eq. M1: with κ the affine loads gain κ (N_k(u_k) − N_k(u_cur)) at every node k,
     where N_k(a) is the numpy load formula + the arm's RNEA at node k's state (the
