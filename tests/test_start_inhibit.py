@@ -125,7 +125,7 @@ def _run(controller: str, tmp_path) -> object:
 @pytest.mark.slow
 def test_a_machine_that_cannot_afford_its_stop_is_not_set_moving(tmp_path) -> None:
     """The rear-left wheel rests at ≈ 580 N; the honoured stop at 0.5 m/s² takes ≈ 505 N
-    off it in the model (≈ 1 kN in the plant, the arm's reaction included). Assuming the
+    off it in the model (in the plant the load fell to 0 N within 0.1 s). Assuming the
     stop priority's 0.25 m/s² alone, the inhibit's margin (≈ 250 N) lay within the noise
     of the predicted load: the machine set off and the operator's stop lifted that wheel.
     The operator alone lifts it (and tips); tof_mpc keeps the machine at rest with every
