@@ -141,6 +141,51 @@ def test_the_new_keys_at_their_defaults_leave_tof_mpc_bit_identical(models):
     assert np.array_equal(runs[0], runs[1]) and np.array_equal(runs[0], runs[2])
 
 
+def arm_reaction(mpc, q, eps: float = 1e-3) -> np.ndarray:
+    """H = ∂TOF/∂q̈ (4, nq) of the machine at rest, level, arm at q, by finite differences
+    of the numpy load formula with the arm's RNEA wrench [N s²/rad, N s²/m]."""
+    z = np.zeros(3)
+    arm = mpc.context.arm
+
+    def loads(qdd: np.ndarray) -> np.ndarray:
+        w = arm.wrench_on_chassis(np.asarray(q, dtype=float), np.zeros(4), qdd, np.eye(3),
+                                  z, z, z, z)
+        return wheel_loads(mpc.context.machine, ChassisState.from_vectors(), w).total
+
+    base = loads(np.zeros(4))
+    return np.array([(loads(eps * np.eye(4)[j]) - base) / eps for j in range(4)]).T
+
+
+def free_commands(mpc, steps: int) -> np.ndarray:
+    """The arm commands (steps, nq) of ``steps`` cycles of ``DRIVE`` from the critical
+    posture at rest (an ideal plant: q integrates the command)."""
+    q, prev, seen = CRITICAL_Q.copy(), Command.stop(4), []
+    for _ in range(steps):
+        out = mpc.compute(cycle_at(q, DRIVE, prev, twist=tuple(prev.twist)))
+        assert out.fault is None, out.fault
+        q, prev = q + 0.01 * out.command.arm_qd, out.command
+        seen.append(prev.arm_qd.copy())
+    return np.array(seen)
+
+
+def test_below_the_deep_floor_no_free_joint_starts_whose_reaction_unloads_the_wheel(models):
+    """With TOF_min = 5 kN the rear-right wheel (≈ 0.9 kN at rest, 1.3 kN in the plan)
+    is below its deep floor (0.3 × 5 kN): the free arm starts only joints whose reaction
+    (H from the numpy formula and the arm's RNEA, not the QP's model) does not take load
+    off it (eq. A4) — here the tilt, whose posture raises it too; the same machine
+    without the deep tier (no floor: A4 off) also starts joints that unload it."""
+    models[1].set_payload(350.0)
+    margins = {"tof_min": (5000.0,) * 4, "tof_opt": (10000.0,) * 4}
+    mpc = make_mpc(models, **margins, deep_floor_fraction=0.3, **ACTIVE)
+    h_rr = arm_reaction(mpc, CRITICAL_Q)[2]
+    moved = free_commands(mpc, 30)
+    assert np.abs(moved).max() > 0.01  # the free arm does act
+    assert np.all(moved * h_rr[None, :] >= -1e-9), (h_rr, moved[-1])
+    without = free_commands(make_mpc(models, **margins, deep_floor_fraction=0.0, **ACTIVE),
+                            30)
+    assert np.any(without * h_rr[None, :] < -1e-3), (h_rr, without[-1])
+
+
 def test_the_active_preset_is_tof_mpc_with_the_arm_free():
     _, base = load_preset("tof_mpc")
     _, active = load_preset("tof_mpc_active")

@@ -31,6 +31,7 @@ from tipguard.control.mpc.free_arm import (
     gradient_bound,
     open_directions,
     posture_effect,
+    reaction_backed,
     risk_timers,
     wheels_to_raise,
 )
@@ -329,7 +330,8 @@ class TofMpc(Controller):
                  ) -> tuple[np.ndarray, np.ndarray]:
         """The box (lo, hi) (nq,) of the joints the nominal leaves still: eq. A1's, each
         direction open only where the posture raises the wheel that needs it for every
-        declared payload (eq. A3, ``tipguard.control.mpc.free_arm``)."""
+        declared payload (eq. A3, ``tipguard.control.mpc.free_arm``) and, near lift-off,
+        where its reaction does not unload a wheel below the deep floor (eq. A4)."""
         lo, hi = fam.free_arm_box(problem.qd0, self.qd_max, self.nominal_progress,
                                   self.posture_offset)
         rows = self.cfg.rows
@@ -348,6 +350,11 @@ class TofMpc(Controller):
         up, down = open_directions(gradient, bound, wheels, self.posture_offset)
         up_clear, down_clear = clear_of_limits(problem.q0, problem.qd0, self.q_min,
                                                self.q_max, self.qdd_max)
+        if rows.deep_floor_fraction > 0.0:
+            up_safe, down_safe = reaction_backed(
+                posture_effect(d_wrench, prediction.lins[0].d_qdd), prediction.loads.tof[0],
+                fam.floor(problem.margins, self.preset_tof_min, rows.deep_floor_fraction))
+            up_clear, down_clear = up_clear & up_safe, down_clear & down_safe
         return gated_box(lo, hi, problem.qd0, up & up_clear, down & down_clear)
 
     def violation(self, qp: Qp, x: np.ndarray) -> float:

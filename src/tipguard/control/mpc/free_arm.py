@@ -42,6 +42,23 @@ posture too (eq. A2's return): while a wheel is at risk the return, a motion the
 operator asked for earlier and ``tof_mpc`` would have dropped, is made only where its
 posture backs it; once the hazard has passed it is open (and moving further away is
 not). A free joint also stops short of its limits (``clear_of_limits``).
+
+Near lift-off the reaction decides (eq. A4). Starting a free joint at its acceleration
+limit moves every wheel load at once by H_ij q̈_j, H = ∂TOF/∂F · ∂F/∂q̈ (4 × nq)
+[N s²/rad, N s²/m] (the same linearisation), and the suspension's overshoot adds to it
+(retracting the reference machine's telescope at 0.6 m/s² with the boom over the front
+takes ≈ 0.2 kN off the rear wheel in the model; on a perturbed machine resting at
+0.5 kN on that wheel the plant's wheel lifted within 0.1 s). Where the posture gain comes
+with an opposite reaction, the plan trades the dip now for the gain later; above the
+deep floor (eq. M5) that trade is the load rows' to weigh, below it the remaining load is
+of the order of the dip itself and a lift-off is at stake. So while a wheel i's load at
+node 1 of the reference plan is below its deep floor d_i = TOF_min,i − (1 − f_d)
+TOF_min,i^preset, a free direction s_j is open only where its reaction does not unload
+that wheel::
+
+    s_j H_ij ≥ 0  for every i with TOF_1,i < d_i                                     (A4)
+
+(closed as in A3: a motion already running may be slowed, which unloads nothing).
 The chassis state, slope and IMU bias enter G through the linearisation at the
 measured state; their error on G is not bounded here (the slope error moves the
 weight's direction by a few degrees: a few per cent of G^p).
@@ -130,6 +147,16 @@ def open_directions(gradient: np.ndarray, bound: np.ndarray, at_risk: np.ndarray
         return offset < 0.0, offset > 0.0
     g, b = np.asarray(gradient)[risk], np.asarray(bound)[risk]
     return np.all(g >= b, axis=0), np.all(-g >= b, axis=0)
+
+
+def reaction_backed(reaction: np.ndarray, tof: np.ndarray, deep_floor: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """(up, down) (nq,) bools of eq. A4: with ``reaction`` H (4, nq), the loads
+    ``tof`` (4,) [N] at node 1 and the deep floors d (4,) [N], the directions whose
+    reaction does not unload any wheel below its deep floor (all open if none is)."""
+    deep = np.asarray(tof, dtype=float) < np.asarray(deep_floor, dtype=float)
+    h = np.asarray(reaction, dtype=float)[deep]
+    return np.all(h >= 0.0, axis=0), np.all(h <= 0.0, axis=0)
 
 
 def clear_of_limits(q0: np.ndarray, qd0: np.ndarray, q_min: np.ndarray, q_max: np.ndarray,
