@@ -543,9 +543,8 @@ class Supervisor:
                 and self._fed >= self.load_feedback.config.time_constant, *self._force_limits)
             if self.config.release_support:  # eq. L7; the up vertical in {B_C}: row 3 of R
                 support = support_share(res.filtered, response, np.asarray(obs.rotation)[2],
-                                        float(obs.payload_mass),
-                                        self.config.release_mass_error, self._force_limits[0],
-                                        self.machine.g)
+                                        float(obs.payload_mass), self.config.release_mass_error,
+                                        self._force_limits[0], self.machine.g)
         shift, binds = release_floor(c, share, self.tof_min, self.config.release_floor_ratio,
                                      self.config.release_swing, support)
         if carried:  # the controller predicts ê itself (at every node, at its posture)
