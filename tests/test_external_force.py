@@ -253,6 +253,8 @@ def test_the_joint_fit_of_a_carried_force_is_each_fit_alone(entries, loads, dead
     res = LoadResidual(np.zeros(4), np.zeros(4), np.array(loads[:4]), np.array(loads[4:]),
                        np.zeros(4))
     force, share, carried = tool_force_estimate(res, g, True, deadband, 1e12)
-    alone = tool_force_share(res.filtered if carried else res.correction, g)
-    assert carried == (deadband == 0.0 and float(np.abs(alone[1]).max()) > 0.0)
+    fit_d = tool_force_share(res.filtered, g)
+    assert carried == (float(np.abs(fit_d[1]).max()) > deadband
+                       and float(np.linalg.norm(fit_d[0])) <= 1e12)
+    alone = fit_d if carried else tool_force_share(res.correction, g)
     assert force.tobytes() == alone[0].tobytes() and share.tobytes() == alone[1].tobytes()
