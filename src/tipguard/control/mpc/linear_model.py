@@ -214,10 +214,9 @@ def _per_node_jacobians(horizon: Horizon, lins: list[Any]
     cols = np.empty((len(stacked), 6, 6 + 2 * nq))
     psi = np.empty((len(stacked), 6))
     edges = (0, 3, 3 + nq, 3 + 2 * nq, 6 + 2 * nq)
-    for row, lin in zip(cols, stacked, strict=True):
-        for name, a, b in zip(_STACKED, edges[:-1], edges[1:], strict=True):
-            row[:, a:b] = getattr(lin, name)
     for li, lin in enumerate(stacked):
+        for name, a, b in zip(_STACKED, edges[:-1], edges[1:], strict=True):
+            cols[li, :, a:b] = getattr(lin, name)
         psi[li] = lin.d_orientation[:, 2]
     qdd = np.stack([lin.d_qdd for lin in stacked])
     if shared:
