@@ -52,6 +52,18 @@ def test_the_tool_point_is_mujocos_tool_tip_site(models, slew, lift, tilt, exten
     np.testing.assert_allclose(arm.tool_tip_position(q), expected, atol=1e-9)
 
 
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.floats(-2.0, 2.0), min_size=4, max_size=4))
+def test_the_tool_point_is_the_tool_origin_plus_its_axes_times_the_tip(models, q):
+    """``tool_tip_position`` = ``tool_position`` + R_tool · tool_tip, byte for byte (one
+    forward-kinematics pass instead of two placements)."""
+    _, arm = models
+    tip = arm.tool_tip_position(q)
+    origin = arm.tool_position(q)
+    expected = origin + arm.data.oMf[arm._tool_frame].rotation @ arm.tool_tip
+    assert tip.tobytes() == expected.tobytes()
+
+
 @pytest.mark.parametrize("qd", [[0.0, -0.15, 0.0, 0.0], [0.0, -0.1, -0.2, 0.3],
                                 [0.3, -0.05, -0.1, 0.2]])
 def test_a_lowering_command_stops_the_tool_at_the_clearance(models, qd):

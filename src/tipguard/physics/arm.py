@@ -249,9 +249,14 @@ class ArmModel:
         return self.data.oMf[self._tool_frame].translation + self.mount_in_chassis
 
     def tool_tip_position(self, q: Any) -> FloatArray:
-        """The tool's working point ``tool_tip`` in {B_C} [m] (3,)."""
-        origin = self.tool_position(q)
-        return origin + self.data.oMf[self._tool_frame].rotation @ self.tool_tip
+        """The tool's working point ``tool_tip`` in {B_C} [m] (3,): the origin of body
+        ``tool`` (``tool_position``) plus its axes times ``tool_tip``."""
+        pin = self._pin
+        qf = self._set_q(q)
+        pin.forwardKinematics(self.model, self.data, qf)
+        placement = pin.updateFramePlacement(self.model, self.data, self._tool_frame)
+        return (placement.translation + self.mount_in_chassis
+                + placement.rotation @ self.tool_tip)
 
     def payload_pose(self, q: Any) -> tuple[FloatArray, FloatArray]:
         """Origin of body ``payload`` in {B_C} [m] (3,) and its axes ^{B_C}R_payload (3, 3)

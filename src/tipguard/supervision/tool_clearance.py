@@ -72,12 +72,16 @@ def clearance_scale(arm: Any, q: Any, qd: Any, z_c: float,
     if not hasattr(arm, "tool_tip_position"):
         return 1.0
     qd = np.asarray(qd, dtype=float)
-    if not qd.any():
+    if not any(qd.tolist()):
         return 1.0
     q = np.asarray(q, dtype=float)
     h = tool_height(arm, q, z_c)
     h_rate = (tool_height(arm, q + _EPS * qd, z_c) - h) / _EPS
     if h_rate >= 0.0:
         return 1.0
-    return float(np.clip((h - config.clearance) / (config.approach_time * -h_rate), 0.0,
-                         1.0))
+    return _unit_clip((h - config.clearance) / (config.approach_time * -h_rate))
+
+
+def _unit_clip(x: float) -> float:
+    """np.clip(x, 0, 1) of a float, branch for branch (NaN and −0 pass through)."""
+    return 0.0 if x < 0.0 else 1.0 if x > 1.0 else x

@@ -57,6 +57,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from operator import attrgetter
 from typing import Any
 
 import numpy as np
@@ -66,6 +67,8 @@ from tipguard.errors import ValidationError, check_real, check_vector
 _VALUE_FIELDS = ("rotation", "angular_velocity", "linear_velocity", "accel_body",
                  "angular_acceleration", "arm_q", "arm_qd", "arm_qdd", "arm_effort",
                  "strut_force")
+#: the value fields of an observation, in ``_VALUE_FIELDS`` order
+_value_fields = attrgetter(*_VALUE_FIELDS)
 
 
 @dataclass(frozen=True)
@@ -156,35 +159,48 @@ class SlideDetector:
     def __init__(self, limits: TrackingLimits, control_dt: float) -> None:
         self.departure = np.asarray(limits.slide_departure, dtype=float)
         self.motion = np.asarray(limits.slide_motion, dtype=float)
+        self._departure = self.departure.tolist()
+        self._motion = self.motion.tolist()
         self.n = round(limits.slide_time / float(control_dt))
         self.reset()
 
     def reset(self) -> None:
         """Forget the history."""
-        self._over = np.zeros(3, dtype=int)  # consecutive samples with |d_j| > D_j, one side
-        self._side = np.zeros(3)  # the sign of d_j over them
-        self._measured: deque[np.ndarray] = deque(maxlen=self.n + 1)  # the last n + 1 twists
+        self._over = [0, 0, 0]  # consecutive samples with |d_j| > D_j, on one side
+        self._side = [0.0, 0.0, 0.0]  # sign(d_j) of the last sample
+        self._measured: deque[list[float]] = deque(maxlen=self.n + 1)  # last n + 1 twists
 
     def update(self, measured: Any, commanded: Any) -> Slide | None:
         """One sample: the measured twist y_k and the command sent last cycle u_k−1
         [m/s, m/s, rad/s]. Returns the slide (the first component that slides) or None."""
+        return self.update_floats(np.asarray(measured, dtype=float).reshape(3).tolist(),
+                                  np.asarray(commanded, dtype=float).reshape(3).tolist())
+
+    def update_floats(self, y: list[float], u: list[float]) -> Slide | None:
+        """``update`` on the twists as three floats each (the same IEEE operations per
+        component as on arrays, without their per-call cost)."""
         if self.n <= 0:
             return None
-        y = np.asarray(measured, dtype=float).reshape(3)
-        d = y - np.asarray(commanded, dtype=float).reshape(3)
-        side = np.sign(d)
-        away = np.abs(d) > self.departure
-        self._over = np.where(away, np.where(side == self._side, self._over + 1, 1), 0)
+        d = [a - b for a, b in zip(y, u, strict=True)]
+        side = [_sign(x) for x in d]
+        self._over = [(over + 1 if s == last else 1) if abs(x) > lim else 0
+                      for x, s, last, over, lim in zip(d, side, self._side, self._over,
+                                                       self._departure, strict=True)]
         self._side = side
         self._measured.append(y)
         if len(self._measured) <= self.n:
             return None
-        moved = side * (y - self._measured[0])
-        sliding = np.flatnonzero((self._over >= self.n) & (moved > self.motion))
-        if not sliding.size:
-            return None
-        j = int(sliding[0])
-        return Slide(j, float(y[j] - d[j]), float(y[j]), float(moved[j]))
+        old = self._measured[0]
+        for j in range(3):
+            moved = side[j] * (y[j] - old[j])
+            if self._over[j] >= self.n and moved > self._motion[j]:
+                return Slide(j, y[j] - d[j], y[j], moved)
+        return None
+
+
+def _sign(x: float) -> float:
+    """np.sign of a float: −1, 0 or 1 (NaN stays NaN)."""
+    return 1.0 if x > 0.0 else -1.0 if x < 0.0 else 0.0 if x == 0.0 else x
 
 
 class TrackingMonitor:
@@ -212,7 +228,7 @@ class TrackingMonitor:
 
     def reset(self) -> None:
         """Forget the history (after the supervisor's reset)."""
-        self._last: tuple[Any, ...] | None = None
+        self._last: list[np.ndarray] | None = None
         self._same = 0
         # the last steady_n + 1 commands sent, as rows of a ring buffer (allocated on the
         # first command, when its width is known); _count of them are valid
@@ -238,8 +254,15 @@ class TrackingMonitor:
         self._count = min(self._count + 1, rows)
         return self._count == rows
 
-    def _values(self, obs: Any) -> tuple[Any, ...]:
-        return tuple(np.asarray(getattr(obs, f), dtype=float) for f in _VALUE_FIELDS)
+    def _values(self, obs: Any) -> list[np.ndarray]:
+        return [np.asarray(v, dtype=float) for v in _value_fields(obs)]
+
+    def _stuck(self, values: list[np.ndarray]) -> bool:
+        """Every value field bit-identical to the last sample's (same shapes, ``==``
+        element by element: ``np.array_equal`` of float arrays)."""
+        last = self._last
+        return last is not None and all(a.shape == b.shape and bool((a == b).all())
+                                        for a, b in zip(values, last, strict=True))
 
     def update(self, obs: Any, previous: Any) -> str | None:
         """Check one (finite, fresh) observation against the last one and the command sent
@@ -249,24 +272,18 @@ class TrackingMonitor:
         if not lim.enabled:
             return None
         values = self._values(obs)
-        measured = np.concatenate([np.asarray(obs.twist, dtype=float),
-                                   np.asarray(obs.arm_qd, dtype=float)])
-        if lim.stuck_samples > 0 and self._last is not None and all(
-                a.shape == b.shape and np.array_equal(a, b)
-                for a, b in zip(values, self._last, strict=True)):
-            self._same += 1
-        else:
-            self._same = 0
+        lin, ang = values[2].tolist(), values[1].tolist()
+        measured = [lin[0], lin[1], ang[2], *values[6].tolist()]  # (ξ, q̇)
+        self._same = self._same + 1 if lim.stuck_samples > 0 and self._stuck(values) else 0
         self._last = values
-        if self._same >= lim.stuck_samples > 0 and float(np.max(np.abs(measured))) > \
-                lim.moving_rate:
+        if self._same >= lim.stuck_samples > 0 and max(map(abs, measured)) > lim.moving_rate:
             return (f"stuck observation: values frozen for {self._same} samples while the "
-                    f"machine reports motion (max rate {float(np.max(np.abs(measured))):.3g})")
+                    f"machine reports motion (max rate {max(map(abs, measured)):.3g})")
         if previous is None:
             return None
-        u = np.concatenate([np.asarray(previous.twist, dtype=float),
-                            np.asarray(previous.arm_qd, dtype=float)])
-        slide = self.slide.update(measured[:3], u[:3])
+        u_list = (np.asarray(previous.twist, dtype=float).tolist()
+                  + np.asarray(previous.arm_qd, dtype=float).tolist())
+        slide = self.slide.update_floats(measured[:3], u_list[:3])
         if slide is not None:
             self.lost_tracking = True
             name = ("v_x", "v_y", "psi_dot")[slide.component]
@@ -274,12 +291,13 @@ class TrackingMonitor:
                     f"{slide.measured:.3g} departs from the commanded {slide.commanded:.3g} "
                     f"by more than {float(self.slide.departure[slide.component]):g} for "
                     f"{lim.slide_time:g} s and moved {slide.moved:.3g} away from it")
+        u = np.array(u_list)
         steady = self._remember(u) and float(np.max(np.abs(
             self._commands - u[None, :]))) <= lim.steady_tolerance
         if not steady:
             self._err = None
             return None
-        e = np.abs(u - measured)
+        e = np.abs(u - np.array(measured))
         if self.q_min is not None and self.q_max is not None:
             q = np.asarray(obs.arm_q, dtype=float)
             qd_cmd = u[3:]
