@@ -1,10 +1,11 @@
 """The active arm of ``tof_mpc_active`` (eqs. A1, A2): the plan moves the arm where the
 nominal does not when that raises the lightest wheel load (checked with the numpy load
 formula and the arm's RNEA, not the QP's model), returns it to the nominal's posture once
-the margin is met again, never past a joint limit and never back against the nominal's
-progress; path preservation slows a turn along its own arc; the keys are inert in
-``tof_mpc``; in the plant the preset completes more of a turn at speed and of an unfold
-on a slope than ``tof_mpc`` with nothing lifted."""
+the margin is met again, never past a joint limit, never back against the nominal's
+progress and never down to the tool's clearance; path preservation slows a turn along its
+own arc; the keys are inert in ``tof_mpc``; in the plant the preset completes more of a
+turn at speed, of an unfold on a slope and of a slope crossing with the load slewed
+down- and uphill than ``tof_mpc`` with nothing lifted."""
 
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ from tipguard.models.mjcf import machine_from_model
 from tipguard.observation import Command
 from tipguard.physics.loads import wheel_loads
 from tipguard.physics.state import ChassisState
+from tipguard.supervision.tool_clearance import tool_height
 
 ACTIVE = {"arm_free": True, "w_arm_posture": (100.0,) * 4}
 #: a slow straight drive, the arm still: the chassis task the free arm keeps going
@@ -123,6 +125,47 @@ def test_the_free_arm_does_not_undo_what_the_nominal_asked_of_a_joint(models):
     assert np.abs(q[:3] - CRITICAL_Q[:3]).max() > 0.05  # the others moved
 
 
+def tool_heights(mpc, steps: int) -> np.ndarray:
+    """The tool's height above the ground plane (recomputed from the arm's kinematics,
+    not the controller's) after each of ``steps`` cycles of ``DRIVE`` from the critical
+    posture (an ideal plant: q integrates the command) [m]."""
+    arm, z_c = mpc.context.arm, mpc.context.machine.z_c
+    q, prev, heights = CRITICAL_Q.copy(), Command.stop(4), []
+    for _ in range(steps):
+        out = mpc.compute(cycle_at(q, DRIVE, prev, twist=tuple(prev.twist)))
+        assert out.fault is None, out.fault
+        q, prev = q + 0.01 * out.command.arm_qd, out.command
+        heights.append(tool_height(arm, q, z_c))
+    return np.array(heights)
+
+
+def test_a_free_joint_does_not_take_the_tool_down_to_its_clearance(models):
+    """With the margin raised, the free arm lowers the tool (from 0.61 m to 0.37 m) to
+    raise the light wheel when no clearance is kept; with a clearance h_c = 0.3 m it
+    stops within the band above it (h_c + 0.1 m): eq. C1 would otherwise scale every
+    joint's command, those the nominal moves too, once the tool reached h_c."""
+    models[1].set_payload(350.0)
+    margins = {"tof_min": (1200.0,) * 4, "tof_opt": (2400.0,) * 4}
+    free = tool_heights(make_mpc(models, tool_clearance=0.0, **margins, **ACTIVE), 200)
+    kept = tool_heights(make_mpc(models, tool_clearance=0.3, **margins, **ACTIVE), 200)
+    assert free.min() < 0.38 and free[0] > 0.6
+    assert kept.min() >= 0.4 - 2e-3, kept.min()
+
+
+def test_the_posture_return_never_pulls_a_joint_the_nominal_moves_backwards(models):
+    """A slew held while the nominal went on (q ahead of the nominal's posture by
+    0.5 rad on the side it has left): once the nominal reverses it, the offset is
+    dropped (the return would pull the joint back against the way it is now asked to
+    go); while the nominal still moves it the same way, the lag is kept."""
+    mpc = make_mpc(models, **ACTIVE)
+    for nominal, kept in ((-0.4, 0.5), (0.4, 0.0)):
+        mpc.reset()
+        mpc.posture_offset = np.array([0.5, 0.0, 0.0, 0.0])
+        command = Command([0.0, 0.0, 0.0], [nominal, 0.0, 0.0, 0.0])
+        mpc.track_posture(cycle_at(CRITICAL_Q, command, Command.stop(4)))
+        assert mpc.posture_offset[0] == pytest.approx(kept)
+
+
 def test_the_new_keys_at_their_defaults_leave_tof_mpc_bit_identical(models):
     """The shipped tof_mpc with the active and path keys set explicitly to their defaults,
     and with a posture weight that is inert without arm_free, sends the same commands bit
@@ -203,13 +246,17 @@ def test_bad_active_keys_are_rejected_by_name(key, value):
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("name", "gain"), [("turn_at_speed", 0.08),
-                                            ("downhill_unfold", 0.05)])
+                                            ("downhill_unfold", 0.05),
+                                            ("slope_crossing_slew", 0.03)])
 def test_the_active_preset_completes_more_than_tof_mpc_with_nothing_lifted(name, gain,
                                                                           tmp_path):
     """In the plant (lift-off from the contact forces), both on the solver's iteration
     budget (repeatable): the free arm keeps more of the task going than tof_mpc (a turn
     at speed with the loaded boom out sideways: 99 % against 85 %; unfolding on a
-    downhill slope: 60 % against 51 %), and lifts nothing."""
+    downhill slope: 60 % against 51 %; crossing a slope while slewing the load down-
+    and back uphill, the free joints keeping the light uphill wheel loaded and the tool
+    clear of the ground, so the slew back is not held: 94 % against 88 %), and lifts
+    nothing."""
     summaries = []
     for preset in ("tof_mpc", "tof_mpc_active"):
         path = tmp_path / f"{preset}.toml"

@@ -133,12 +133,15 @@ so far have added to the nominal's own rates,
 
 the cost gains Σ_k Δt_{k−1} |q_k − q_k^nom|²_{W_p}, q_k − q_k^nom = S_q,k (u − u^nom)_arm +
 d (``cost.posture_gradient``): once the load rows are inactive the plan brings d back to
-0 (at w_p = 100 /(rad² s) within about a second, at 20 in about five).
+0 (at w_p = 100 /(rad² s) within about a second, at 20 in about five); a joint the
+nominal moves keeps only the offset that lags behind it (d_j ← 0 where q̇^nom_j d_j > 0),
+so the return never pulls it against the way it is asked to go.
 A3 (``free_arm``): each free direction is open only where the posture effect of the
 joint, G = ∂TOF/∂F ∂F/∂q, raises the limiting wheel by more than its error over the
 declared payload box (``free_arm_mass_error``, ``free_arm_com_error``); the rest,
 A2's return included while a wheel is at risk, is closed to the hull {0, q̇_0}; a
-free joint stops 5 % of its range short of its limits. A4: while a wheel's load at node
+free joint stops 5 % of its range short of its limits and does not take the tool down
+into the band of 0.1 m above its clearance (C1 would scale the nominal's joints too). A4: while a wheel's load at node
 1 is below its deep floor (M5), a free direction is also closed where the reaction of
 starting it, H = ∂TOF/∂F ∂F/∂q̈, unloads that wheel.
 

@@ -25,7 +25,10 @@ from tipguard.control.mpc.cost import (
     tracking_gradient,
 )
 from tipguard.control.mpc.free_arm import (
+    TOOL_BAND_M,
+    TOOL_DECEL_SHARE,
     PayloadBox,
+    clear_of_ground,
     clear_of_limits,
     gated_box,
     gradient_bound,
@@ -33,6 +36,8 @@ from tipguard.control.mpc.free_arm import (
     posture_effect,
     reaction_backed,
     risk_timers,
+    slowed_box,
+    tool_height_rates,
     wheels_to_raise,
 )
 from tipguard.control.mpc.horizon import Horizon
@@ -198,7 +203,10 @@ class TofMpc(Controller):
         """Eq. A2: d ← clip(d + Δt (q̇_sent − q̇^nom), q − q_max, q − q_min), the offset
         the commands sent last cycle added to the nominal's posture (kept within the
         joint limits: the nominal's posture is never past them), and eq. A1's P ← P +
-        Δt q̇^nom."""
+        Δt q̇^nom. A joint the nominal moves keeps only the offset that lags behind it,
+        d_j ← 0 where s_j d_j > 0 (s_j = sign q̇^nom_j): the return never pulls it back
+        against the way it is asked to go (eq. A1: slowed or held, never reversed), as
+        it would after the nominal reverses a joint it held."""
         if not self.cfg.rows.arm_free:
             return
         if self._nominal_qd is not None:
@@ -210,6 +218,10 @@ class TofMpc(Controller):
         self.posture_offset = np.clip(self.posture_offset, np.minimum(q - self.q_max, 0.0),
                                       np.maximum(q - self.q_min, 0.0))
         self._nominal_qd = np.clip(cycle.nominal.arm_qd, -self.qd_max, self.qd_max)
+        side = np.where(np.abs(self._nominal_qd) > fam.ARM_AT_REST,
+                        np.sign(self._nominal_qd), 0.0)
+        self.posture_offset = np.where(side * self.posture_offset > 0.0, 0.0,
+                                       self.posture_offset)
 
     @property
     def n(self) -> int:
@@ -330,8 +342,9 @@ class TofMpc(Controller):
                  ) -> tuple[np.ndarray, np.ndarray]:
         """The box (lo, hi) (nq,) of the joints the nominal leaves still: eq. A1's, each
         direction open only where the posture raises the wheel that needs it for every
-        declared payload (eq. A3, ``tipguard.control.mpc.free_arm``) and, near lift-off,
-        where its reaction does not unload a wheel below the deep floor (eq. A4)."""
+        declared payload (eq. A3, ``tipguard.control.mpc.free_arm``), none that takes
+        the tool down towards its clearance (eq. C1) and, near lift-off, where its
+        reaction does not unload a wheel below the deep floor (eq. A4)."""
         lo, hi = fam.free_arm_box(problem.qd0, self.qd_max, self.nominal_progress,
                                   self.posture_offset)
         rows = self.cfg.rows
@@ -355,7 +368,15 @@ class TofMpc(Controller):
                 posture_effect(d_wrench, prediction.lins[0].d_qdd), prediction.loads.tof[0],
                 fam.floor(problem.margins, self.preset_tof_min, rows.deep_floor_fraction))
             up_clear, down_clear = up_clear & up_safe, down_clear & down_safe
-        return gated_box(lo, hi, problem.qd0, up & up_clear, down & down_clear)
+        lo, hi = gated_box(lo, hi, problem.qd0, up & up_clear, down & down_clear)
+        if self.cfg.tool_clearance <= 0.0:
+            return lo, hi
+        decel = TOOL_DECEL_SHARE * self.qdd_max
+        height, rates = tool_height_rates(arm, problem.q0, self.context.machine.z_c)
+        up_ground, down_ground = clear_of_ground(height, rates, problem.qd0, decel,
+                                                 self.cfg.tool_clearance + TOOL_BAND_M)
+        return slowed_box(lo, hi, problem.qd0, up_ground, down_ground,
+                          decel * self.horizon.dt_cmd)
 
     def violation(self, qp: Qp, x: np.ndarray) -> float:
         """The largest violation of the hard rows (velocity and acceleration boxes) by

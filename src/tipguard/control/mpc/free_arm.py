@@ -1,4 +1,4 @@
-"""The posture-backed free arm (eq. A3): which way each free arm joint may move.
+"""The posture-backed free arm (eqs. A3, A4): which way each free arm joint may move.
 
 A joint the nominal leaves still may move in ``tof_mpc_active`` (eq. A1) to keep the
 wheels loaded. The load rows alone would let it move wherever the QP's model says a
@@ -41,7 +41,8 @@ running may be slowed, never sped up). This holds for the way back to the nomina
 posture too (eq. A2's return): while a wheel is at risk the return, a motion the
 operator asked for earlier and ``tof_mpc`` would have dropped, is made only where its
 posture backs it; once the hazard has passed it is open (and moving further away is
-not). A free joint also stops short of its limits (``clear_of_limits``).
+not). A free joint also stops short of its limits (``clear_of_limits``) and keeps the
+tool above the band over its clearance (``clear_of_ground``, eq. C1).
 
 Near lift-off the reaction decides (eq. A4). Starting a free joint at its acceleration
 limit moves every wheel load at once by H_ij q̈_j, H = ∂TOF/∂F · ∂F/∂q̈ (4 × nq)
@@ -81,6 +82,10 @@ POSE_FD_STEP = 1e-6
 RISK_HOLD_S = 1.0
 #: a free joint stops this share of its range short of a joint limit [-]
 LIMIT_CLEARANCE_SHARE = 0.05
+#: a free joint keeps the tool this far above the tool clearance h_c (eq. C1) [m]
+TOOL_BAND_M = 0.1
+#: ... and a motion that would take it lower slows at this share of q̈_max [-]
+TOOL_DECEL_SHARE = 0.5
 
 
 @dataclass(frozen=True)
@@ -172,6 +177,46 @@ def clear_of_limits(q0: np.ndarray, qd0: np.ndarray, q_min: np.ndarray, q_max: n
     return stop < np.asarray(q_max) - clearance, stop > np.asarray(q_min) + clearance
 
 
+def tool_height_rates(arm, q: np.ndarray, z_c: float) -> tuple[float, np.ndarray]:
+    """(h, ∂h/∂q (nq,) [m/rad, m/m]): the tool's working point's height above the ground
+    plane of the tyre contacts, h = p_z + z_C in {B_C} (eq. C1), and its derivatives by
+    forward differences."""
+    q = np.asarray(q, dtype=float)
+    h = float(arm.tool_tip_position(q)[2]) + float(z_c)
+    rates = np.empty(q.size)
+    for j in range(q.size):
+        dq = q.copy()
+        dq[j] += POSE_FD_STEP
+        rates[j] = (float(arm.tool_tip_position(dq)[2]) + float(z_c) - h) / POSE_FD_STEP
+    return h, rates
+
+
+def clear_of_ground(height: float, rates: np.ndarray, qd0: np.ndarray,
+                    decel: np.ndarray, h_min: float) -> tuple[np.ndarray, np.ndarray]:
+    """(up, down) (nq,) bools: a free joint may move in a direction that lowers the tool
+    (s_j ∂h/∂q_j < 0) only while the height at its stopping point, h + ∂h/∂q_j q̇_0,j
+    |q̇_0,j| / (2 a_j) with the deceleration ``decel`` a_j, lies above ``h_min`` = h_c +
+    ``TOOL_BAND_M`` [m]; a motion already running there is slowed at a_j
+    (``slowed_box``). Eq. C1 scales the whole arm command by one factor once the tool is
+    at h_c, the joints the nominal moves too: a free joint that took the tool down there
+    would hold the task."""
+    rates, qd0 = np.asarray(rates, dtype=float), np.asarray(qd0, dtype=float)
+    stop = height + rates * qd0 * np.abs(qd0) / (2.0 * np.asarray(decel, dtype=float))
+    above = stop > h_min
+    return (rates >= 0.0) | above, (rates <= 0.0) | above
+
+
+def slowed_box(lo: np.ndarray, hi: np.ndarray, qd0: np.ndarray, up: np.ndarray,
+               down: np.ndarray, step: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The box (lo, hi) with a direction that is not open (``up``, ``down``) closed to
+    {0, q̇_0 slowed by ``step``} (a_j Δt_c): a motion running that way slows down at
+    a_j, one control period at a time, and does not start again."""
+    step = np.asarray(step, dtype=float)
+    hi = np.where(up, hi, np.minimum(hi, np.maximum(0.0, qd0 - step)))
+    lo = np.where(down, lo, np.maximum(lo, np.minimum(0.0, qd0 + step)))
+    return lo, hi
+
+
 def risk_timers(timers: np.ndarray, below: np.ndarray, dt: float) -> np.ndarray:
     """The time since each wheel was last at risk [s] (4,): 0 where ``below`` (the plan
     takes it below TOF_opt), else the last value + dt."""
@@ -199,3 +244,4 @@ def gated_box(lo: np.ndarray, hi: np.ndarray, qd0: np.ndarray, up: np.ndarray,
     hi = np.where(up, hi, np.minimum(hi, np.maximum(0.0, qd0)))
     lo = np.where(down, lo, np.maximum(lo, np.minimum(0.0, qd0)))
     return lo, hi
+
