@@ -127,6 +127,12 @@ def quaternion_coeffs(r: FloatArray) -> tuple[float, float, float, float]:
     return (q[0], q[1], q[2], (m[k][j] - m[j][k]) * t)
 
 
+def tool_height(arm: Any, q: Any, z_c: float) -> float:
+    """h(q) = p_z(q) + z_C [m]: the tool's working point (``ArmModel.tool_tip_position``,
+    in {B_C}) above the ground plane of the tyre contacts, z = −z_C in {B_C}."""
+    return float(arm.tool_tip_position(q)[2]) + float(z_c)
+
+
 class ArmModel:
     """Pinocchio model of the arm on a floating mount (see module docstring).
 

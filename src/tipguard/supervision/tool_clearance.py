@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tipguard.errors import check_real
+from tipguard.physics.arm import tool_height
 
 FloatArray = NDArray[np.float64]
 
@@ -58,11 +59,6 @@ class ToolClearanceConfig:
             object.__setattr__(self, name, check_real(
                 f"ToolClearanceConfig.{name}", getattr(self, name), lo, hi,
                 f"{lo:g} to {hi:g} {unit}"))
-
-
-def tool_height(arm: Any, q: Any, z_c: float) -> float:
-    """h(q) = p_z(q) + z_C [m]: the tool's working point above the ground plane."""
-    return float(arm.tool_tip_position(q)[2]) + float(z_c)
 
 
 def clearance_scale(arm: Any, q: Any, qd: Any, z_c: float,

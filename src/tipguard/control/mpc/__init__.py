@@ -141,9 +141,9 @@ joint, G = ∂TOF/∂F ∂F/∂q, raises the limiting wheel by more than its err
 declared payload box (``free_arm_mass_error``, ``free_arm_com_error``); the rest,
 A2's return included while a wheel is at risk, is closed to the hull {0, q̇_0}; a
 free joint stops 5 % of its range short of its limits and does not take the tool down
-into the band of 0.1 m above its clearance (C1 would scale the nominal's joints too). A4: while a wheel's load at node
-1 is below its deep floor (M5), a free direction is also closed where the reaction of
-starting it, H = ∂TOF/∂F ∂F/∂q̈, unloads that wheel.
+into the band of 0.1 m above its clearance (C1 would scale the nominal's joints too).
+A4: while a wheel's load at node 1 is below its deep floor (M5), a free direction is
+also closed where the reaction of starting it, H = ∂TOF/∂F ∂F/∂q̈, unloads that wheel.
 
 **Path preservation** (``path_preserving``, eqs. P1, P2). Limiting the twist per
 component changes the route (a turn whose yaw rate is slowed while the speed is kept

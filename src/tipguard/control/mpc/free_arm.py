@@ -71,6 +71,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tipguard.physics.arm import tool_height
 from tipguard.physics.orientation import gravity_row
 from tipguard.physics.tool_force import tool_force_wrench_jacobian
 
@@ -182,12 +183,12 @@ def tool_height_rates(arm, q: np.ndarray, z_c: float) -> tuple[float, np.ndarray
     plane of the tyre contacts, h = p_z + z_C in {B_C} (eq. C1), and its derivatives by
     forward differences."""
     q = np.asarray(q, dtype=float)
-    h = float(arm.tool_tip_position(q)[2]) + float(z_c)
+    h = tool_height(arm, q, z_c)
     rates = np.empty(q.size)
     for j in range(q.size):
         dq = q.copy()
         dq[j] += POSE_FD_STEP
-        rates[j] = (float(arm.tool_tip_position(dq)[2]) + float(z_c) - h) / POSE_FD_STEP
+        rates[j] = (tool_height(arm, dq, z_c) - h) / POSE_FD_STEP
     return h, rates
 
 
