@@ -18,11 +18,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tipguard.control.base import ControllerContext
+from tipguard.control.base import ControllerContext, Cycle, angles_from_rotation
 from tipguard.control.load_model import LoadModel
 from tipguard.control.mpc import TofMpc, TofMpcConfig
+from tipguard.control.mpc.linear_model import affine_loads, stop_loads
 from tipguard.control.mpc.rows import start_inhibit
 from tipguard.control.presets import repeatable_text
+from tipguard.control.testing import make_observation
 from tipguard.experiments.campaign import build_variant_loop, intensify
 from tipguard.experiments.campaign_config import DEFAULT_SEVERITY
 from tipguard.experiments.perturbation import Perturbation
@@ -30,6 +32,10 @@ from tipguard.experiments.runner import run_scenario
 from tipguard.experiments.scenario_file import load_scenario
 from tipguard.models import load_arm
 from tipguard.models.mjcf import machine_from_model
+from tipguard.observation import Command
+from tipguard.physics.loads import wheel_loads
+from tipguard.physics.orientation import rotation_ground_from_chassis
+from tipguard.physics.state import ChassisState
 
 SETTINGS = settings(max_examples=60, deadline=None)
 #: ∂TOF/∂ξ̇ of a machine [N s²/m, N s²/m, N s²/rad]
@@ -46,8 +52,9 @@ def _inhibit(h: np.ndarray, loads: np.ndarray, sign: np.ndarray, decel: np.ndarr
     direct[0, :, :3] = h
     model = types.SimpleNamespace(direct=direct)
     margins = types.SimpleNamespace(start_load_offset=np.zeros(4))
-    return start_inhibit(model, loads, np.zeros(7), np.zeros(3), sign, decel, floor,
-                         margins, np.zeros(4, dtype=bool), 1000.0)
+    check = start_inhibit(model, loads, np.zeros(7), np.zeros(3), sign, decel, floor,
+                          margins, np.zeros(4, dtype=bool), 1000.0)
+    return check.held, check.short
 
 
 @SETTINGS
@@ -140,3 +147,117 @@ def test_a_machine_that_cannot_afford_its_stop_is_not_set_moving(tmp_path) -> No
     travel = np.linalg.norm(np.diff(np.asarray(sup.log["chassis_position"])[:, :2], axis=0),
                             axis=1).sum()
     assert travel < 0.05, travel  # it never set off: nothing to stop
+
+
+@SETTINGS
+@given(passes=st.lists(st.booleans(), min_size=1, max_size=40), n=st.integers(1, 12))
+def test_a_short_wheel_is_released_only_after_a_run_of_passing_cycles(passes, n) -> None:
+    """One wheel starts short; a cycle passes when its load is 300 N above the floor
+    (beyond the hysteresis), fails when 100 N below. The wheel is released exactly at the
+    end of the first run of n consecutive passes; a failing cycle makes it short again at
+    once, and while it is short every component the nominal starts is held."""
+    model = types.SimpleNamespace(direct=np.zeros((1, 4, 7)))
+    margins = types.SimpleNamespace(start_load_offset=np.zeros(4))
+    short, clear = np.array([True, False, False, False]), np.zeros(4, dtype=int)
+    expected, run = True, 0
+    for ok in passes:
+        loads = np.array([1300.0 if ok else 900.0, 5000.0, 5000.0, 5000.0])
+        check = start_inhibit(model, loads, np.zeros(7), np.zeros(3), np.ones(3),
+                              np.zeros(3), np.full(4, 1000.0), margins, short, 1000.0, clear,
+                              n)
+        if expected:
+            run = run + 1 if ok else 0
+            expected = run < n
+        else:
+            run, expected = 0, not ok
+        assert bool(check.short[0]) == expected and check.held.all() == expected
+        assert not check.short[1:].any() and not check.slowed.any()
+        short, clear = check.short, check.clear
+
+
+#: nose down a 12° slope, arm forward and out with 600 kg: the rear wheels ≈ 965 N at
+#: rest, a stop unloads them by ≈ 476 N per m/s²
+DOWNHILL_Q = np.array([0.0, 0.26, -0.44, 0.6])
+DOWNHILL_PITCH = 0.21
+
+
+def _downhill_mpc(**overrides) -> TofMpc:
+    machine, arm = _shipped_models()
+    arm.set_payload(600.0)
+    cfg = TofMpcConfig(**{"tof_min": (1500.0,) * 4, "tof_opt": (3000.0,) * 4,
+                          "time_limit_ms": 1e3, "cold_time_limit_ms": 1e3,
+                          "hold_decel": (0.25, 0.15, 0.2), "stop_time": 2.0, **overrides})
+    return TofMpc(cfg, ControllerContext(machine, arm, 0.01, LoadModel(machine)))
+
+
+def _downhill_cycle(previous: Command, pitch: float, v_nominal: float = 0.8) -> Cycle:
+    obs = make_observation(0.0, rotation=rotation_ground_from_chassis(0.0, pitch, 0.0),
+                           twist=tuple(previous.twist), arm_q=DOWNHILL_Q, payload_mass=600.0)
+    return Cycle(obs, Command([v_nominal, 0.0, 0.0], [0.0] * 4), previous,
+                 angles_from_rotation(obs.rotation))
+
+
+def _drive(pitch_at, steps: int) -> np.ndarray:
+    """v_x commanded cycle by cycle from rest towards a nominal 0.8 m/s downhill, the
+    measured pitch ``pitch_at(k)`` [rad] (attitude noise), f_c = 0.5 (floor 750 N)."""
+    mpc = _downhill_mpc(start_floor_fraction=0.5)
+    previous = Command([0.0, 0.0, 0.0], [0.0] * 4)
+    out = []
+    for k in range(steps):
+        result = mpc.compute(_downhill_cycle(previous, pitch_at(k)))
+        assert result.fault is None, result.fault
+        previous = result.command
+        out.append(float(previous.twist[0]))
+    return np.array(out)
+
+
+def test_one_optimistic_cycle_does_not_set_off_a_machine_that_cannot_afford_its_stop():
+    """The rear wheels' stop leaves ≈ 727 N < 750 N: held. One cycle whose measured pitch
+    reads 2° instead of 12° (the rear ≈ 1.9 kN in the model) passes the check; it releases
+    nothing (the release needs 0.1 s of passing cycles), where a single passing cycle
+    used to set the machine off for good (a moving machine was not checked again). A
+    longer optimistic spell (0.2 s) does release it, and once the pitch reads 12° again
+    the continue check slows it at a_h = 0.25 m/s², never faster than it was."""
+    steep = _drive(lambda k: DOWNHILL_PITCH, 40)
+    np.testing.assert_allclose(steep, 0.0, atol=1e-9)
+    blip = _drive(lambda k: 0.035 if k == 10 else DOWNHILL_PITCH, 40)
+    np.testing.assert_allclose(blip, 0.0, atol=1e-9)
+    spell = _drive(lambda k: 0.035 if 10 <= k < 30 else DOWNHILL_PITCH, 60)
+    assert spell[:19].max() < 1e-9 and spell[29] > 0.05, spell  # released after 0.1 s
+    after = spell[30:]
+    decel = -np.diff(np.concatenate([[spell[29]], after])) / 0.01
+    assert decel.min() > 0.25 - 1e-3 or after.max() < 1e-9, decel
+    assert after.max() <= spell[29] + 1e-9
+
+
+def test_the_stopping_reserve_makes_the_honoured_stop_at_low_speed() -> None:
+    """Eq. M2 with the honoured floor: cruising downhill at 0.3 m/s, the reserve's stop
+    at the reference is max(v/T_s, a_s) = 0.5 m/s² (T_s = 2 s: v/T_s = 0.15 m/s²). Its
+    rows for the rear wheels (whose load the stop takes) equal the loads at each node's
+    state decelerating at 0.5 m/s², the front wheels' (the stop loads them: one-sided)
+    the loads unbraked, both from the numpy formula and the arm's RNEA."""
+    mpc = _downhill_mpc()
+    machine, arm = _shipped_models()
+    previous = Command([0.3, 0.0, 0.0], [0.0] * 4)
+    cyc = _downhill_cycle(previous, DOWNHILL_PITCH, 0.3)
+    u_ref = np.zeros((mpc.n, mpc.nu))
+    model = affine_loads(mpc.horizon, mpc.predict_loads(cyc, u_ref), u_ref, 0.0, u_ref[0])
+    v0 = np.concatenate([previous.twist, previous.arm_qd])
+    direction = np.concatenate([[1.0, 0.0, 0.0], np.zeros(4)])
+    _, c_stop = stop_loads(mpc.horizon, model, v0, 2.0, direction, u_ref,
+                           np.array([0.5, 0.3, 0.3]))
+    rot = rotation_ground_from_chassis(*cyc.orientation)
+
+    def loads_at(a_x: float) -> np.ndarray:
+        w = arm.wrench_on_chassis(DOWNHILL_Q, np.zeros(4), np.zeros(4), rot,
+                                  [0.0, 0.0, 0.0], [0.3, 0.0, 0.0], [a_x, 0.0, 0.0],
+                                  [0.0, 0.0, 0.0])
+        state = ChassisState.from_vectors(np.asarray(cyc.orientation),
+                                          np.array([0.3, 0.0, 0.0]), np.array([a_x, 0, 0]))
+        return wheel_loads(machine, state, w).total
+
+    braked, cruising = loads_at(-0.5), loads_at(0.0)
+    assert np.all(cruising[2:] - braked[2:] > 200.0)  # the stop takes ≥ 200 N off the rear
+    expected = np.concatenate([cruising[:2], braked[2:]])
+    rows = c_stop.reshape(mpc.n, 4)
+    np.testing.assert_allclose(rows, np.tile(expected, (mpc.n, 1)), atol=1.0)

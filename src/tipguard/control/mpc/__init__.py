@@ -57,7 +57,11 @@ node k also carries the loads the machine would have if it began to stop there, 
 velocity decaying as u = −v_k / T_s, on the same linearisation::
 
     TOF_k^stop(u) = TOF_k(u) − A_k u_{k−1} − A_k⁺ v_k(u) / T_s
+                    − Σ_c A_k,c⁺ s_c max(0, a_s,c − |v_k,c^ref| / T_s)
                   ≥ min(TOF_min − (1 − f_s) TOF_min^preset, TOF_k^stop(u_ref))
+
+(the last term: each chassis component the reference moves at node k stops at no less
+than the honoured a_s = max(a_h, a_min) of eq. M4, the stop the machine really makes)
 
 soft, with slacks penalised like the TOF_min slacks. *One-sided* (A_k⁺): in wheel i's row
 only the components whose stop unloads it count, so the QP cannot raise a reserve by a
@@ -92,11 +96,14 @@ starting it and stopping it at a_s, one-sided like eq. M2,
 are compared with the floor max(TOF_min,i − (1 − f_c) TOF_min,i^preset, f_c
 TOF_min,i^preset) (it rises with the load feedback's margin, a measured load above the
 model's never lowers it), with a hysteresis of ``rows.START_HYSTERESIS_UNITS`` load
-units (200 N on the reference machine). While a wheel is short every resting chassis
-component the nominal would start stays at 0 — all of them: a turn on the spot, whose
-rigid-model loads hardly move, scrubs the tyres of a machine resting light on a wheel. A
-motion already under way is left to the other rows (an inhibit toggled at speed makes the
-drive creep in pulses that rock the chassis).
+units (200 N on the reference machine); a wheel once short is released only after its
+check has passed ``rows.START_RELEASE_S`` (0.1 s) of cycles in a row, so one optimistic
+cycle of a noisy prediction releases nothing. While a wheel is short every resting
+chassis component the nominal would start stays at 0 — all of them: a turn on the
+spot, whose rigid-model loads hardly move, scrubs the tyres of a machine resting light
+on a wheel — and every moving component whose stop unloads a short wheel is slowed at
+a_h to rest (eq. M3's boxes, as if the nominal had stopped it; never sped up): the
+check stays part of the MPC once the machine moves.
 
 **Deep tier** (``deep_floor_fraction`` f_d > 0, eq. M5). The L1 + ½ μ s² penalty is
 nearly linear in the shortfall, so a plan may buy a later gain with a deep dip now (start

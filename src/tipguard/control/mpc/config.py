@@ -172,10 +172,11 @@ class RowSettings:
             0..a_max (eq. M3): a chassis motion the nominal slows decays at least at
             a_h. 0: the plan may hold it.
         start_floor_fraction: f_c [-], 0..1 (eq. M4): a chassis component at rest is not
-            set moving while starting and stopping it at max(``hold_decel``,
-            ``stop_decel_min``) (the slowest stop the machine makes) would take a wheel
-            below max(TOF_min,i − (1 − f_c) TOF_min,i^preset, f_c TOF_min,i^preset).
-            Needs ``hold_decel`` > 0. 0: off.
+            set moving, and a moving one is slowed at ``hold_decel`` to rest, while
+            stopping it at max(``hold_decel``, ``stop_decel_min``) (the slowest stop the
+            machine makes) would take a wheel below max(TOF_min,i − (1 − f_c)
+            TOF_min,i^preset, f_c TOF_min,i^preset); a wheel found short is released
+            after 0.1 s of passing cycles. Needs ``hold_decel`` > 0. 0: off.
         deep_floor_fraction: f_d [-], 0..1 (eq. M5): below TOF_min,i − (1 − f_d)
             TOF_min,i^preset a load row's shortfall costs ``rho_deep``. 0: off (no
             extra variables).

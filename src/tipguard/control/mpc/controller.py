@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -139,6 +140,13 @@ class TofMpc(Controller):
         #: [m/s², m/s², rad/s²]; with a_h = 0 (M3 off) no stop is assumed
         self.start_decel = np.where(self.hold_decel > 0.0, np.maximum(
             self.hold_decel, np.asarray(config.stop_decel_min, dtype=float)), 0.0)
+        #: eq. M2's honoured stop: no stop of the operator is gentler than a_min =
+        #: ``stop_decel_min``, nor than the stop priority's a_h [m/s², m/s², rad/s²]
+        self.reserve_decel = np.maximum(self.hold_decel,
+                                        np.asarray(config.stop_decel_min, dtype=float))
+        #: eq. M4: a short wheel is released after this many consecutive passing cycles
+        self.release_cycles = max(1, math.ceil(fam.START_RELEASE_S / context.control_dt
+                                               - 1e-9))
         self._a_limits_list = self.a_limits.tolist()
         #: Δt_c (a_max, q̈_max): the command's largest step from v_0 [m/s, rad/s]
         self._command_step = (self.horizon.dt_cmd * self.a_limits).tolist()
@@ -187,6 +195,8 @@ class TofMpc(Controller):
         self.last: Plan | None = None
         #: start inhibit (eq. M4): the wheels short of the start floor last cycle
         self.start_short = np.zeros(4, dtype=bool)
+        #: ... and the consecutive cycles each short wheel's check has passed
+        self.start_clear = np.zeros(4, dtype=int)
         self._path_first = False  # the path rows (eq. P1) hold node 1 on the line
         self.converged = False  # a solve has converged since reset (start-up over)
         self.failures = 0  # consecutive cycles without a solved QP
@@ -287,13 +297,20 @@ class TofMpc(Controller):
         cfg, horizon, n = self.cfg, self.horizon, self.horizon.n
         margins = problem.margins
         held = None
+        nominal_twist = problem.nominal.twist
         if cfg.rows.start_floor_fraction > 0.0:
             f_c = cfg.rows.start_floor_fraction
             start_floor = np.maximum(fam.floor(margins, self.preset_tof_min, f_c),
                                      f_c * self.preset_tof_min)
-            held, self.start_short = fam.start_inhibit(
+            check = fam.start_inhibit(
                 model, prediction.loads.tof[0], u_ref[0], problem.xi0, problem.direction[:3],
-                self.start_decel, start_floor, margins, self.start_short, self.load_unit)
+                self.start_decel, start_floor, margins, self.start_short, self.load_unit,
+                self.start_clear, self.release_cycles)
+            held, self.start_short, self.start_clear = check.held, check.short, check.clear
+            # a motion whose honoured stop the loads cannot afford is brought to rest at
+            # the stop priority's a_h, as if the nominal had stopped it (eq. M3's boxes)
+            nominal_twist = np.where(check.slowed, 0.0, nominal_twist)
+            held = held | check.slowed
         target = fam.sigma_target(model, problem.u_nom, margins, self.sigma_deadband,
                                   prediction.loads.tof[0] if cfg.rows.relax_to_reference
                                   else None, self.load_unit)
@@ -302,7 +319,7 @@ class TofMpc(Controller):
             cfg.rows.selective, held,
             self.free_arm(problem, prediction) if cfg.rows.arm_free else None)
         hold = self.hold_decel if cfg.rows.selective else np.zeros(3)
-        lo_k, hi_k, cap1 = fam.stop_priority(horizon, problem.xi0, problem.nominal.twist,
+        lo_k, hi_k, cap1 = fam.stop_priority(horizon, problem.xi0, nominal_twist,
                                              hold, xi_lo, xi_hi)
         families = {"load": target.load}
         families["xi"], families["qd"] = fam.velocity_boxes(lo_k, hi_k, qd_lo, qd_hi,
@@ -320,7 +337,7 @@ class TofMpc(Controller):
             # eq. M2 while the operator is not braking (a brake is the load rows' job:
             # the reserve would ask it to be harder)
             l_s, c_s = stop_loads(horizon, model, problem.v0, cfg.rows.stop_time,
-                                  problem.direction)
+                                  problem.direction, u_ref, self.reserve_decel)
             families["stop"] = fam.stopping_reserve(
                 l_s, c_s, u_ref, fam.floor(margins, self.preset_tof_min,
                                            cfg.rows.stop_floor_fraction), self.load_unit)

@@ -17,7 +17,7 @@ import numpy as np
 from tipguard.control.base import CycleMargins
 from tipguard.control.load_model import N_WHEELS
 from tipguard.control.mpc.horizon import Horizon, mv, tiled
-from tipguard.control.mpc.linear_model import AffineLoads
+from tipguard.control.mpc.linear_model import AT_REST, AffineLoads
 from tipguard.control.route import ROUTE_LENGTH_M, route_angle, route_metric
 from tipguard.observation import Command
 
@@ -27,13 +27,13 @@ INF = 1e30  # OSQP's infinity
 #: start inhibit (eq. M4): a wheel short of the start floor is released only this far
 #: above it, in QP load units (0.2 u = 200 N at the reference margin)
 START_HYSTERESIS_UNITS = 0.2
+#: ... and only once its check has passed for this long without a break [s]
+START_RELEASE_S = 0.1
 
 
 def load_unit(tof_min: np.ndarray) -> float:
     """u = mean TOF_min,i / ``MARGIN_IN_UNITS`` [N]: the QP's load unit for a machine."""
     return float(np.mean(np.asarray(tof_min, dtype=float))) / MARGIN_IN_UNITS
-#: a chassis component slower than this is at rest [m/s, rad/s]
-AT_REST = 1e-3
 #: a joint the nominal moves slower than this is free with ``arm_free`` [rad/s, m/s]
 ARM_AT_REST = 1e-3
 #: eq. A1: a joint the nominal has moved this far keeps that progress [rad, m]
@@ -202,29 +202,62 @@ def deep_tier_width(tof_min_preset: np.ndarray, fraction: float, n: int,
     return np.tile((1.0 - fraction) * tof_min_preset, n) / unit
 
 
-def start_inhibit(model: AffineLoads, loads_1: np.ndarray, u_ref_0: np.ndarray,
-                  xi0: np.ndarray, sign: np.ndarray, hold_decel: np.ndarray,
-                  start_floor: np.ndarray, margins: CycleMargins, short: np.ndarray,
-                  unit: float) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. M4: the chassis components held at rest, (3,) bool, and the wheels short of
-    the start floor (4,) bool (the hysteresis state of the next cycle).
+@dataclass(frozen=True)
+class StartCheck:
+    """Eq. M4's verdict of one cycle and the state it carries to the next.
 
-    The loads of a start and a stop at a_h: the reference plan's node-1 loads
-    ``loads_1`` [N] with its first accelerations replaced by −s_c a_h,c (``sign`` s_c:
+    Attributes:
+        held: the chassis components kept at rest (3,) bool.
+        slowed: the moving chassis components brought to rest at the stop priority's
+            a_h (3,) bool: their honoured stop takes a short wheel below the floor.
+        short: the wheels short of the start floor (4,) bool.
+        clear: per short wheel, the consecutive cycles its check has passed (4,) int;
+            it is released after ``release_cycles`` of them.
+    """
+
+    held: np.ndarray
+    slowed: np.ndarray
+    short: np.ndarray
+    clear: np.ndarray
+
+
+def start_inhibit(model: AffineLoads, loads_1: np.ndarray, u_ref_0: np.ndarray,
+                  xi0: np.ndarray, sign: np.ndarray, stop_decel: np.ndarray,
+                  start_floor: np.ndarray, margins: CycleMargins, short: np.ndarray,
+                  unit: float, clear: np.ndarray | None = None,
+                  release_cycles: int = 1) -> StartCheck:
+    """Eq. M4: the start and continue check (``StartCheck``).
+
+    The loads of the machine at its reference speed and of its honoured stop at a_s
+    (``stop_decel`` [m/s², m/s², rad/s²]): the reference plan's node-1 loads
+    ``loads_1`` [N] with its first accelerations replaced by −s_c a_s,c (``sign`` s_c:
     the sign of the nominal's ξ_c, else of ξ_0,c), one-sided (only the terms that unload
     a wheel count), from the rigid model, plus the margins' start-load offset (a planned
-    lift: the payload on the tool), against ``start_floor``; a wheel once short
-    (``short``) is released only ``START_HYSTERESIS_UNITS`` load units ``unit`` [N] above
-    it. While a wheel is short, every resting component the nominal would start is held."""
+    lift: the payload on the tool), against ``start_floor`` [N]. A wheel becomes short
+    the first cycle it is below the floor; once short (``short``) it is released only
+    after its check has passed ``release_cycles`` consecutive cycles (``clear``, the
+    count so far), each ``START_HYSTERESIS_UNITS`` load units ``unit`` [N] above the
+    floor: one optimistic cycle of a noisy prediction does not release a start. While a
+    wheel is short, every resting component the nominal would start is held, and every
+    moving component whose stop unloads a short wheel is slowed (``slowed``)."""
     h = model.direct[0, :, :3]  # (4, 3): ∂TOF_1/∂ξ̇
-    stop_terms = -h * (sign * hold_decel)[None, :]
+    unloading = np.minimum(-h * (sign * stop_decel)[None, :], 0.0)
     loads = (np.asarray(loads_1, dtype=float) - h @ np.asarray(u_ref_0[:3], dtype=float)
-             + np.minimum(stop_terms, 0.0).sum(axis=1)
-             + np.asarray(margins.start_load_offset, dtype=float))
-    now_short = loads < start_floor + START_HYSTERESIS_UNITS * unit * short
+             + unloading.sum(axis=1) + np.asarray(margins.start_load_offset, dtype=float))
+    was_short = np.asarray(short, dtype=bool)
+    passes = loads >= start_floor + START_HYSTERESIS_UNITS * unit * was_short
+    count = np.zeros(4, dtype=int) if clear is None else np.asarray(clear, dtype=int)
+    count = np.where(was_short & passes, count + 1, 0)
+    now_short = np.where(was_short, count < release_cycles, ~passes)
+    count = np.where(now_short, count, 0)
+    none = np.zeros(3, dtype=bool)
+    if not now_short.any():
+        return StartCheck(none, none.copy(), now_short, count)
     resting = np.abs(xi0) < AT_REST
-    held = (sign != 0.0) & resting if now_short.any() else np.zeros(3, dtype=bool)
-    return held, now_short
+    held = (sign != 0.0) & resting
+    slowed = (sign != 0.0) & ~resting & (np.sign(xi0) == sign) & np.any(
+        unloading[now_short] < 0.0, axis=0)
+    return StartCheck(held, slowed, now_short, count)
 
 
 def on_path(twist: np.ndarray, nominal_twist: np.ndarray) -> bool:
