@@ -171,7 +171,7 @@ def test_a_short_wheel_is_released_only_after_a_run_of_passing_cycles(passes, n)
         else:
             run, expected = 0, not ok
         assert bool(check.short[0]) == expected and check.held.all() == expected
-        assert not check.short[1:].any() and not check.slowed.any()
+        assert not check.short[1:].any() and not check.capped.any()
         short, clear = check.short, check.clear
 
 
@@ -217,17 +217,14 @@ def test_one_optimistic_cycle_does_not_set_off_a_machine_that_cannot_afford_its_
     nothing (the release needs 0.1 s of passing cycles), where a single passing cycle
     used to set the machine off for good (a moving machine was not checked again). A
     longer optimistic spell (0.2 s) does release it, and once the pitch reads 12° again
-    the continue check slows it at a_h = 0.25 m/s², never faster than it was."""
+    the continue check lets it gain no more speed."""
     steep = _drive(lambda k: DOWNHILL_PITCH, 40)
     np.testing.assert_allclose(steep, 0.0, atol=1e-9)
     blip = _drive(lambda k: 0.035 if k == 10 else DOWNHILL_PITCH, 40)
     np.testing.assert_allclose(blip, 0.0, atol=1e-9)
     spell = _drive(lambda k: 0.035 if 10 <= k < 30 else DOWNHILL_PITCH, 60)
     assert spell[:19].max() < 1e-9 and spell[29] > 0.05, spell  # released after 0.1 s
-    after = spell[30:]
-    decel = -np.diff(np.concatenate([[spell[29]], after])) / 0.01
-    assert decel.min() > 0.25 - 1e-3 or after.max() < 1e-9, decel
-    assert after.max() <= spell[29] + 1e-9
+    assert spell[30:].max() <= spell[30] + 1e-9 and spell[30] <= spell[29] + 0.011
 
 
 def test_the_stopping_reserve_makes_the_honoured_stop_at_low_speed() -> None:

@@ -582,8 +582,8 @@ def test_start_inhibit_keeps_a_machine_at_rest_that_could_not_stop_gently(models
     (forward: its stop unloads the rear), and does with f_c = 0.4 (600 N), exactly as
     without the inhibit. Were the stop only a_h (a_min = 0.25 m/s², ≈ 846 N left) it
     would set off at f_c = 0.5 too. Reversing (its stop loads the rear) is not
-    inhibited. A machine already moving whose stop leaves < 900 N (f_c = 0.6) is slowed at
-    the stop priority's a_h (eq. M4's continue check), never sped up."""
+    inhibited. A machine already moving whose stop leaves < 900 N (f_c = 0.6) gains no
+    speed (eq. M4's continue check: 0.8 m/s kept with 1.2 asked) and is not braked."""
     base = {"hold_decel": (0.25, 0.15, 0.2), "stop_time": 2.0}
     held = _drive_trace(models, lambda k: 0.8, 100, 0.0, start_floor_fraction=0.5, **base)
     np.testing.assert_allclose(held, 0.0, atol=1e-9)
@@ -599,9 +599,9 @@ def test_start_inhibit_keeps_a_machine_at_rest_that_could_not_stop_gently(models
     back = _drive_trace(models, lambda k: -0.8, 100, 0.0, start_floor_fraction=0.6, **base)
     np.testing.assert_allclose(back, _drive_trace(models, lambda k: -0.8, 100, 0.0, **base),
                                atol=1e-9)
-    moving = _drive_trace(models, lambda k: 0.8, 50, 0.8, start_floor_fraction=0.6, **base)
-    decel = -np.diff(np.concatenate([[0.8], moving])) / 0.01
-    assert decel.min() > 0.25 - 1e-3 and moving[-1] < 0.8 - 0.25 * 0.5 + 1e-3, moving
+    moving = _drive_trace(models, lambda k: 1.2, 50, 0.8, start_floor_fraction=0.6, **base)
+    assert _drive_trace(models, lambda k: 1.2, 50, 0.8, **base)[-1] > 0.95
+    np.testing.assert_allclose(moving, 0.8, atol=1e-6)
 
 
 def test_deep_tier_keeps_a_dip_from_being_traded_for_a_later_gain(models):

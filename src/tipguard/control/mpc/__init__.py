@@ -101,9 +101,11 @@ check has passed ``rows.START_RELEASE_S`` (0.1 s) of cycles in a row, so one opt
 cycle of a noisy prediction releases nothing. While a wheel is short every resting
 chassis component the nominal would start stays at 0 — all of them: a turn on the
 spot, whose rigid-model loads hardly move, scrubs the tyres of a machine resting light
-on a wheel — and every moving component whose stop unloads a short wheel is slowed at
-a_h to rest (eq. M3's boxes, as if the nominal had stopped it; never sped up): the
-check stays part of the MPC once the machine moves.
+on a wheel — and every moving component whose stop unloads a short wheel is boxed to
+the hull {0, ξ_0,c}: it may slow as the load rows allow, never gain speed. The check
+stays part of the MPC once the machine moves; it does not brake (a brake the supervisor
+forces takes load off the same wheel, and a stop's transfer does not shrink with the
+speed it starts from).
 
 **Deep tier** (``deep_floor_fraction`` f_d > 0, eq. M5). The L1 + ½ μ s² penalty is
 nearly linear in the shortfall, so a plan may buy a later gain with a deep dip now (start

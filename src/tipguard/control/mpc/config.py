@@ -172,7 +172,7 @@ class RowSettings:
             0..a_max (eq. M3): a chassis motion the nominal slows decays at least at
             a_h. 0: the plan may hold it.
         start_floor_fraction: f_c [-], 0..1 (eq. M4): a chassis component at rest is not
-            set moving, and a moving one is slowed at ``hold_decel`` to rest, while
+            set moving, and a moving one gains no speed, while
             stopping it at max(``hold_decel``, ``stop_decel_min``) (the slowest stop the
             machine makes) would take a wheel below max(TOF_min,i − (1 − f_c)
             TOF_min,i^preset, f_c TOF_min,i^preset); a wheel found short is released

@@ -297,7 +297,6 @@ class TofMpc(Controller):
         cfg, horizon, n = self.cfg, self.horizon, self.horizon.n
         margins = problem.margins
         held = None
-        nominal_twist = problem.nominal.twist
         if cfg.rows.start_floor_fraction > 0.0:
             f_c = cfg.rows.start_floor_fraction
             start_floor = np.maximum(fam.floor(margins, self.preset_tof_min, f_c),
@@ -306,11 +305,9 @@ class TofMpc(Controller):
                 model, prediction.loads.tof[0], u_ref[0], problem.xi0, problem.direction[:3],
                 self.start_decel, start_floor, margins, self.start_short, self.load_unit,
                 self.start_clear, self.release_cycles)
-            held, self.start_short, self.start_clear = check.held, check.short, check.clear
-            # a motion whose honoured stop the loads cannot afford is brought to rest at
-            # the stop priority's a_h, as if the nominal had stopped it (eq. M3's boxes)
-            nominal_twist = np.where(check.slowed, 0.0, nominal_twist)
-            held = held | check.slowed
+            self.start_short, self.start_clear = check.short, check.clear
+            # held at rest, or (moving) capped at its speed: the hull's {0, ξ_0} side
+            held = check.held | check.capped
         target = fam.sigma_target(model, problem.u_nom, margins, self.sigma_deadband,
                                   prediction.loads.tof[0] if cfg.rows.relax_to_reference
                                   else None, self.load_unit)
@@ -319,7 +316,7 @@ class TofMpc(Controller):
             cfg.rows.selective, held,
             self.free_arm(problem, prediction) if cfg.rows.arm_free else None)
         hold = self.hold_decel if cfg.rows.selective else np.zeros(3)
-        lo_k, hi_k, cap1 = fam.stop_priority(horizon, problem.xi0, nominal_twist,
+        lo_k, hi_k, cap1 = fam.stop_priority(horizon, problem.xi0, problem.nominal.twist,
                                              hold, xi_lo, xi_hi)
         families = {"load": target.load}
         families["xi"], families["qd"] = fam.velocity_boxes(lo_k, hi_k, qd_lo, qd_hi,

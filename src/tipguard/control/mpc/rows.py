@@ -122,7 +122,8 @@ def velocity_hull(xi0: np.ndarray, qd0: np.ndarray, nominal: Command, v_max: np.
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(ξ_lo, ξ_hi, q̇_lo, q̇_hi): the drive limits, with ``selective`` the hull of
     {0, reference, nominal} per component (a motion is slowed or held, never sped up or
-    reversed), and the chassis components ``held`` by the start inhibit at rest. With
+    reversed), and the chassis components ``held`` by the start check at their speed
+    (at rest: at 0) on the side they would gain it. With
     ``free_arm`` (lo, hi) (nq,) (eq. A1), each joint the nominal does not move has that
     box instead."""
     if selective:
@@ -208,15 +209,15 @@ class StartCheck:
 
     Attributes:
         held: the chassis components kept at rest (3,) bool.
-        slowed: the moving chassis components brought to rest at the stop priority's
-            a_h (3,) bool: their honoured stop takes a short wheel below the floor.
+        capped: the moving chassis components kept from gaining speed (3,) bool: their
+            honoured stop takes a short wheel below the floor.
         short: the wheels short of the start floor (4,) bool.
         clear: per short wheel, the consecutive cycles its check has passed (4,) int;
             it is released after ``release_cycles`` of them.
     """
 
     held: np.ndarray
-    slowed: np.ndarray
+    capped: np.ndarray
     short: np.ndarray
     clear: np.ndarray
 
@@ -239,7 +240,7 @@ def start_inhibit(model: AffineLoads, loads_1: np.ndarray, u_ref_0: np.ndarray,
     count so far), each ``START_HYSTERESIS_UNITS`` load units ``unit`` [N] above the
     floor: one optimistic cycle of a noisy prediction does not release a start. While a
     wheel is short, every resting component the nominal would start is held, and every
-    moving component whose stop unloads a short wheel is slowed (``slowed``)."""
+    moving component whose stop unloads a short wheel is capped (``capped``)."""
     h = model.direct[0, :, :3]  # (4, 3): ∂TOF_1/∂ξ̇
     unloading = np.minimum(-h * (sign * stop_decel)[None, :], 0.0)
     loads = (np.asarray(loads_1, dtype=float) - h @ np.asarray(u_ref_0[:3], dtype=float)
@@ -255,9 +256,9 @@ def start_inhibit(model: AffineLoads, loads_1: np.ndarray, u_ref_0: np.ndarray,
         return StartCheck(none, none.copy(), now_short, count)
     resting = np.abs(xi0) < AT_REST
     held = (sign != 0.0) & resting
-    slowed = (sign != 0.0) & ~resting & (np.sign(xi0) == sign) & np.any(
+    capped = (sign != 0.0) & ~resting & (np.sign(xi0) == sign) & np.any(
         unloading[now_short] < 0.0, axis=0)
-    return StartCheck(held, slowed, now_short, count)
+    return StartCheck(held, capped, now_short, count)
 
 
 def on_path(twist: np.ndarray, nominal_twist: np.ndarray) -> bool:
