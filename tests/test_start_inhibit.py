@@ -21,7 +21,6 @@ from hypothesis import strategies as st
 from tipguard.control.base import ControllerContext, Cycle, angles_from_rotation
 from tipguard.control.load_model import LoadModel
 from tipguard.control.mpc import TofMpc, TofMpcConfig
-from tipguard.control.mpc.linear_model import affine_loads, stop_loads
 from tipguard.control.mpc.rows import start_inhibit
 from tipguard.control.presets import repeatable_text
 from tipguard.control.testing import make_observation
@@ -33,9 +32,7 @@ from tipguard.experiments.scenario_file import load_scenario
 from tipguard.models import load_arm
 from tipguard.models.mjcf import machine_from_model
 from tipguard.observation import Command
-from tipguard.physics.loads import wheel_loads
 from tipguard.physics.orientation import rotation_ground_from_chassis
-from tipguard.physics.state import ChassisState
 
 SETTINGS = settings(max_examples=60, deadline=None)
 #: ∂TOF/∂ξ̇ of a machine [N s²/m, N s²/m, N s²/rad]
@@ -225,36 +222,3 @@ def test_one_optimistic_cycle_does_not_set_off_a_machine_that_cannot_afford_its_
     spell = _drive(lambda k: 0.035 if 10 <= k < 30 else DOWNHILL_PITCH, 60)
     assert spell[:19].max() < 1e-9 and spell[29] > 0.05, spell  # released after 0.1 s
     assert spell[30:].max() <= spell[30] + 1e-9 and spell[30] <= spell[29] + 0.011
-
-
-def test_the_stopping_reserve_makes_the_honoured_stop_at_low_speed() -> None:
-    """Eq. M2 with the honoured floor: cruising downhill at 0.3 m/s, the reserve's stop
-    at the reference is max(v/T_s, a_s) = 0.5 m/s² (T_s = 2 s: v/T_s = 0.15 m/s²). Its
-    rows for the rear wheels (whose load the stop takes) equal the loads at each node's
-    state decelerating at 0.5 m/s², the front wheels' (the stop loads them: one-sided)
-    the loads unbraked, both from the numpy formula and the arm's RNEA."""
-    mpc = _downhill_mpc()
-    machine, arm = _shipped_models()
-    previous = Command([0.3, 0.0, 0.0], [0.0] * 4)
-    cyc = _downhill_cycle(previous, DOWNHILL_PITCH, 0.3)
-    u_ref = np.zeros((mpc.n, mpc.nu))
-    model = affine_loads(mpc.horizon, mpc.predict_loads(cyc, u_ref), u_ref, 0.0, u_ref[0])
-    v0 = np.concatenate([previous.twist, previous.arm_qd])
-    direction = np.concatenate([[1.0, 0.0, 0.0], np.zeros(4)])
-    _, c_stop = stop_loads(mpc.horizon, model, v0, 2.0, direction, u_ref,
-                           np.array([0.5, 0.3, 0.3]))
-    rot = rotation_ground_from_chassis(*cyc.orientation)
-
-    def loads_at(a_x: float) -> np.ndarray:
-        w = arm.wrench_on_chassis(DOWNHILL_Q, np.zeros(4), np.zeros(4), rot,
-                                  [0.0, 0.0, 0.0], [0.3, 0.0, 0.0], [a_x, 0.0, 0.0],
-                                  [0.0, 0.0, 0.0])
-        state = ChassisState.from_vectors(np.asarray(cyc.orientation),
-                                          np.array([0.3, 0.0, 0.0]), np.array([a_x, 0, 0]))
-        return wheel_loads(machine, state, w).total
-
-    braked, cruising = loads_at(-0.5), loads_at(0.0)
-    assert np.all(cruising[2:] - braked[2:] > 200.0)  # the stop takes ≥ 200 N off the rear
-    expected = np.concatenate([cruising[:2], braked[2:]])
-    rows = c_stop.reshape(mpc.n, 4)
-    np.testing.assert_allclose(rows, np.tile(expected, (mpc.n, 1)), atol=1.0)

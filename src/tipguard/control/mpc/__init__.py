@@ -57,11 +57,8 @@ node k also carries the loads the machine would have if it began to stop there, 
 velocity decaying as u = −v_k / T_s, on the same linearisation::
 
     TOF_k^stop(u) = TOF_k(u) − A_k u_{k−1} − A_k⁺ v_k(u) / T_s
-                    − Σ_c A_k,c⁺ s_c max(0, a_s,c − |v_k,c^ref| / T_s)
                   ≥ min(TOF_min − (1 − f_s) TOF_min^preset, TOF_k^stop(u_ref))
 
-(the last term: each chassis component the reference moves at node k stops at no less
-than the honoured a_s = max(a_h, a_min) of eq. M4, the stop the machine really makes)
 
 soft, with slacks penalised like the TOF_min slacks. *One-sided* (A_k⁺): in wheel i's row
 only the components whose stop unloads it count, so the QP cannot raise a reserve by a

@@ -140,10 +140,6 @@ class TofMpc(Controller):
         #: [m/s², m/s², rad/s²]; with a_h = 0 (M3 off) no stop is assumed
         self.start_decel = np.where(self.hold_decel > 0.0, np.maximum(
             self.hold_decel, np.asarray(config.stop_decel_min, dtype=float)), 0.0)
-        #: eq. M2's honoured stop: no stop of the operator is gentler than a_min =
-        #: ``stop_decel_min``, nor than the stop priority's a_h [m/s², m/s², rad/s²]
-        self.reserve_decel = np.maximum(self.hold_decel,
-                                        np.asarray(config.stop_decel_min, dtype=float))
         #: eq. M4: a short wheel is released after this many consecutive passing cycles
         self.release_cycles = max(1, math.ceil(fam.START_RELEASE_S / context.control_dt
                                                - 1e-9))
@@ -334,7 +330,7 @@ class TofMpc(Controller):
             # eq. M2 while the operator is not braking (a brake is the load rows' job:
             # the reserve would ask it to be harder)
             l_s, c_s = stop_loads(horizon, model, problem.v0, cfg.rows.stop_time,
-                                  problem.direction, u_ref, self.reserve_decel)
+                                  problem.direction)
             families["stop"] = fam.stopping_reserve(
                 l_s, c_s, u_ref, fam.floor(margins, self.preset_tof_min,
                                            cfg.rows.stop_floor_fraction), self.load_unit)

@@ -50,8 +50,6 @@ from tipguard.physics.tool_force import tool_force_wrench, tool_force_wrench_jac
 
 #: forward-difference step of the tool point's posture derivative ∂p/∂q [rad, m]
 TOOL_FD_STEP = 1e-6
-#: a chassis component slower than this is at rest [m/s, rad/s]: no stop to make
-AT_REST = 1e-3
 
 
 @dataclass(frozen=True)
@@ -272,24 +270,17 @@ def affine_loads(horizon: Horizon, prediction: Prediction, u_ref: np.ndarray,
 
 
 def stop_loads(horizon: Horizon, model: AffineLoads, v0: np.ndarray, stop_time: float,
-               direction: np.ndarray | None = None, u_ref: np.ndarray | None = None,
-               stop_decel: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+               direction: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The stopping-reserve loads TOF^stop (4N) = c_s + L_s u of eq. M2 [N]: the loads at
     node k's state with the accelerations −v_k / T_s instead of u_{k−1}, from the rigid
     model; v0 = (ξ_0, q̇_0),
 
-        TOF_k^stop(u) = TOF_k(u) − A_k u_{k−1} − A_k⁺ v_k(u) / T_s
-                        − Σ_c A_k,c⁺ s_c max(0, a_s,c − |v_k,c^ref| / T_s),
+        TOF_k^stop(u) = TOF_k(u) − A_k u_{k−1} − A_k⁺ v_k(u) / T_s,
         v_k(u) = v_0 + Σ_{j<k} Δt_j u_j.
 
     With ``direction`` (the sign of each velocity component, (nu,)) only the components
     whose stop unloads wheel i count in its row (A⁺: A_k,ic d_c > 0), so no motion can
-    raise a reserve by the stop it would need. With ``u_ref`` (N, nu) and
-    ``stop_decel`` a_s (3,) [m/s², m/s², rad/s²] (the slowest stop the machine makes,
-    the honoured floor), each chassis component the reference plan moves at node k
-    (|v_k,c^ref| ≥ ``AT_REST``, on the side s_c) stops at no less than a_s: the last
-    term, constant in u, adds what the honoured stop takes beyond the −v/T_s stop (below
-    v = a_s T_s), so at the reference the reserve's stop is max(|v|/T_s, a_s)."""
+    raise a reserve by the stop it would need."""
     n, nu = horizon.n, horizon.nu
     h = model.direct
     inv_t = 1.0 / stop_time
@@ -299,10 +290,4 @@ def stop_loads(horizon: Horizon, model: AffineLoads, v0: np.ndarray, stop_time: 
     h_stop = h if direction is None else h * (h * direction[None, None, :] > 0.0)
     l_stop -= inv_t * h_stop[:, :, None, :] * horizon.sv[:, None, :, None]
     c_stop = model.rigid_c - inv_t * np.einsum("kic,c->ki", h_stop, v0).reshape(-1)
-    if u_ref is not None and stop_decel is not None and direction is not None:
-        speed = horizon.velocities(v0, u_ref)[:, :3] * direction[None, :3]  # (N, 3)
-        extra = np.where(speed >= AT_REST,
-                         np.maximum(np.asarray(stop_decel)[None, :] - speed * inv_t, 0.0), 0.0)
-        c_stop = c_stop - np.einsum("kic,kc->ki", h_stop[:, :, :3],
-                                    extra * direction[None, :3]).reshape(-1)
     return l_stop.reshape(N_WHEELS * n, n * nu), c_stop

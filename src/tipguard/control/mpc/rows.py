@@ -17,7 +17,7 @@ import numpy as np
 from tipguard.control.base import CycleMargins
 from tipguard.control.load_model import N_WHEELS
 from tipguard.control.mpc.horizon import Horizon, mv, tiled
-from tipguard.control.mpc.linear_model import AT_REST, AffineLoads
+from tipguard.control.mpc.linear_model import AffineLoads
 from tipguard.control.route import ROUTE_LENGTH_M, route_angle, route_metric
 from tipguard.observation import Command
 
@@ -29,6 +29,8 @@ INF = 1e30  # OSQP's infinity
 START_HYSTERESIS_UNITS = 0.2
 #: ... and only once its check has passed for this long without a break [s]
 START_RELEASE_S = 0.1
+#: a chassis component slower than this is at rest [m/s, rad/s]
+AT_REST = 1e-3
 
 
 def load_unit(tof_min: np.ndarray) -> float:
