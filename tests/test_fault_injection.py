@@ -215,18 +215,21 @@ def _wheel_run(fault: Fault | None) -> dict[str, float]:
     from tipguard.simulation.plant_config import PlantConfig
     from tipguard.supervision.supervisor import Supervisor
 
-    sup = Supervisor.from_preset("tof_gradient", *load_machine())
-    plant = PerturbedPlant(Plant(PlantConfig(payload_mass=300.0,
-                                             arm_q0=(0.8, 0.6, -1.2, 0.2))),
-                           Perturbation(), faults=() if fault is None else (fault,))
+    inner = Plant(PlantConfig(payload_mass=300.0, arm_q0=(0.8, 0.6, -1.2, 0.2)))
+    # the drives' limit given: a stop that follows a motion beyond it draws the load in
+    sup = Supervisor.from_preset("tof_gradient", *load_machine(),
+                                 drive_limit=inner.twist_limit)
+    plant = PerturbedPlant(inner, Perturbation(), faults=() if fault is None else (fault,))
     obs = plant.reset()
     faults, err, vx, min_load = 0, 0.0, [], math.inf
-    reason, first_t = "", math.nan
+    reason, first_t, stop_arm = "", math.nan, 0.0
     for k in range(300):
         d = sup.step(obs, Command([1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]))
         if d.level == "fault" and not faults:
             reason, first_t = d.fault, float(obs.time)
         faults += d.level == "fault"
+        if d.level == "fault":
+            stop_arm = max(stop_arm, float(np.max(np.abs(d.command.arm_qd))))
         obs = plant.step(d.command)
         gt = plant.ground_truth()
         if k >= 100:
@@ -235,7 +238,7 @@ def _wheel_run(fault: Fault | None) -> dict[str, float]:
             min_load = min(min_load, float(gt.wheel_loads.min()))
     plant.close()
     return {"faults": faults, "err": err, "vx": float(np.mean(vx)), "min_load": min_load,
-            "reason": reason, "first_fault_t": first_t}
+            "reason": reason, "first_fault_t": first_t, "stop_arm": stop_arm}
 
 
 def test_locked_wheel_is_detected_by_the_tracking_check() -> None:
@@ -243,7 +246,8 @@ def test_locked_wheel_is_detected_by_the_tracking_check() -> None:
     driving straight at 1 m/s with 300 kg on the arm: the machine is dragged below its
     steady command (measured ≈ 0.77 m/s without the check) and the command-tracking
     check of ``tipguard.supervision.tracking`` latches the controlled stop within 1.5 s; the healthy
-    machine gets no fault; the loads stay above zero."""
+    machine gets no fault; the loads stay above zero. A locked wheel only holds the
+    machine back, never beyond what its drives roll (eq. S7): the stop holds the arm."""
     healthy = _wheel_run(None)
     locked = _wheel_run(Fault("wheel", t_start=1.0, wheel="FL", actuator="drive"))
     assert healthy["faults"] == 0 and healthy["vx"] > 0.98
@@ -251,3 +255,4 @@ def test_locked_wheel_is_detected_by_the_tracking_check() -> None:
     assert "does not follow its command" in locked["reason"]
     assert 1.0 < locked["first_fault_t"] < 2.5  # 2.17 s measured
     assert locked["min_load"] > 0.0
+    assert locked["stop_arm"] == 0.0

@@ -96,6 +96,7 @@ from tipguard.experiments.runner import (
 )
 from tipguard.experiments.scenario import Scenario, TimelineEntry
 from tipguard.experiments.scenario_file import load_scenario
+from tipguard.experiments.slide_bound import slide_bound
 from tipguard.models.machine_file import describe
 from tipguard.models.mjcf import default_model_path, machine_from_model
 from tipguard.simulation.plant import Plant
@@ -438,6 +439,7 @@ def run_variant(job: CampaignJob) -> dict[str, Any]:
         "redraws": redraws,
         "redraw_reasons": list(reasons),
         "held_at_lift": held,
+        "slide_bound": slide_bound(base, perturbation).to_dict(),
     }
     estimate = getattr(sup, "estimate", None)
     if estimate is not None and hasattr(estimate, "mass"):

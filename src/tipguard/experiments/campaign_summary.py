@@ -190,7 +190,20 @@ def _controller_results(rows: Sequence[Mapping[str, Any]], n: int, hazardous: se
         "failure_rate_ub95_excluding_static": (clopper_pearson_upper(
             int(dyn_fail), len(dyn_rows)) if dyn_rows else None),
         "per_scenario": _per_scenario(rows),
+        **_drive_split(rows),
     }
+
+
+def _drive_split(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, int]]:
+    """Runs, lift-offs and tip-overs among the draws whose ice slide provably outruns the
+    drives (``beyond_drives`` of ``tipguard.experiments.slide_bound``) and the rest."""
+    out = {}
+    for key, beyond in (("beyond_drives", True), ("within_drives", False)):
+        part = [r for r in rows
+                if bool((r.get("slide_bound") or {}).get("beyond_drives")) is beyond]
+        out[key] = {"runs": len(part), "lifted": sum(bool(r.get("lifted")) for r in part),
+                    "tipped": sum(bool(r.get("tipped")) for r in part)}
+    return out
 
 
 def _nan_stat(fn: Any, arr: np.ndarray) -> float | None:
@@ -257,6 +270,12 @@ def format_table(summary: Mapping[str, Any]) -> str:
             f"{(cons if cons is not None else math.nan):>10.3f}"
             f"{(mn if mn is not None else math.nan):>9.0f}")
     lines += COLUMN_NOTES
+    for label, r in summary["results"].items():
+        b, w = r.get("beyond_drives"), r.get("within_drives")
+        if b and b["runs"]:
+            lines.append(f"{label}: beyond the drives (eq. S10) {b['runs']} runs, lifted "
+                         f"{b['lifted']}, tipped {b['tipped']}; the rest {w['runs']} runs, "
+                         f"lifted {w['lifted']}, tipped {w['tipped']}")
     for label, r in summary["results"].items():
         if r.get("ok_while_lifted_runs") and label != REFERENCE:
             lines.append(f"{label}: {r['ok_while_lifted_runs']} runs read level \"ok\" "

@@ -188,9 +188,11 @@ def make_supervisor(scenario: Scenario, controller: str | Path,
                     robot: str | Path | None = None) -> Any:
     """``Supervisor.from_preset(controller, machine, arm)``: the machine and arm are read
     from ``robot`` (the variant's MJCF) when the scenario lets the supervisor know the
-    variant, else from the shipped model."""
+    variant, else from the shipped model; the drive limit from the scenario's machine
+    file (its ``twist_limit``, what the plant's drives roll at most)."""
     machine, arm = supervisor_machine(scenario, robot)
-    return Supervisor.from_preset(controller, machine, arm, control_dt=scenario.control_dt)
+    return Supervisor.from_preset(controller, machine, arm, control_dt=scenario.control_dt,
+                                  drive_limit=describe(scenario.machine.model).twist_limit)
 
 
 def supervisor_machine(scenario: Scenario, robot: str | Path | None = None

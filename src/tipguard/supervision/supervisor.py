@@ -39,13 +39,7 @@ from tipguard.control.base import (
 )
 from tipguard.control.load_model import LoadEvaluation, LoadModel
 from tipguard.control.presets import build_controller
-from tipguard.control.safety import (
-    FaultLatch,
-    follow_the_slide,
-    honour_slowdown,
-    still_sliding,
-    stop_step,
-)
+from tipguard.control.safety import FaultLatch, honour_slowdown, stop_step
 from tipguard.errors import ValidationError, check_range
 from tipguard.observation import Command, Observation
 from tipguard.physics.loads import TERM_NAMES, WHEEL_NAMES
@@ -78,6 +72,7 @@ from tipguard.supervision.plausibility import (
     fast_path_bounds,
     observation_fault,
 )
+from tipguard.supervision.slide_stop import SlideStop
 from tipguard.supervision.tool_clearance import ToolClearanceConfig, clearance_scale
 from tipguard.supervision.tracking import TrackingLimits, TrackingMonitor
 from tipguard.supervision.uncertainty import sized_margins
@@ -123,13 +118,16 @@ class Supervisor:
             (measured: the nominal overreach_pickup completes 81 %; with the full
             margin its approach was held to 50 %, and a reach held at its start
             posture grips the log there).
+        drive_limit: the drives' |v_x|, |v_y|, |ψ̇| limits [m/s, m/s, rad/s] (a stop following
+            a slide beyond them draws the load in, ``tipguard.supervision.slide_stop``).
     """
 
     def __init__(self, machine: Any, arm: Any, controller_or_preset: Any = "tof_mpc", *,
                  control_dt: float = 0.01, estimator: Any = None, uncertainty: Any = None,
                  correct_attitude: bool = False, load_feedback: Any = None,
                  plausibility: PlausibilityLimits | None = None,
-                 tracking: Any = None, planned_lift_margin: float = 0.75) -> None:
+                 tracking: Any = None, planned_lift_margin: float = 0.75,
+                 drive_limit: Any = None) -> None:
         if isinstance(controller_or_preset, Controller):
             self.controller = controller_or_preset
             self.context = controller_or_preset.context
@@ -156,8 +154,7 @@ class Supervisor:
         self.load_feedback = self._build_load_feedback(load_feedback)
         margin = float(np.mean(self.config.tof_min))
         self.measured_truth = MeasuredTruth(3 + self.context.nq, MeasuredTruthConfig(
-            floor=self.config.measured_floor_ratio * margin,
-            lead_time=self.config.measured_lead,
+            floor=self.config.measured_floor_ratio * margin, lead_time=self.config.measured_lead,
             min_effect=self.config.measured_effect_ratio * margin),
             self.control_dt)
         self._d_wrench: FloatArray | None = None  # ∂TOF/∂^{B_M}F, constant (eqs. 59-61)
@@ -171,6 +168,8 @@ class Supervisor:
         self.correct_attitude = bool(correct_attitude)
         self.plausibility = plausibility if plausibility is not None else PlausibilityLimits()
         self.tracking = self._build_tracking(tracking)
+        self.slide_stop = SlideStop(self.arm, self.machine, self._clearance, control_dt,
+                                    drive_limit)
         self.latch = FaultLatch()
         self._term_names = TERM_NAMES
         self._joint_names = tuple(getattr(self.arm, "joint_names", ()))
@@ -183,20 +182,17 @@ class Supervisor:
 
     # ---------------------------------------------------------------- construction
     def _build_tracking(self, spec: Any) -> Any:
-        if spec is None:
-            spec = bool(self.config.tracking_monitor)
+        spec = bool(self.config.tracking_monitor) if spec is None else spec
         if spec is False:
             return None
-        if spec is True:
-            spec = TrackingLimits()
+        spec = TrackingLimits() if spec is True else spec
         if not isinstance(spec, TrackingLimits):
             raise ValidationError("tracking", spec, "None, a bool or a TrackingLimits")
         return TrackingMonitor(spec, self.control_dt, getattr(self.arm, "q_min", None),
                                getattr(self.arm, "q_max", None))
 
     def _build_load_feedback(self, spec: Any) -> Any:
-        if spec is None:
-            spec = bool(self.config.load_feedback)
+        spec = bool(self.config.load_feedback) if spec is None else spec
         if spec is False:
             return None
         if spec is True:
@@ -218,7 +214,7 @@ class Supervisor:
 
     @classmethod
     def from_preset(cls, name_or_path: str | Path, machine: Any, arm: Any, *,
-                    control_dt: float = 0.01) -> Supervisor:
+                    control_dt: float = 0.01, drive_limit: Any = None) -> Supervisor:
         """Build from a preset (a name of ``controllers/`` or a path) for a machine and arm.
 
         The machine and the arm are data; ``tipguard.models.load_machine()`` reads both
@@ -227,7 +223,7 @@ class Supervisor:
             supervisor = Supervisor.from_preset("tof_mpc", *tipguard.models.load_machine())
         """
         return cls(machine, arm, str(name_or_path) if isinstance(name_or_path, Path)
-                   else name_or_path, control_dt=control_dt)
+                   else name_or_path, control_dt=control_dt, drive_limit=drive_limit)
 
     def _reset_state(self) -> None:
         self._previous: Command | None = None
@@ -256,6 +252,7 @@ class Supervisor:
         if self.tracking is not None:
             self.tracking.reset()
         self.measured_truth.reset()
+        self.slide_stop.reset()
         self._reset_state()
 
     @property
@@ -625,12 +622,12 @@ class Supervisor:
         if self._previous is None and obs is not None:
             previous = self.controller.clip_command(obs.twist, np.zeros(nq))
         sliding = False
-        if (self._previous is not None and obs is not None and self.tracking is not None
-                and self.tracking.lost_tracking):
-            sliding = still_sliding(previous, obs.twist)
-            previous = follow_the_slide(previous, obs.twist)
+        slide = (self._previous is not None and obs is not None and self.tracking is not None
+                 and self.tracking.lost_tracking)
+        if slide:
+            previous, sliding = self.slide_stop.start(previous, obs.twist)
         step = stop_step(self.context, self.config, obs, previous, self.control_dt, sliding)
-        self._previous = step.command
+        self._previous = self.slide_stop.command(step.command, obs) if slide else step.command
         loads = step.predicted_loads
         if loads is None:
             predicted = None
@@ -639,7 +636,7 @@ class Supervisor:
                                        *(np.zeros((4, 3)),) * 3, np.zeros((4, 6)))
         info = dict(info or {})
         info["stop_decel"] = step.decel
-        return self._decision(step.command, predicted, "fault", nominal, solve_ms,
+        return self._decision(self._previous, predicted, "fault", nominal, solve_ms,
                               self.latch.reason, None, info)
 
     def _decision(self, cmd: Command, predicted: LoadEvaluation | None, level: Level | None,
