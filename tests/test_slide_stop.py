@@ -1,5 +1,5 @@
-"""The stop of a machine that slides: the whole twist followed when a tyre slips (eq. S3),
-the load drawn in only when the slide outruns the drives (eqs. S7, S8 of
+"""The stop of a machine that slides: the load drawn in only when the slide outruns the
+drives (eqs. S7, S8 of
 ``tipguard.supervision.slide_stop``), and the a-priori bound of a draw (eqs. S9, S10)."""
 
 from __future__ import annotations
@@ -11,7 +11,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tipguard.control.safety import SLIDE_TOLERANCE, follow_the_slide, tyre_slip
 from tipguard.experiments.perturbation import Perturbation
 from tipguard.experiments.scenario_file import load_scenario
 from tipguard.experiments.slide_bound import slide_bound
@@ -32,36 +31,6 @@ def models():
     machine, arm = load_machine()
     arm.set_payload(400.0)
     return machine, arm
-
-
-@settings(max_examples=80, deadline=None)
-@given(st.tuples(*(st.floats(-1.0, 1.0),) * 3))
-def test_tyre_slip_is_the_rigid_body_velocity_of_the_contact(delta):
-    """max_i |Δv + Δψ̇ ẑ × r_i| against the contact's displacement under a finite rotation
-    (R(Δψ̇ h) r_i + Δv h − r_i) / h, h → 0, at the shipped machine's contacts."""
-    machine, _ = load_machine()
-    contacts = np.asarray(machine.p_wheels_in_chassis, dtype=float)[:, :2]
-    d = np.asarray(delta)
-    h = 1e-6
-    c, s = math.cos(d[2] * h), math.sin(d[2] * h)
-    moved = contacts @ np.array([[c, s], [-s, c]]) + d[:2] * h
-    expected = float(np.linalg.norm((moved - contacts) / h, axis=1).max())
-    assert tyre_slip(np.zeros(3), d, contacts) == pytest.approx(expected, abs=1e-5)
-
-
-def test_a_turn_rate_left_behind_is_followed_when_it_slips_a_tyre(models):
-    """A ψ̇ departure below its own tolerance (0.09 < 0.1 rad/s) slips the rear tyres by
-    0.09 × |r| > 0.1 m/s: the stop starts from the whole measured twist."""
-    machine, _ = models
-    contacts = np.asarray(machine.p_wheels_in_chassis, dtype=float)[:, :2]
-    previous = Command([1.5, 0.0, 0.2], np.zeros(4))
-    measured = np.array([1.55, 0.02, 0.29])
-    assert tyre_slip(previous.twist, measured, contacts) > SLIDE_TOLERANCE[0]
-    assert np.allclose(follow_the_slide(previous, measured, contacts).twist, measured)
-    # per component (no contacts given) only v_x... none departs by its tolerance
-    assert follow_the_slide(previous, measured) is previous
-    # a slip below the tolerance at every tyre: the stop's own command stands
-    assert follow_the_slide(previous, previous.twist + 0.01, contacts) is previous
 
 
 @settings(max_examples=60, deadline=None)

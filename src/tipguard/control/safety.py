@@ -25,17 +25,13 @@ contact patches, at the new ground's friction μ g for Δv / (μ g), that trips 
 machine over its downhill wheels (measured on an 8° side slope with 400 kg on the boom:
 Δv = 0.2 m/s arrested at μ = 0.9 takes an uphill wheel to 0 N). The stop therefore matches
 the wheels to the ground, so that Δv ≈ 0 whenever the grip returns. Each cycle it starts
-from the whole measured twist when the wheels slip on the ground at some tyre contact
-r_i = (x_i, y_i) in {B_C} by more than the linear ``SLIDE_TOLERANCE`` tol (``tyre_slip``)::
+from the measured twist in every component that departs from the command by more than
+``SLIDE_TOLERANCE`` tol::
 
-    s = max_i |Δv + Δψ̇ ẑ × r_i|,   Δ = ξ_meas − ξ_prev                   [m/s]
-    ξ_start = ξ_meas   if s > tol,   else ξ_prev                                     (S3)
+    ξ_start,j = ξ_meas,j   if |ξ_meas,j − ξ_prev,j| > tol_j,   else ξ_prev,j         (S3)
 
-(a turn rate left 0.09 rad/s behind the slide, under a per-component tolerance of
-0.1 rad/s, slips the rear tyres of the shipped machine by 0.13 m/s at the grip; without
-the contacts ``follow_the_slide`` falls back to following each component that departs
-by more than its tol_j), and decelerates it towards rest, arm held (unless the slide
-outruns the drives: ``tipguard.supervision.slide_stop``). While the machine still slides (some
+and decelerates it towards rest, arm held (unless the slide outruns the drives:
+``tipguard.supervision.slide_stop``). While the machine still slides (some
 |ξ_meas,j − ξ_prev,j| > tol_j / 2, the tyres not yet following the command) it
 decelerates at the declared floor a_min (``stop_decel_min``) only::
 
@@ -202,28 +198,11 @@ def still_sliding(previous: Command, measured_twist: np.ndarray) -> bool:
     return bool(np.any(departure > 0.5 * np.asarray(SLIDE_TOLERANCE)))
 
 
-def tyre_slip(commanded: np.ndarray, measured: np.ndarray, contacts: np.ndarray) -> float:
-    """The largest slip between the wheels and the ground at a tyre contact [m/s] (eq. S3):
-    max_i |Δv + Δψ̇ ẑ × r_i| with Δ = measured − commanded twist and r_i the contacts
-    (x_i, y_i) in {B_C} [m], (4, 2)."""
-    d = np.asarray(measured, dtype=float) - np.asarray(commanded, dtype=float)
-    r = np.asarray(contacts, dtype=float)
-    slip_x = d[0] - d[2] * r[:, 1]
-    slip_y = d[1] + d[2] * r[:, 0]
-    return float(np.sqrt(slip_x * slip_x + slip_y * slip_y).max())
-
-
-def follow_the_slide(previous: Command, measured_twist: np.ndarray,
-                     contacts: np.ndarray | None = None) -> Command:
-    """The stop's starting command when the machine slides (eq. S3) [m/s, m/s, rad/s];
-    the arm command unchanged, ``previous`` itself when nothing departs.
-
-    With the tyre contacts (x_i, y_i) in {B_C} [m], (4, 2): the whole measured twist
-    when a tyre slips (``tyre_slip``) by more than the linear ``SLIDE_TOLERANCE``, so
-    that no tyre is left slipping on the ground when it grips (a turn rate left 0.09
-    rad/s behind the slide slips the rear tyres of a 2.3 m wheelbase by 0.1 m/s).
-    Without them: each twist component whose measured value departs from ``previous``
-    by more than ``SLIDE_TOLERANCE`` is the measured one.
+def follow_the_slide(previous: Command, measured_twist: np.ndarray) -> Command:
+    """The stop's starting command when the machine slides (eq. S3): each twist
+    component whose measured value departs from ``previous`` by more than
+    ``SLIDE_TOLERANCE`` is the measured one [m/s, m/s, rad/s]; the arm command unchanged.
+    ``previous`` itself when none departs.
 
     The measured twist is not clipped to the preset's ``v_max``: that bounds what the
     operator may ask for, not the motion the machine already has. A slide faster than
@@ -231,10 +210,6 @@ def follow_the_slide(previous: Command, measured_twist: np.ndarray,
     tyres grip; the drives' own limit bounds what the wheels can follow."""
     prev = np.asarray(previous.twist, dtype=float)
     meas = np.asarray(measured_twist, dtype=float)
-    if contacts is not None:
-        if tyre_slip(prev, meas, contacts) <= SLIDE_TOLERANCE[0]:
-            return previous
-        return Command(meas.copy(), previous.arm_qd)
     away = np.abs(meas - prev) > np.asarray(SLIDE_TOLERANCE)
     if not away.any():
         return previous
@@ -247,5 +222,4 @@ def hold_command(n_arm: int) -> Command:
 
 
 __all__ = ["LAMBDA_FLOOR", "SLIDE_TOLERANCE", "FaultLatch", "StopStep", "follow_the_slide",
-           "hold_command", "honour_slowdown", "still_sliding", "stop_deceleration", "stop_step",
-           "tyre_slip"]
+           "hold_command", "honour_slowdown", "still_sliding", "stop_deceleration", "stop_step"]

@@ -90,8 +90,7 @@ class SlideStop:
 
     Args:
         arm: the supervisor's arm model (payload set each cycle).
-        machine: its ``Machine`` (the tyre contacts ``p_wheels_in_chassis`` and the
-            chassis COM height z_C above the ground [m]).
+        machine: its ``Machine`` (the chassis COM height z_C above the ground [m]).
         clearance: the tool clearance (C1) the draw-in keeps.
         control_dt: control period Δt [s].
         drive_limit: the drives' |v_x|, |v_y|, |ψ̇| limits [m/s, m/s, rad/s]; None: not
@@ -102,8 +101,6 @@ class SlideStop:
                  control_dt: float, drive_limit: Any = None) -> None:
         self.arm = arm
         self.z_c = float(machine.z_c)
-        #: the tyre contacts (x_i, y_i) in {B_C} [m] (4, 2)
-        self.contacts = np.asarray(machine.p_wheels_in_chassis, dtype=float)[:, :2].copy()
         self.clearance = clearance
         self.control_dt = float(control_dt)
         self.drive_limit = None if drive_limit is None else check_vector(
@@ -116,10 +113,9 @@ class SlideStop:
         self.outrun = False
 
     def start(self, previous: Command, measured_twist: Any) -> tuple[Command, bool]:
-        """(the stop's starting command, still sliding): ``follow_the_slide`` at the tyre
-        contacts (eq. S3) and ``still_sliding`` (eq. S4) of the command sent last cycle."""
-        return (follow_the_slide(previous, measured_twist, self.contacts),
-                still_sliding(previous, measured_twist))
+        """(the stop's starting command, still sliding): ``follow_the_slide`` (eq. S3) and
+        ``still_sliding`` (eq. S4) of the command sent last cycle."""
+        return follow_the_slide(previous, measured_twist), still_sliding(previous, measured_twist)
 
     def command(self, stop: Command, obs: Any) -> Command:
         """The stop command ``stop`` with the arm of (S8) at the observed posture once
